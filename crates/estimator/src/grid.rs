@@ -337,7 +337,9 @@ fn point_buckets(level: &Level, c: Vec3, radius: f64) -> ([u32; 8], usize) {
 /// masked to the table size.
 #[inline]
 fn bucket(cell: [i64; 3], mask: u64) -> usize {
-    let h = cell[0].wrapping_mul(HASH_PRIMES[0]) ^ cell[1].wrapping_mul(HASH_PRIMES[1]) ^ cell[2].wrapping_mul(HASH_PRIMES[2]);
+    let h = cell[0].wrapping_mul(HASH_PRIMES[0])
+        ^ cell[1].wrapping_mul(HASH_PRIMES[1])
+        ^ cell[2].wrapping_mul(HASH_PRIMES[2]);
     (((h as u64).wrapping_mul(HASH_MIX) >> 32) & mask) as usize
 }
 
@@ -369,17 +371,19 @@ mod tests {
     fn buffers_do_not_grow_across_rebuilds() {
         let centres: Vec<Vec3> = (0..1000).map(|i| Vec3::new(i as f32 * 0.01, (i % 10) as f32, 0.5)).collect();
         let r2: Vec<f64> = (0..1000).map(|i| 1e-4 * (1.0 + (i % 13) as f64)).collect();
-        let mut grid = PointGrid::new();
-        grid.build(&centres, &r2);
+        let radii_of_pass = |pass: i32| -> Vec<f64> { r2.iter().map(|r| r * 0.9f64.powi(pass % 5)).collect() };
         let capacities = |g: &PointGrid| {
             [g.levels.capacity(), g.offsets.capacity(), g.entries.capacity(), g.cursor.capacity(), g.padded.capacity()]
         };
-        let before = capacities(&grid);
+        // The number of entries depends on the radii, so the buffers settle after one cycle of the radii used here.
+        let mut grid = PointGrid::new();
         for pass in 0..5 {
-            let shrunk: Vec<f64> = r2.iter().map(|r| r * 0.9f64.powi(pass)).collect();
-            grid.build(&centres, &shrunk);
-            grid.build(&centres, &r2);
-            assert_eq!(capacities(&grid), before);
+            grid.build(&centres, &radii_of_pass(pass));
+        }
+        let settled = capacities(&grid);
+        for pass in 0..20 {
+            grid.build(&centres, &radii_of_pass(pass));
+            assert_eq!(capacities(&grid), settled);
         }
     }
 

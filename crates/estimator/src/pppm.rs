@@ -145,8 +145,8 @@ mod tests {
     fn asymptotic_power_law() {
         // Gamma(1.5) = sqrt(pi) / 2, so r_i^2 i^(1 - alpha) tends to 2 / sqrt(pi) for alpha = 1/2.
         let limit = 2.0 / std::f64::consts::PI.sqrt();
-        for &i in &[1e6, 1e9, 1e12, 1e15] {
-            let scaled = pppm_radius2(1.0, i as u64, 0.5) * (i as f64).sqrt();
+        for &i in &[1e6f64, 1e9, 1e12, 1e15] {
+            let scaled = pppm_radius2(1.0, i as u64, 0.5) * i.sqrt();
             assert!(relative_error(scaled, limit) < 1.0 / i + 1e-12, "pass {i}: {scaled}");
         }
         // Doubling the pass index scales r^2 by 2^(alpha - 1) in the limit.

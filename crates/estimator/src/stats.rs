@@ -111,7 +111,8 @@ impl ProgressiveStats {
 /// The ratio R'^2 / R^2 is applied directly rather than recomputed as a quotient of radii, so tau stays correct even
 /// for a point whose radius is zero.
 /// No floor is imposed on the radius: with alpha in (0, 1] every ratio is at least alpha and tends to one as N grows,
-/// so R^2 stays a normal, positive f64 for any realistic number of passes (R^2 falls roughly like N^-(1-alpha)/alpha).
+/// and R^2 falls only like N^(-(1 - alpha) / alpha); for the usual alpha of 0.5 to 0.9 it stays a normal, positive
+/// f64 for any number of photons a render can trace.
 /// A floor would silently bias the estimate, so debug builds assert instead that the results stay finite and that a
 /// positive radius never underflows to zero or to a denormal.
 #[inline]

@@ -1,0 +1,194 @@
+//! The gather must equal a brute-force gather bit for bit, whatever the thread count, and respect the normal test.
+
+mod common;
+
+use caustic_estimator::{accepts, Gatherer, Photon, PointGrid, ProgressiveStats, PHOTON_CHUNK};
+use caustic_math::Vec3;
+use common::SplitMix64;
+
+/// A set of measurement points with their normals and statistics.
+struct Points {
+    centres: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    stats: ProgressiveStats,
+}
+
+/// Points on the plane z = 0 with radii between 0.005 and 0.05, a fifth of them seen from below.
+fn random_points(rng: &mut SplitMix64, count: usize) -> Points {
+    let centres = (0..count).map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), 0.0)).collect();
+    let normals = (0..count).map(|i| if i % 5 == 0 { -Vec3::Z } else { Vec3::Z }).collect();
+    let r2 = (0..count).map(|_| rng.range(0.005, 0.05).powi(2)).collect();
+    Points { centres, normals, stats: ProgressiveStats::from_radii(r2) }
+}
+
+/// Photons on the plane z = 0 arriving from either side, with a few on a tilted wall, and random flux.
+fn random_photons(rng: &mut SplitMix64, count: usize) -> Vec<Photon> {
+    (0..count)
+        .map(|j| {
+            let n = match j % 7 {
+                0 => -Vec3::Z,
+                1 => Vec3::new(0.0, 0.8, 0.6),
+                _ => Vec3::Z,
+            };
+            let wi = (n + 0.5 * rng.in_box(-1.0, 1.0)).normalize();
+            let p = Vec3::new(rng.next_f32(), rng.next_f32(), 0.0);
+            Photon { p, wi, n, flux: [rng.next_f32(), rng.next_f32(), 10.0 * rng.next_f32()] }
+        })
+        .collect()
+}
+
+/// A weight that depends on the point and the photon direction, so the summation order is visible in the bits.
+fn weight(points: &Points) -> impl Fn(u32, &Photon) -> [f32; 3] + Sync + '_ {
+    move |i, photon| {
+        let cosine = points.normals[i as usize].dot(photon.wi).abs();
+        let scale = cosine * (1.0 + 0.37 * (i % 3) as f32) * std::f32::consts::FRAC_1_PI;
+        photon.flux.map(|f| f * scale)
+    }
+}
+
+/// Gathers with a fresh grid and gatherer inside a rayon pool of `threads` threads.
+fn gather_with_threads(threads: usize, points: &Points, photons: &[Photon]) -> (Vec<u32>, Vec<[f64; 3]>) {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let mut grid = PointGrid::new();
+        grid.build(&points.centres, &points.stats.r2);
+        let mut gatherer = Gatherer::new();
+        let mut m = vec![0; points.centres.len()];
+        let mut phi = vec![[0.0; 3]; points.centres.len()];
+        let (c, n, s) = (&points.centres, &points.normals, &points.stats);
+        gatherer.gather(&grid, c, n, s, photons, weight(points), &mut m, &mut phi);
+        (m, phi)
+    })
+}
+
+/// The definition of the gather: every point sums the photons it accepts, in photon order.
+fn brute_force(points: &Points, photons: &[Photon]) -> (Vec<u32>, Vec<[f64; 3]>) {
+    let w = weight(points);
+    (0..points.centres.len())
+        .map(|i| {
+            let (c, n, r2) = (points.centres[i], points.normals[i], points.stats.r2[i]);
+            let mut m = 0;
+            let mut phi = [0.0f64; 3];
+            for photon in photons.iter().filter(|photon| accepts(c, n, r2, photon)) {
+                m += 1;
+                let value = w(i as u32, photon);
+                for k in 0..3 {
+                    phi[k] += f64::from(value[k]);
+                }
+            }
+            (m, phi)
+        })
+        .unzip()
+}
+
+fn bits(phi: &[[f64; 3]]) -> Vec<[u64; 3]> {
+    phi.iter().map(|v| v.map(f64::to_bits)).collect()
+}
+
+#[test]
+fn gather_is_bit_identical_across_thread_counts_and_matches_brute_force() {
+    let mut rng = SplitMix64::new(0x6761_7468);
+    let points = random_points(&mut rng, 1500);
+    let photons = random_photons(&mut rng, 3 * PHOTON_CHUNK + 123);
+    let (m1, phi1) = gather_with_threads(1, &points, &photons);
+    let (m2, phi2) = gather_with_threads(2, &points, &photons);
+    assert_eq!(m1, m2);
+    assert_eq!(bits(&phi1), bits(&phi2));
+    let (m_ref, phi_ref) = brute_force(&points, &photons);
+    assert_eq!(m1, m_ref);
+    assert_eq!(bits(&phi1), bits(&phi_ref));
+    assert!(m1.iter().sum::<u32>() > 10 * points.centres.len() as u32, "too few photons were gathered");
+}
+
+#[test]
+fn buffers_are_reused_across_passes_of_different_sizes() {
+    let mut rng = SplitMix64::new(11);
+    let points = random_points(&mut rng, 400);
+    let mut grid = PointGrid::new();
+    grid.build(&points.centres, &points.stats.r2);
+    let mut gatherer = Gatherer::new();
+    let mut m = vec![0; 400];
+    let mut phi = vec![[0.0; 3]; 400];
+    for &count in &[3 * PHOTON_CHUNK, 5, 0, PHOTON_CHUNK + 1, 2 * PHOTON_CHUNK] {
+        let photons = random_photons(&mut rng, count);
+        let (c, n, s) = (&points.centres, &points.normals, &points.stats);
+        gatherer.gather(&grid, c, n, s, &photons, weight(&points), &mut m, &mut phi);
+        let (m_ref, phi_ref) = brute_force(&points, &photons);
+        assert_eq!(m, m_ref, "{count} photons");
+        assert_eq!(bits(&phi), bits(&phi_ref), "{count} photons");
+    }
+}
+
+#[test]
+fn photons_from_the_other_side_or_a_perpendicular_wall_do_not_count() {
+    let centres = [Vec3::new(0.5, 0.5, 0.0), Vec3::new(2.0, 0.5, 0.0)];
+    // The second point sees the wall from below, so only the photons arriving from below count for it.
+    let normals = [Vec3::Z, -Vec3::Z];
+    let stats = ProgressiveStats::new(0.1 * 0.1, 2);
+    let mut photons = Vec::new();
+    for k in 0..10 {
+        let offset = Vec3::new(0.005 * k as f32, -0.003 * k as f32, 0.0);
+        for c in centres {
+            // A photon on the far side of the thin wall, one on a perpendicular wall through the point, one in front.
+            photons.push(Photon { p: c + offset, wi: -Vec3::Z, n: -Vec3::Z, flux: [1.0; 3] });
+            photons.push(Photon { p: c + offset, wi: Vec3::X, n: Vec3::X, flux: [1.0; 3] });
+            photons.push(Photon { p: c + offset, wi: Vec3::Z, n: Vec3::Z, flux: [1.0; 3] });
+        }
+    }
+    let mut grid = PointGrid::new();
+    grid.build(&centres, &stats.r2);
+    let mut m = [0; 2];
+    let mut phi = [[0.0; 3]; 2];
+    let flux = |_: u32, photon: &Photon| photon.flux;
+    Gatherer::new().gather(&grid, &centres, &normals, &stats, &photons, flux, &mut m, &mut phi);
+    assert_eq!(m, [10, 10]);
+    assert_eq!(phi, [[10.0; 3]; 2]);
+
+    // A point that only ever sees photons from behind keeps N = 0, its radius and a zero estimate.
+    let behind: Vec<Photon> = photons.iter().filter(|p| p.n == -Vec3::Z).copied().collect();
+    let mut lone = ProgressiveStats::new(0.01, 1);
+    let mut gatherer = Gatherer::new();
+    for _ in 0..50 {
+        gatherer.accumulate_pass(&mut grid, &centres[..1], &normals[..1], &mut lone, &behind, flux, 0.7);
+    }
+    assert_eq!(lone.n[0], 0.0);
+    assert_eq!(lone.r2[0], 0.01);
+    assert_eq!(lone.tau[0], [0.0; 3]);
+    assert_eq!(lone.radiance(0, 50 * behind.len() as u64), [0.0; 3]);
+}
+
+#[test]
+fn accumulate_pass_equals_separate_steps() {
+    let mut rng = SplitMix64::new(99);
+    let mut points = random_points(&mut rng, 300);
+    let mut manual = points.stats.clone();
+    let mut grid = PointGrid::new();
+    let mut gatherer = Gatherer::new();
+    let mut manual_grid = PointGrid::new();
+    let mut manual_gatherer = Gatherer::new();
+    let mut m = vec![0; 300];
+    let mut phi = vec![[0.0; 3]; 300];
+    for _ in 0..8 {
+        let photons = random_photons(&mut rng, 2000);
+        let w = |_: u32, photon: &Photon| photon.flux;
+        let (c, n) = (&points.centres, &points.normals);
+        gatherer.accumulate_pass(&mut grid, c, n, &mut points.stats, &photons, w, 0.6);
+        manual_grid.build(c, &manual.r2);
+        manual_gatherer.gather(&manual_grid, c, n, &manual, &photons, w, &mut m, &mut phi);
+        manual.update_all(&m, &phi, 0.6);
+        assert_eq!(points.stats, manual);
+    }
+    let reached = points.stats.n.iter().filter(|&&n| n > 0.0).count();
+    assert!(reached > 200, "only {reached} points gathered photons");
+}
+
+#[test]
+fn no_points_and_no_photons() {
+    let mut grid = PointGrid::new();
+    let mut stats = ProgressiveStats::new(1.0, 0);
+    let photons = [Photon { p: Vec3::ZERO, wi: Vec3::Z, n: Vec3::Z, flux: [1.0; 3] }];
+    Gatherer::new().accumulate_pass(&mut grid, &[], &[], &mut stats, &photons, |_, p| p.flux, 0.7);
+    let mut stats = ProgressiveStats::new(1.0, 1);
+    Gatherer::new().accumulate_pass(&mut grid, &[Vec3::ZERO], &[Vec3::Z], &mut stats, &[], |_, p| p.flux, 0.7);
+    assert_eq!(stats, ProgressiveStats::new(1.0, 1));
+}

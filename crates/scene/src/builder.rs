@@ -1,0 +1,317 @@
+use crate::{Camera, EmitterTriangle, Light, LightSet, Scene, SceneError, SphereShape, Triangles, NO_LIGHT};
+use caustic_geometry::{Accel, AccelBackend, Mesh, Sphere};
+use caustic_materials::{Material, MaterialId, MaterialKind};
+use caustic_math::{Rgb, Vec2, Vec3};
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+/// Collects materials, meshes, lights and a camera from a loader, validates
+/// them and builds the [`Scene`]. Every loader goes through it, so every
+/// format gets the same checks.
+#[derive(Debug)]
+pub struct SceneBuilder {
+    path: PathBuf,
+    materials: Vec<Material>,
+    names: Vec<String>,
+    by_name: HashMap<String, MaterialId>,
+    meshes: Vec<(Mesh, MaterialId, String)>,
+    spheres: Vec<(Sphere, MaterialId, String)>,
+    lights: Vec<(Light, String)>,
+    camera: Option<Camera>,
+    warnings: Vec<String>,
+}
+
+/// The default resolution when a scene names none.
+pub const DEFAULT_RESOLUTION: (u32, u32) = (512, 512);
+
+fn check_rgb(c: Rgb, what: &str, max: Option<f32>) -> Result<(), String> {
+    if !c.is_finite() {
+        return Err(format!("{what} {:?} is not a finite number", c.to_array()));
+    }
+    if c.min_component() < 0.0 {
+        return Err(format!("{what} {:?} is negative", c.to_array()));
+    }
+    if let Some(m) = max {
+        if c.max_component() > m {
+            return Err(format!("{what} {:?} exceeds {m}: the surface would create energy", c.to_array()));
+        }
+    }
+    Ok(())
+}
+
+fn check_material(m: &Material) -> Result<(), String> {
+    match m.kind {
+        MaterialKind::Diffuse { reflectance } => check_rgb(reflectance, "reflectance", Some(1.0))?,
+        MaterialKind::Mirror { reflectance } => check_rgb(reflectance, "reflectance", Some(1.0))?,
+        MaterialKind::Dielectric { ior, tint } => {
+            if !ior.is_finite() || ior <= 0.0 {
+                return Err(format!("ior {ior} must be a positive finite number"));
+            }
+            check_rgb(tint, "tint", Some(1.0))?;
+        }
+    }
+    check_rgb(m.emission, "emission", None)
+}
+
+impl SceneBuilder {
+    /// A builder for the scene read from `path` (used in error messages).
+    pub fn new(path: impl Into<PathBuf>) -> Self {
+        Self {
+            path: path.into(),
+            materials: Vec::new(),
+            names: Vec::new(),
+            by_name: HashMap::new(),
+            meshes: Vec::new(),
+            spheres: Vec::new(),
+            lights: Vec::new(),
+            camera: None,
+            warnings: Vec::new(),
+        }
+    }
+
+    fn error(&self, message: impl Into<String>) -> SceneError {
+        SceneError::new(&self.path, message)
+    }
+
+    /// Adds a named material after checking its values.
+    pub fn add_material(&mut self, name: &str, material: Material) -> Result<MaterialId, SceneError> {
+        check_material(&material).map_err(|e| self.error(format!("material `{name}`: {e}")))?;
+        let id = MaterialId(self.materials.len() as u32);
+        self.materials.push(material);
+        self.names.push(name.to_string());
+        self.by_name.insert(name.to_string(), id);
+        Ok(id)
+    }
+
+    /// The material of that name, if any.
+    pub fn material(&self, name: &str) -> Option<MaterialId> {
+        self.by_name.get(name).copied()
+    }
+
+    /// Names of all materials, for error messages.
+    pub fn material_names(&self) -> Vec<String> {
+        self.names.clone()
+    }
+
+    /// Adds a mesh. Triangles with a non-finite corner or zero area are
+    /// skipped with a warning; a mesh with an emissive material becomes an
+    /// area light. `what` names the mesh in messages.
+    pub fn add_mesh(&mut self, mut mesh: Mesh, material: MaterialId, what: &str) -> Result<(), SceneError> {
+        if mesh.positions.iter().any(|p| !p.is_finite()) {
+            return Err(self.error(format!("{what}: a vertex position is not finite (NaN or infinity)")));
+        }
+        if mesh.normals.iter().any(|n| !n.is_finite()) {
+            mesh.normals.clear();
+            self.warn(format!("{what}: non-finite vertex normals ignored; using face normals"));
+        }
+        let removed = mesh.remove_degenerate();
+        if removed > 0 {
+            self.warn(format!("{what}: skipped {removed} degenerate (zero-area or out-of-range) triangles"));
+        }
+        if mesh.indices.is_empty() {
+            if self.materials[material.0 as usize].is_emissive() {
+                return Err(self.error(format!("{what}: zero-area light: the emissive mesh has no triangle with positive area")));
+            }
+            self.warn(format!("{what}: no triangles left; skipped"));
+            return Ok(());
+        }
+        self.meshes.push((mesh, material, what.to_string()));
+        Ok(())
+    }
+
+    /// Adds a spherical light (an analytic sphere emitting `radiance` outward).
+    pub fn add_sphere_light(&mut self, center: Vec3, radius: f32, radiance: Rgb, what: &str) -> Result<(), SceneError> {
+        if !center.is_finite() || !radius.is_finite() {
+            return Err(self.error(format!("{what}: centre and radius must be finite numbers")));
+        }
+        if radius <= 0.0 {
+            return Err(self.error(format!("{what}: zero-area light: radius {radius} must be positive")));
+        }
+        check_rgb(radiance, "radiance", None).map_err(|e| self.error(format!("{what}: {e}")))?;
+        let mut m = Material::new(MaterialKind::Diffuse { reflectance: Rgb::BLACK });
+        m.emission = radiance;
+        m.two_sided = false;
+        let id = self.add_material(&format!("{what} (emitter)"), m)?;
+        self.spheres.push((Sphere { center, radius }, id, what.to_string()));
+        Ok(())
+    }
+
+    /// Adds a point, spot or directional light after checking its values.
+    pub fn add_light(&mut self, light: Light, what: &str) -> Result<(), SceneError> {
+        let err = |e: String| self.error(format!("{what}: {e}"));
+        match light {
+            Light::Point { position, intensity } => {
+                if !position.is_finite() {
+                    return Err(err("position is not finite".into()));
+                }
+                check_rgb(intensity, "intensity", None).map_err(err)?;
+            }
+            Light::Spot { position, direction, intensity, cos_inner, cos_outer } => {
+                if !position.is_finite() || !direction.is_finite() || direction.length_squared() < 0.99 {
+                    return Err(err("position and a unit direction must be finite".into()));
+                }
+                if !(cos_inner.is_finite() && cos_outer.is_finite()) || cos_outer >= 1.0 || cos_inner < cos_outer {
+                    return Err(err("cone angles must satisfy 0 <= inner <= outer and outer > 0".into()));
+                }
+                check_rgb(intensity, "intensity", None).map_err(err)?;
+            }
+            Light::Directional { direction, irradiance } => {
+                if !direction.is_finite() || direction.length_squared() < 0.99 {
+                    return Err(err("direction must be a finite non-zero vector".into()));
+                }
+                check_rgb(irradiance, "irradiance", None).map_err(err)?;
+            }
+            Light::Area { .. } | Light::Sphere { .. } => {
+                return Err(err("area and sphere lights are added as emissive meshes or with add_sphere_light".into()));
+            }
+        }
+        self.lights.push((light, what.to_string()));
+        Ok(())
+    }
+
+    /// Sets the camera, checking that it is well formed.
+    pub fn set_camera(&mut self, camera: Camera) -> Result<(), SceneError> {
+        let c = &camera;
+        if !(c.position.is_finite() && c.forward.is_finite() && c.up.is_finite()) {
+            return Err(self.error("camera: position and orientation must be finite"));
+        }
+        if !(c.fov_y > 0.0 && c.fov_y < std::f32::consts::PI) {
+            return Err(self.error(format!("camera: field of view {} degrees must be in (0, 180)", c.fov_y.to_degrees())));
+        }
+        if !(c.aperture_radius.is_finite() && c.aperture_radius >= 0.0) {
+            return Err(self.error("camera: aperture must be a non-negative finite number"));
+        }
+        if !(c.focus_distance.is_finite() && c.focus_distance > 0.0) {
+            return Err(self.error("camera: focus distance must be a positive finite number"));
+        }
+        if c.width == 0 || c.height == 0 || c.width > 65536 || c.height > 65536 {
+            return Err(self.error(format!("camera: resolution {}x{} must be between 1 and 65536", c.width, c.height)));
+        }
+        self.camera = Some(camera);
+        Ok(())
+    }
+
+    /// True when a camera was set.
+    pub fn has_camera(&self) -> bool {
+        self.camera.is_some()
+    }
+
+    /// Records a warning shown to the user.
+    pub fn warn(&mut self, message: impl Into<String>) {
+        self.warnings.push(message.into());
+    }
+
+    /// Bounds of everything added so far.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        let mut b: Option<(Vec3, Vec3)> = None;
+        let mut grow = |lo: Vec3, hi: Vec3| {
+            b = Some(match b {
+                Some((a, c)) => (a.min(lo), c.max(hi)),
+                None => (lo, hi),
+            })
+        };
+        for (m, _, _) in &self.meshes {
+            if let Some((lo, hi)) = m.bounds() {
+                grow(lo, hi);
+            }
+        }
+        for (s, _, _) in &self.spheres {
+            grow(s.center - Vec3::splat(s.radius), s.center + Vec3::splat(s.radius));
+        }
+        b
+    }
+
+    /// A camera that frames the scene's bounds from the front (+z), used
+    /// when a file has none.
+    pub fn framing_camera(&self, width: u32, height: u32) -> Camera {
+        let (lo, hi) = self.bounds().unwrap_or((Vec3::splat(-1.0), Vec3::splat(1.0)));
+        let center = 0.5 * (lo + hi);
+        let radius = (0.5 * (hi - lo).length()).max(1e-3);
+        let fov = 40f32.to_radians();
+        let dist = radius / (0.5 * fov).sin() * 1.05;
+        Camera::look_at(center + Vec3::new(0.0, 0.0, dist), center, Vec3::Y, fov, width, height).expect("valid framing camera")
+    }
+
+    /// Validates everything and builds the scene with its acceleration structure.
+    pub fn build(mut self, backend: AccelBackend) -> Result<Scene, SceneError> {
+        if self.camera.is_none() {
+            let (w, h) = DEFAULT_RESOLUTION;
+            self.camera = Some(self.framing_camera(w, h));
+            self.warn("no camera in the scene: using one that frames its bounds");
+        }
+        let camera = self.camera.unwrap();
+        let bounds = self.bounds().unwrap_or((Vec3::ZERO, Vec3::ZERO));
+        let mut lights = LightSet { scene_center: 0.5 * (bounds.0 + bounds.1), ..Default::default() };
+        lights.scene_radius = (0.5 * (bounds.1 - bounds.0).length()).max(1e-6);
+        let mut tris = Triangles::default();
+        for (mesh, material, what) in &self.meshes {
+            let mat = &self.materials[material.0 as usize];
+            let light_id = if mat.is_emissive() {
+                let first = lights.emitters.len() as u32;
+                let mut area = 0.0f64;
+                for i in 0..mesh.triangle_count() {
+                    let p = mesh.triangle(i);
+                    let a = mesh.triangle_area(i);
+                    area += a as f64;
+                    let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize();
+                    lights.emitters.push(EmitterTriangle { p, n, area: a });
+                }
+                if !(area > 0.0 && area.is_finite()) {
+                    return Err(self.error(format!("{what}: zero-area light")));
+                }
+                let mut acc = 0.0f64;
+                for e in &lights.emitters[first as usize..] {
+                    acc += e.area as f64;
+                    lights.emitter_cdf.push((acc / area) as f32);
+                }
+                *lights.emitter_cdf.last_mut().unwrap() = 1.0;
+                let count = mesh.triangle_count() as u32;
+                lights.lights.push(Light::Area { first, count, radiance: mat.emission, area: area as f32 });
+                lights.lights.len() as u32 - 1
+            } else {
+                NO_LIGHT
+            };
+            for i in 0..mesh.triangle_count() {
+                let idx = mesh.indices[i];
+                tris.positions.push(mesh.triangle(i));
+                tris.normals.push(if mesh.normals.is_empty() {
+                    [Vec3::ZERO; 3]
+                } else {
+                    idx.map(|j| mesh.normals[j as usize])
+                });
+                tris.uvs.push(if mesh.uvs.is_empty() { [Vec2::ZERO; 3] } else { idx.map(|j| mesh.uvs[j as usize]) });
+                tris.material.push(*material);
+                tris.light.push(light_id);
+            }
+        }
+        let mut spheres = Vec::new();
+        for (s, material, _) in &self.spheres {
+            let radiance = self.materials[material.0 as usize].emission;
+            lights.lights.push(Light::Sphere { center: s.center, radius: s.radius, radiance });
+            spheres.push(SphereShape { sphere: *s, material: *material, light: lights.lights.len() as u32 - 1 });
+        }
+        for (l, _) in &self.lights {
+            lights.lights.push(*l);
+        }
+        let powers: Vec<f64> = lights.lights.iter().map(|l| lights.power(l)).collect();
+        let Some(light_distribution) = caustic_sampling::Distribution1D::new(powers) else {
+            return Err(self.error(
+                "the scene has no light with positive power: add a light, or an emissive material on a surface",
+            ));
+        };
+        let accel = Accel::build(&tris.positions, &spheres.iter().map(|s| s.sphere).collect::<Vec<_>>(), backend);
+        Ok(Scene {
+            accel,
+            triangles: tris,
+            spheres,
+            materials: self.materials,
+            material_names: self.names,
+            lights,
+            light_distribution,
+            camera,
+            bounds,
+            warnings: self.warnings,
+            source: self.path.display().to_string(),
+        })
+    }
+}

@@ -1,0 +1,330 @@
+//! The native scene format: a TOML file with a camera, named materials,
+//! shapes (procedural or mesh files) and lights. `docs/scene-format.md`
+//! documents every key.
+
+use crate::{Camera, Light, LoadOptions, Scene, SceneBuilder, SceneError, DEFAULT_RESOLUTION};
+use caustic_geometry::{procedural, Mesh};
+use caustic_materials::{Material, MaterialKind};
+use caustic_math::{Mat4, Quat, Rgb, Vec3};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// A colour given as one number (grey) or three.
+#[derive(Deserialize, Clone, Copy, Debug)]
+#[serde(untagged)]
+enum Color {
+    Grey(f32),
+    Rgb([f32; 3]),
+}
+
+impl Color {
+    fn rgb(self) -> Rgb {
+        match self {
+            Color::Grey(v) => Rgb::splat(v),
+            Color::Rgb(c) => Rgb::from_array(c),
+        }
+    }
+}
+
+/// A scale given as one number (uniform) or three.
+#[derive(Deserialize, Clone, Copy, Debug)]
+#[serde(untagged)]
+enum Scale {
+    Uniform(f32),
+    PerAxis([f32; 3]),
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct File {
+    camera: Option<CameraDesc>,
+    #[serde(default)]
+    materials: BTreeMap<String, MaterialDesc>,
+    #[serde(default)]
+    shapes: Vec<ShapeDesc>,
+    #[serde(default)]
+    lights: Vec<LightDesc>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct CameraDesc {
+    position: [f32; 3],
+    look_at: [f32; 3],
+    #[serde(default = "default_up")]
+    up: [f32; 3],
+    #[serde(default = "default_fov")]
+    fov: f32,
+    #[serde(default)]
+    aperture: f32,
+    focus_distance: Option<f32>,
+    resolution: Option<[u32; 2]>,
+}
+
+fn default_up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+
+fn default_fov() -> f32 {
+    40.0
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn default_ior() -> f32 {
+    1.5
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+enum MaterialDesc {
+    Diffuse {
+        reflectance: Color,
+        emission: Option<Color>,
+        #[serde(default = "default_true")]
+        two_sided: bool,
+    },
+    Mirror {
+        reflectance: Option<Color>,
+        emission: Option<Color>,
+    },
+    Dielectric {
+        #[serde(default = "default_ior")]
+        ior: f32,
+        tint: Option<Color>,
+    },
+}
+
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+struct ShapeDesc {
+    #[serde(rename = "type")]
+    kind: String,
+    material: String,
+    name: Option<String>,
+    segments: Option<u32>,
+    file: Option<String>,
+    major_radius: Option<f32>,
+    minor_radius: Option<f32>,
+    caps: Option<bool>,
+    #[serde(default)]
+    flip_normals: bool,
+    translate: Option<[f32; 3]>,
+    rotate: Option<[f32; 3]>,
+    scale: Option<Scale>,
+    matrix: Option<[f32; 16]>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+enum LightDesc {
+    Point {
+        position: [f32; 3],
+        intensity: Color,
+    },
+    Spot {
+        position: [f32; 3],
+        direction: Option<[f32; 3]>,
+        look_at: Option<[f32; 3]>,
+        intensity: Color,
+        #[serde(default)]
+        inner_angle: f32,
+        #[serde(default = "default_outer")]
+        outer_angle: f32,
+    },
+    Directional {
+        direction: [f32; 3],
+        irradiance: Color,
+    },
+    Sphere {
+        center: [f32; 3],
+        radius: f32,
+        radiance: Color,
+    },
+}
+
+fn default_outer() -> f32 {
+    45.0
+}
+
+/// Loads a native scene file.
+pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|e| SceneError::new(path, format!("cannot read the file: {e}")))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    load_str(&text, path, dir, options)
+}
+
+/// Loads a native scene from text; `dir` resolves relative mesh paths.
+pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
+    let file: File = toml::from_str(text).map_err(|e| SceneError::new(path, format!("malformed scene: {e}")))?;
+    let mut b = SceneBuilder::new(path);
+    for (name, m) in &file.materials {
+        b.add_material(name, material(m))?;
+    }
+    for (i, s) in file.shapes.iter().enumerate() {
+        let what = match &s.name {
+            Some(n) => format!("shape `{n}`"),
+            None => format!("shapes[{i}] (type = \"{}\")", s.kind),
+        };
+        let Some(mat) = b.material(&s.material) else {
+            let known = b.material_names().join(", ");
+            return Err(SceneError::new(path, format!("{what}: unknown material `{}` (defined: {known})", s.material)));
+        };
+        let mesh = shape_mesh(s, dir).map_err(|e| SceneError::new(path, format!("{what}: {e}")))?;
+        b.add_mesh(mesh, mat, &what)?;
+    }
+    for (i, l) in file.lights.iter().enumerate() {
+        let what = format!("lights[{i}]");
+        add_light(&mut b, l, &what).map_err(|e| match e {
+            Ok(msg) => SceneError::new(path, format!("{what}: {msg}")),
+            Err(e) => e,
+        })?;
+    }
+    if let Some(c) = &file.camera {
+        let (w, h) = c.resolution.map(|r| (r[0], r[1])).unwrap_or(DEFAULT_RESOLUTION);
+        let cam = Camera::look_at(c.position.into(), c.look_at.into(), c.up.into(), c.fov.to_radians(), w, h)
+            .ok_or_else(|| SceneError::new(path, "camera: `look_at` equals `position`, or `up` is parallel to the view"))?;
+        let cam = Camera {
+            aperture_radius: c.aperture,
+            focus_distance: c.focus_distance.unwrap_or(cam.focus_distance),
+            ..cam
+        };
+        b.set_camera(cam)?;
+    }
+    let _ = options.light_units;
+    b.build(options.accel)
+}
+
+fn material(m: &MaterialDesc) -> Material {
+    match m {
+        MaterialDesc::Diffuse { reflectance, emission, two_sided } => Material {
+            kind: MaterialKind::Diffuse { reflectance: reflectance.rgb() },
+            emission: emission.map_or(Rgb::BLACK, Color::rgb),
+            two_sided: *two_sided,
+        },
+        MaterialDesc::Mirror { reflectance, emission } => Material {
+            kind: MaterialKind::Mirror { reflectance: reflectance.map_or(Rgb::WHITE, Color::rgb) },
+            emission: emission.map_or(Rgb::BLACK, Color::rgb),
+            two_sided: true,
+        },
+        MaterialDesc::Dielectric { ior, tint } => Material::new(MaterialKind::Dielectric { ior: *ior, tint: tint.map_or(Rgb::WHITE, Color::rgb) }),
+    }
+}
+
+fn shape_mesh(s: &ShapeDesc, dir: &Path) -> Result<Mesh, String> {
+    let segments = s.segments.unwrap_or(64);
+    if segments < 3 || segments > 1 << 14 {
+        return Err(format!("segments = {segments} must be between 3 and 16384"));
+    }
+    let unused = |name: &str, present: bool| if present { Err(format!("`{name}` does not apply to a {}", s.kind)) } else { Ok(()) };
+    if s.kind != "mesh" {
+        unused("file", s.file.is_some())?;
+    }
+    if s.kind != "torus" {
+        unused("major_radius", s.major_radius.is_some())?;
+        unused("minor_radius", s.minor_radius.is_some())?;
+    }
+    if s.kind != "cylinder" {
+        unused("caps", s.caps.is_some())?;
+    }
+    let mut mesh = match s.kind.as_str() {
+        "sphere" => procedural::sphere(segments),
+        "cuboid" | "box" | "cube" => procedural::cuboid(),
+        "quad" | "rectangle" => procedural::quad(),
+        "disk" => procedural::disk(segments),
+        "cylinder" => procedural::cylinder(segments, s.caps.unwrap_or(true)),
+        "torus" => {
+            let major = s.major_radius.unwrap_or(1.0);
+            let minor = s.minor_radius.unwrap_or(0.25);
+            if !(major > 0.0 && minor > 0.0 && minor < major && major.is_finite()) {
+                return Err(format!("torus radii must satisfy 0 < minor_radius ({minor}) < major_radius ({major})"));
+            }
+            procedural::torus(major, minor, segments)
+        }
+        "mesh" => {
+            let file = s.file.as_ref().ok_or("a mesh shape needs `file`")?;
+            let full = dir.join(file);
+            crate::obj_format::read_meshes(&full).map_err(|e| e.to_string())?
+        }
+        other => {
+            return Err(format!(
+                "unknown shape type `{other}` (expected sphere, cuboid, quad, disk, cylinder, torus or mesh)"
+            ))
+        }
+    };
+    if s.flip_normals {
+        mesh.flip();
+    }
+    let m = transform(s)?;
+    mesh.transform(&m);
+    Ok(mesh)
+}
+
+/// `matrix`, or else scale, then rotate about x, y and z (degrees, in that
+/// order), then translate.
+fn transform(s: &ShapeDesc) -> Result<Mat4, String> {
+    if let Some(m) = s.matrix {
+        if s.translate.is_some() || s.rotate.is_some() || s.scale.is_some() {
+            return Err("give either `matrix` or translate/rotate/scale, not both".into());
+        }
+        let m = Mat4::from_cols_array(&m).transpose();
+        if !m.is_finite() || m.determinant() == 0.0 {
+            return Err("`matrix` must be finite and invertible".into());
+        }
+        return Ok(m);
+    }
+    let scale = match s.scale {
+        None => Vec3::ONE,
+        Some(Scale::Uniform(v)) => Vec3::splat(v),
+        Some(Scale::PerAxis(v)) => Vec3::from(v),
+    };
+    if !scale.is_finite() || scale.x * scale.y * scale.z == 0.0 {
+        return Err(format!("scale {:?} must be finite and non-zero", scale.to_array()));
+    }
+    let r = Vec3::from(s.rotate.unwrap_or([0.0; 3]));
+    let t = Vec3::from(s.translate.unwrap_or([0.0; 3]));
+    if !r.is_finite() || !t.is_finite() {
+        return Err("translate and rotate must be finite".into());
+    }
+    let rot = Quat::from_rotation_z(r.z.to_radians()) * Quat::from_rotation_y(r.y.to_radians()) * Quat::from_rotation_x(r.x.to_radians());
+    Ok(Mat4::from_scale_rotation_translation(scale, rot, t))
+}
+
+/// Adds a light; `Ok(message)` is an error in the light's own terms.
+fn add_light(b: &mut SceneBuilder, l: &LightDesc, what: &str) -> Result<(), Result<String, SceneError>> {
+    match l {
+        LightDesc::Point { position, intensity } => {
+            b.add_light(Light::Point { position: (*position).into(), intensity: intensity.rgb() }, what).map_err(Err)
+        }
+        LightDesc::Spot { position, direction, look_at, intensity, inner_angle, outer_angle } => {
+            let p = Vec3::from(*position);
+            let d = match (direction, look_at) {
+                (Some(d), None) => Vec3::from(*d),
+                (None, Some(t)) => Vec3::from(*t) - p,
+                _ => return Err(Ok("give exactly one of `direction` and `look_at`".into())),
+            };
+            let d = d.try_normalize().ok_or(Ok("the direction is zero".to_string()))?;
+            if !(0.0..=180.0).contains(outer_angle) || !(0.0..=*outer_angle).contains(inner_angle) {
+                return Err(Ok(format!("need 0 <= inner_angle ({inner_angle}) <= outer_angle ({outer_angle}) <= 180 degrees")));
+            }
+            let light = Light::Spot {
+                position: p,
+                direction: d,
+                intensity: intensity.rgb(),
+                cos_inner: inner_angle.to_radians().cos(),
+                cos_outer: outer_angle.to_radians().cos(),
+            };
+            b.add_light(light, what).map_err(Err)
+        }
+        LightDesc::Directional { direction, irradiance } => {
+            let d = Vec3::from(*direction).try_normalize().ok_or(Ok("the direction is zero".to_string()))?;
+            b.add_light(Light::Directional { direction: d, irradiance: irradiance.rgb() }, what).map_err(Err)
+        }
+        LightDesc::Sphere { center, radius, radiance } => {
+            b.add_sphere_light((*center).into(), *radius, radiance.rgb(), what).map_err(Err)
+        }
+    }
+}
