@@ -1,1 +1,145 @@
-fn main() {}
+//! `caustic`: render a scene, or report what it contains.
+//!
+//! Exit status: 0 on success (including a render stopped by Ctrl-C, whose
+//! finished passes are written), 2 for bad input (a missing or malformed
+//! file, an invalid option), 1 when writing the output fails.
+
+mod args;
+mod progress;
+
+use anyhow::{anyhow, Context, Result};
+use args::{Cli, Command, InfoArgs, RenderArgs};
+use caustic_render::{output, render, RenderOptions};
+use caustic_scene::{LoadOptions, Scene};
+use clap::Parser;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// An error caused by the user's input: reported with exit status 2.
+#[derive(Debug)]
+struct InputError(String);
+
+impl std::fmt::Display for InputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for InputError {}
+
+fn input_error(msg: impl Into<String>) -> anyhow::Error {
+    anyhow!(InputError(msg.into()))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Some(Command::Render(a)) => run_render(a),
+        Some(Command::Info(a)) => run_info(a),
+        None => run_render(cli.render),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            if e.downcast_ref::<InputError>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+fn load_scene(path: Option<&Path>, options: &LoadOptions) -> Result<Scene> {
+    let scene = match path {
+        Some(p) => caustic_scene::load(p, options),
+        None => caustic_scene::load_default(options),
+    };
+    let scene = scene.map_err(|e| input_error(e.to_string()))?;
+    for w in &scene.warnings {
+        eprintln!("warning: {}: {w}", scene.source);
+    }
+    Ok(scene)
+}
+
+fn run_info(a: InfoArgs) -> Result<()> {
+    let options = LoadOptions { light_units: a.light_units.into(), ..Default::default() };
+    let scene = load_scene(a.scene.as_deref(), &options)?;
+    let c = &scene.camera;
+    println!("scene:           {}", scene.source);
+    println!("{}", scene.features());
+    println!("camera:          {}x{}, vertical fov {:.1} deg, aperture radius {}", c.width, c.height, c.fov_y.to_degrees(), c.aperture_radius);
+    let (lo, hi) = scene.bounds;
+    println!("bounds:          [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}]", lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
+    Ok(())
+}
+
+fn run_render(a: RenderArgs) -> Result<()> {
+    let accel = a.accel.parse().map_err(input_error)?;
+    let load = LoadOptions { light_units: a.light_units.into(), accel };
+    let mut scene = load_scene(a.scene.as_deref(), &load)?;
+    if let Some((w, h)) = a.resolution {
+        scene.camera.width = w;
+        scene.camera.height = h;
+    }
+    let outputs: Vec<PathBuf> = if a.output.is_empty() { vec!["caustic.exr".into(), "caustic.png".into()] } else { a.output.clone() };
+    for o in &outputs {
+        match o.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+            Some("exr" | "png") => {}
+            _ => return Err(input_error(format!("{}: unknown output format (use .exr or .png)", o.display()))),
+        }
+    }
+    if a.time.is_some_and(|t| !(t > 0.0 && t.is_finite())) {
+        return Err(input_error("--time must be a positive number of seconds"));
+    }
+    let options = RenderOptions {
+        integrator: a.integrator.parse().map_err(input_error)?,
+        passes: a.passes,
+        time: a.time,
+        seed: a.seed,
+        threads: a.threads,
+        max_depth: a.max_depth,
+        snapshot_every: a.snapshot_every,
+        snapshot_prefix: a.snapshot_prefix.clone().unwrap_or_else(|| snapshot_prefix(&outputs)),
+    };
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let cancel = cancel.clone();
+        ctrlc::set_handler(move || {
+            if cancel.swap(true, Ordering::SeqCst) {
+                // A second Ctrl-C abandons the render at once.
+                std::process::exit(130);
+            }
+            eprintln!("\ninterrupted: finishing the current pass and writing the image (Ctrl-C again to abort)");
+        })
+        .context("cannot install the Ctrl-C handler")?;
+    }
+    let mut bar = progress::Bar::new(!a.quiet);
+    let out = render(&scene, &options, &mut bar, &cancel).map_err(|e| anyhow!(e))?;
+    bar.finish();
+    for o in &outputs {
+        output::write_image(o, &out.image, 2f32.powf(a.exposure)).map_err(|e| anyhow!(e))?;
+    }
+    if let Some(p) = &a.stats {
+        let json = serde_json::to_string_pretty(&out.stats)?;
+        std::fs::write(p, json + "\n").with_context(|| format!("{}: cannot write stats", p.display()))?;
+    }
+    if out.stats.nonfinite_samples > 0 {
+        eprintln!("warning: {} samples were NaN or infinite and were dropped", out.stats.nonfinite_samples);
+    }
+    if !a.quiet {
+        let s = &out.stats;
+        let names: Vec<String> = outputs.iter().map(|o| o.display().to_string()).collect();
+        eprintln!("{}: {} passes in {:.1} s -> {}", s.integrator, s.passes, s.seconds, names.join(", "));
+    }
+    Ok(())
+}
+
+/// Snapshots go beside the first output, named after it.
+fn snapshot_prefix(outputs: &[PathBuf]) -> PathBuf {
+    let first = &outputs[0];
+    first.with_extension("")
+}

@@ -1,1 +1,270 @@
-//! placeholder
+//! Integrators and the pass loop: the API boundary between the kernels and
+//! the command line. A render is a sequence of passes; after any pass the
+//! image of all completed passes is available, so a render can stop on a
+//! budget, a deadline or a Ctrl-C without losing finished work.
+
+mod film;
+pub mod output;
+mod pt;
+mod stats;
+
+pub use film::{Film, Image};
+pub use pt::PtSettings;
+pub use stats::{peak_rss_bytes, RenderStats};
+
+use caustic_sampling::PathRng;
+use caustic_scene::Scene;
+use rayon::prelude::*;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// The light-transport algorithms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Integrator {
+    /// Unidirectional path tracing with next-event estimation and MIS.
+    Pt,
+}
+
+impl Integrator {
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Pt => "pt",
+        }
+    }
+}
+
+impl std::str::FromStr for Integrator {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "pt" => Ok(Integrator::Pt),
+            other => Err(format!("unknown integrator `{other}` (expected pt)")),
+        }
+    }
+}
+
+/// Everything that controls a render besides the scene.
+#[derive(Clone, Debug)]
+pub struct RenderOptions {
+    pub integrator: Integrator,
+    /// Number of passes (for pt: samples per pixel).
+    pub passes: Option<u64>,
+    /// Wall-clock budget in seconds; the pass running at the deadline is finished.
+    pub time: Option<f64>,
+    pub seed: u64,
+    /// Worker threads; 0 uses every core.
+    pub threads: usize,
+    pub max_depth: u32,
+    /// Write `<prefix>-<pass>.exr` every this many passes.
+    pub snapshot_every: Option<u64>,
+    pub snapshot_prefix: PathBuf,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            integrator: Integrator::Pt,
+            passes: None,
+            time: None,
+            seed: 0,
+            threads: 0,
+            max_depth: 64,
+            snapshot_every: None,
+            snapshot_prefix: PathBuf::from("caustic"),
+        }
+    }
+}
+
+/// Default number of passes when neither `passes` nor `time` is given.
+pub fn default_passes(integrator: Integrator) -> u64 {
+    match integrator {
+        Integrator::Pt => 256,
+    }
+}
+
+/// Progress of a render, reported after every pass.
+#[derive(Clone, Debug)]
+pub struct PassReport {
+    pub pass: u64,
+    pub total_passes: Option<u64>,
+    pub elapsed: f64,
+    pub time_limit: Option<f64>,
+    /// Paths (pt) or photons (photon mapping) per second so far.
+    pub rate: f64,
+    pub rate_unit: &'static str,
+}
+
+/// Receives progress; the command line draws a bar with it.
+pub trait Observer {
+    fn pass_done(&mut self, report: &PassReport);
+    /// A message worth showing (snapshots written, samples dropped).
+    fn note(&mut self, _message: &str) {}
+}
+
+/// An observer that ignores everything.
+#[derive(Debug, Default)]
+pub struct Silent;
+
+impl Observer for Silent {
+    fn pass_done(&mut self, _report: &PassReport) {}
+}
+
+/// The final image and what it took.
+#[derive(Clone, Debug)]
+pub struct RenderOutput {
+    pub image: Image,
+    pub stats: RenderStats,
+}
+
+/// One progressive algorithm: passes, and the image of the passes so far.
+trait Progressive {
+    /// Runs pass number `pass` (from 0) and returns the paths or photons it traced.
+    fn run_pass(&mut self, pass: u64) -> u64;
+    fn image(&self) -> Image;
+    fn finish_stats(&self, _stats: &mut RenderStats) {}
+    fn rate_unit(&self) -> &'static str;
+}
+
+/// Renders `scene`. Checks `cancel` between passes; on cancellation the
+/// image of every completed pass is returned.
+pub fn render(scene: &Scene, options: &RenderOptions, observer: &mut (dyn Observer + Send), cancel: &AtomicBool) -> Result<RenderOutput, String> {
+    let threads = if options.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { options.threads };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| format!("cannot start threads: {e}"))?;
+    pool.install(|| {
+        let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
+            Integrator::Pt => Box::new(PtRender::new(scene, options)),
+        };
+        run_passes(scene, options, integrator.as_mut(), observer, cancel, threads)
+    })
+}
+
+fn run_passes(
+    scene: &Scene,
+    options: &RenderOptions,
+    integrator: &mut (dyn Progressive + Send),
+    observer: &mut (dyn Observer + Send),
+    cancel: &AtomicBool,
+    threads: usize,
+) -> Result<RenderOutput, String> {
+    let total = match (options.passes, options.time) {
+        (None, None) => Some(default_passes(options.integrator)),
+        (p, _) => p,
+    };
+    let start = Instant::now();
+    let mut stats = RenderStats {
+        integrator: options.integrator.name().into(),
+        width: scene.camera.width,
+        height: scene.camera.height,
+        seed: options.seed,
+        threads,
+        ..Default::default()
+    };
+    let mut pass = 0u64;
+    loop {
+        if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) {
+            break;
+        }
+        if options.time.is_some_and(|t| start.elapsed().as_secs_f64() >= t) && pass > 0 {
+            break;
+        }
+        let t0 = Instant::now();
+        stats.paths_traced += integrator.run_pass(pass);
+        stats.pass_seconds.push(t0.elapsed().as_secs_f64());
+        pass += 1;
+        stats.passes = pass;
+        let elapsed = start.elapsed().as_secs_f64();
+        let traced = if integrator.rate_unit() == "photons/s" { stats.photons_emitted } else { stats.paths_traced };
+        observer.pass_done(&PassReport {
+            pass,
+            total_passes: total,
+            elapsed,
+            time_limit: options.time,
+            rate: traced as f64 / elapsed.max(1e-9),
+            rate_unit: integrator.rate_unit(),
+        });
+        if let Some(every) = options.snapshot_every {
+            if every > 0 && pass % every == 0 {
+                let path = PathBuf::from(format!("{}-{pass:06}.exr", options.snapshot_prefix.display()));
+                output::write_exr(&path, &integrator.image())?;
+                observer.note(&format!("snapshot written to {}", path.display()));
+            }
+        }
+    }
+    stats.seconds = start.elapsed().as_secs_f64();
+    integrator.finish_stats(&mut stats);
+    stats.peak_rss_bytes = peak_rss_bytes();
+    Ok(RenderOutput { image: integrator.image(), stats })
+}
+
+/// Path tracing as a progressive algorithm: one sample per pixel per pass.
+struct PtRender<'a> {
+    scene: &'a Scene,
+    film: Film,
+    settings: PtSettings,
+    seed: u64,
+    passes: u64,
+    nonfinite: u64,
+}
+
+impl<'a> PtRender<'a> {
+    fn new(scene: &'a Scene, options: &RenderOptions) -> Self {
+        let c = &scene.camera;
+        Self {
+            scene,
+            film: Film::new(c.width, c.height),
+            settings: PtSettings { max_depth: options.max_depth, ..Default::default() },
+            seed: options.seed,
+            passes: 0,
+            nonfinite: 0,
+        }
+    }
+}
+
+impl Progressive for PtRender<'_> {
+    /// Adds one sample to every pixel; pixel `i` of pass `p` draws its
+    /// numbers from the stream `(seed, p, i)`, so the image is independent
+    /// of the thread count.
+    fn run_pass(&mut self, pass: u64) -> u64 {
+        let (scene, settings, seed) = (self.scene, self.settings, self.seed);
+        let width = self.film.width;
+        let dropped: u64 = self
+            .film
+            .sum
+            .par_chunks_mut(width as usize)
+            .enumerate()
+            .map(|(y, row)| {
+                let mut dropped = 0;
+                for (x, acc) in row.iter_mut().enumerate() {
+                    let index = y as u64 * width as u64 + x as u64;
+                    let mut rng = PathRng::new(seed, pass, index);
+                    let ray = pt::camera_ray(scene, x as u32, y as u32, &mut rng);
+                    let l = pt::radiance(scene, ray, &settings, &mut rng);
+                    if l.is_valid() {
+                        acc[0] += l.r as f64;
+                        acc[1] += l.g as f64;
+                        acc[2] += l.b as f64;
+                    } else {
+                        dropped += 1;
+                    }
+                }
+                dropped
+            })
+            .sum();
+        self.nonfinite += dropped;
+        self.passes += 1;
+        (self.film.width * self.film.height) as u64
+    }
+
+    fn image(&self) -> Image {
+        self.film.to_image(self.passes as f64)
+    }
+
+    fn finish_stats(&self, stats: &mut RenderStats) {
+        stats.nonfinite_samples = self.nonfinite;
+    }
+
+    fn rate_unit(&self) -> &'static str {
+        "paths/s"
+    }
+}

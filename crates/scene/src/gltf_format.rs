@@ -1,6 +1,702 @@
-use crate::{LoadOptions, Scene, SceneError};
+//! glTF 2.0 (`.gltf` with external or data-URI buffers, and `.glb`).
+//!
+//! The mapping onto Caustic's scene model:
+//!
+//! - Units are metres; radiometric quantities are per RGB channel.
+//! - The default scene (or the first one) is walked depth-first, composing
+//!   node transforms; every mesh instance is transformed into world space.
+//!   Only `TRIANGLES` primitives are read; `POSITION` is required, `NORMAL`
+//!   and `TEXCOORD_0` are optional, and missing indices mean sequential ones.
+//! - Materials: `KHR_materials_transmission` > 0 is a smooth dielectric with
+//!   the `KHR_materials_ior` IOR (default 1.5) tinted by `baseColorFactor`;
+//!   otherwise `metallicFactor >= 0.5` with `roughnessFactor == 0` is a
+//!   perfect mirror of reflectance `baseColorFactor`; everything else is
+//!   Lambertian with albedo `baseColorFactor`. `emissiveFactor` times
+//!   `KHR_materials_emissive_strength` is the radiance emitted by the front
+//!   (counter-clockwise) face. `doubleSided` decides whether the back of a
+//!   diffuse surface scatters. Textures are ignored.
+//! - `KHR_lights_punctual` intensities are photometric (candela, lux) and
+//!   divided by 683 lm/W unless [`LightUnits::Raw`] says they are already
+//!   radiometric. Lights shine along their node's local -Z; `range` is ignored.
+//! - The first perspective camera reachable from the scene becomes the
+//!   camera, 512 pixels high with its `aspectRatio` (512x512 without one).
+
+use crate::{Camera, Light, LightUnits, LoadOptions, Scene, SceneBuilder, SceneError};
+use caustic_geometry::Mesh;
+use caustic_materials::{Material, MaterialId, MaterialKind};
+use caustic_math::{Mat4, Quat, Rgb, Vec2, Vec3};
+use gltf::accessor::{DataType, Dimensions};
+use gltf::mesh::Mode;
+use gltf::{buffer, Document, Semantic};
+use std::collections::HashMap;
 use std::path::Path;
 
-pub fn load(path: &Path, _options: &LoadOptions) -> Result<Scene, SceneError> {
-    Err(SceneError::new(path, "glTF loading is not available yet"))
+/// Luminous efficacy used to turn lumens into watts, as the glTF
+/// specification's photometric units call for.
+const LUMENS_PER_WATT: f32 = 683.0;
+
+/// Image height used when the camera has an aspect ratio.
+const IMAGE_HEIGHT: u32 = 512;
+
+/// Node visits allowed while walking the hierarchy. A tree never comes close;
+/// the limit stops files whose nodes share children level after level from
+/// multiplying into billions of instances.
+const MAX_NODE_VISITS: usize = 1 << 20;
+
+/// Elements allowed in an accessor that has no buffer view (all zeros plus
+/// sparse substitutions), which would otherwise let a tiny file ask for an
+/// arbitrarily large allocation.
+const MAX_VIEWLESS_ELEMENTS: usize = 1 << 26;
+
+/// Loads a glTF 2.0 file (`.gltf` or `.glb`).
+pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
+    let err = |m: String| SceneError::new(path, m);
+    let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read the file: {e}")))?;
+    check_glb_header(&bytes).map_err(err)?;
+    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| {
+        err(format!(
+            "not a valid glTF 2.0 file: {e}. Check that it is a .gltf (JSON) or .glb file written by a glTF 2.0 exporter"
+        ))
+    })?;
+    let gltf::Gltf { document, blob } = gltf;
+    let version = &document.as_json().asset.version;
+    if !version.starts_with("2.") && version != "2" {
+        return Err(err(format!("glTF version {version} is not supported: only glTF 2.x files can be loaded")));
+    }
+    let buffers = load_buffers(&document, path, blob).map_err(err)?;
+
+    let mut b = SceneBuilder::new(path);
+    let instances = walk_scene(&document, &mut b).map_err(err)?;
+
+    let mut materials = MaterialTable::default();
+    let mut meshes: HashMap<usize, Vec<LocalPrimitive>> = HashMap::new();
+    for inst in &instances {
+        let node = document.nodes().nth(inst.node).ok_or_else(|| err(format!("node {} does not exist", inst.node)))?;
+        let Some(mesh) = node.mesh() else { continue };
+        if node.skin().is_some() && inst.first_visit {
+            b.warn(format!("{}: skinning is not supported; the mesh is rendered in its bind pose", node_name(&node)));
+        }
+        if !meshes.contains_key(&mesh.index()) {
+            let prims = read_mesh(&mesh, &buffers, &mut b).map_err(err)?;
+            meshes.insert(mesh.index(), prims);
+        }
+        for prim in &meshes[&mesh.index()] {
+            let id = materials.get(&document, prim.material, &mut b)?;
+            let mut world_mesh = prim.mesh.clone();
+            world_mesh.transform(&inst.world);
+            b.add_mesh(world_mesh, id, &format!("{} on {}", prim.what, node_name(&node)))?;
+        }
+    }
+
+    for inst in &instances {
+        let Some(node) = document.nodes().nth(inst.node) else { continue };
+        if let Some(light) = node.light() {
+            add_light(&mut b, path, &light, &node, &inst.world, options.light_units)?;
+        }
+    }
+
+    let camera_instance = instances.iter().find_map(|inst| {
+        let node = document.nodes().nth(inst.node)?;
+        node.camera().map(|c| (c, node, inst.world))
+    });
+    if let Some((camera, node, world)) = camera_instance {
+        let what = format!("camera `{}` on {}", camera.name().unwrap_or("unnamed"), node_name(&node));
+        match camera.projection() {
+            gltf::camera::Projection::Perspective(p) => {
+                let cam = perspective_camera(&p, &world).map_err(|m| err(format!("{what}: {m}")))?;
+                b.set_camera(cam)?;
+            }
+            gltf::camera::Projection::Orthographic(_) => {
+                b.warn(format!(
+                    "{what}: orthographic cameras are not supported; using a perspective camera that frames the scene"
+                ));
+                let cam = b.framing_camera(IMAGE_HEIGHT, IMAGE_HEIGHT);
+                b.set_camera(cam)?;
+            }
+        }
+    }
+    b.build(options.accel)
+}
+
+/// Rejects GLB headers the parser cannot handle safely: it subtracts the
+/// header size from the declared length without checking it first.
+fn check_glb_header(bytes: &[u8]) -> Result<(), String> {
+    if !bytes.starts_with(b"glTF") {
+        return Ok(());
+    }
+    let Some(len) = bytes.get(8..12) else {
+        return Err(format!("truncated binary glTF (.glb): the 12-byte header is cut off after {} bytes", bytes.len()));
+    };
+    let declared = u32::from_le_bytes([len[0], len[1], len[2], len[3]]) as usize;
+    if declared < 12 {
+        return Err(format!(
+            "broken binary glTF (.glb): the header declares a total length of {declared} bytes, less than the header itself"
+        ));
+    }
+    if declared > bytes.len() {
+        return Err(format!(
+            "truncated binary glTF (.glb): the header declares {declared} bytes but the file has {}",
+            bytes.len()
+        ));
+    }
+    Ok(())
+}
+
+/// Reads every buffer: the GLB's BIN chunk, data URIs or files next to the
+/// glTF. Images are not loaded, since textures are ignored, so a missing or
+/// unreadable texture does not stop the scene from loading.
+fn load_buffers(document: &Document, path: &Path, mut blob: Option<Vec<u8>>) -> Result<Vec<buffer::Data>, String> {
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut out = Vec::new();
+    for buf in document.buffers() {
+        let what = match buf.source() {
+            buffer::Source::Bin => format!("buffer {} (the .glb BIN chunk)", buf.index()),
+            buffer::Source::Uri(uri) if uri.starts_with("data:") => format!("buffer {} (a data URI)", buf.index()),
+            buffer::Source::Uri(uri) => {
+                // The glTF reader percent-decodes relative URIs and cannot cope
+                // with a result that is not UTF-8, so such URIs are refused here.
+                if !uri.contains(':') && !percent_decodes_to_utf8(uri) {
+                    return Err(format!(
+                        "buffer {}: the URI `{uri}` percent-decodes to bytes that are not UTF-8; rename the file",
+                        buf.index()
+                    ));
+                }
+                format!("buffer {} (`{uri}`)", buf.index())
+            }
+        };
+        let data = buffer::Data::from_source_and_blob(buf.source(), Some(base), &mut blob).map_err(|e| {
+            let hint = match buf.source() {
+                buffer::Source::Bin => "the .glb file has no BIN chunk",
+                buffer::Source::Uri(_) => "check that the file exists next to the glTF and is readable",
+            };
+            format!("{what}: cannot load: {e} ({hint})")
+        })?;
+        if data.len() < buf.length() {
+            return Err(format!(
+                "{what}: holds {} bytes but its byteLength says {}; the file is truncated or the wrong one",
+                data.len(),
+                buf.length()
+            ));
+        }
+        out.push(data);
+    }
+    Ok(out)
+}
+
+/// True when percent-decoding `uri` gives valid UTF-8.
+fn percent_decodes_to_utf8(uri: &str) -> bool {
+    let bytes = uri.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        if bytes[i] == b'%' && i + 2 < bytes.len() {
+            if let (Some(h), Some(l)) = (hex(bytes[i + 1]), hex(bytes[i + 2])) {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(bytes[i]);
+        i += 1;
+    }
+    String::from_utf8(out).is_ok()
+}
+
+/// One visit of a node while walking the scene, with its world transform.
+struct Instance {
+    node: usize,
+    world: Mat4,
+    /// False when the node was reached again through another parent.
+    first_visit: bool,
+}
+
+/// The nodes of the default scene (or the first scene) in depth-first
+/// pre-order, with composed world transforms.
+fn walk_scene(document: &Document, b: &mut SceneBuilder) -> Result<Vec<Instance>, String> {
+    let node_count = document.nodes().len();
+    let roots: Vec<usize> = match document.default_scene().or_else(|| document.scenes().next()) {
+        Some(scene) => scene.nodes().map(|n| n.index()).collect(),
+        None => {
+            let mut is_child = vec![false; node_count];
+            for n in document.nodes() {
+                for c in n.children() {
+                    if let Some(flag) = is_child.get_mut(c.index()) {
+                        *flag = true;
+                    }
+                }
+            }
+            let roots: Vec<usize> = (0..node_count).filter(|&i| !is_child[i]).collect();
+            if !roots.is_empty() {
+                b.warn("the file defines no scene: rendering every node that has no parent");
+            }
+            roots
+        }
+    };
+    let nodes: Vec<gltf::Node> = document.nodes().collect();
+
+    enum Step {
+        Enter(usize, Mat4),
+        Exit(usize),
+    }
+    let mut stack: Vec<Step> = roots.iter().rev().map(|&i| Step::Enter(i, Mat4::IDENTITY)).collect();
+    let mut on_path = vec![false; node_count];
+    let mut visited = vec![false; node_count];
+    let mut out = Vec::new();
+    while let Some(step) = stack.pop() {
+        let (index, parent) = match step {
+            Step::Exit(i) => {
+                on_path[i] = false;
+                continue;
+            }
+            Step::Enter(i, parent) => (i, parent),
+        };
+        let node = nodes.get(index).ok_or_else(|| format!("the scene refers to node {index}, which does not exist"))?;
+        if on_path[index] {
+            return Err(format!(
+                "{} is its own ancestor: the node hierarchy has a cycle, which glTF forbids",
+                node_name(node)
+            ));
+        }
+        if out.len() >= MAX_NODE_VISITS {
+            return Err(format!(
+                "the node hierarchy expands to more than {MAX_NODE_VISITS} node instances; nodes must form a tree"
+            ));
+        }
+        let world = parent * local_transform(node)?;
+        if !world.is_finite() {
+            return Err(format!("{}: its world transform is not finite (NaN or infinity)", node_name(node)));
+        }
+        out.push(Instance { node: index, world, first_visit: !visited[index] });
+        visited[index] = true;
+        on_path[index] = true;
+        stack.push(Step::Exit(index));
+        let children: Vec<usize> = node.children().map(|c| c.index()).collect();
+        for &c in children.iter().rev() {
+            stack.push(Step::Enter(c, world));
+        }
+    }
+    Ok(out)
+}
+
+/// A node's transform relative to its parent: its matrix, or translation *
+/// rotation * scale.
+fn local_transform(node: &gltf::Node) -> Result<Mat4, String> {
+    match node.transform() {
+        gltf::scene::Transform::Matrix { matrix } => Ok(Mat4::from_cols_array_2d(&matrix)),
+        gltf::scene::Transform::Decomposed { translation, rotation, scale } => {
+            // Exporters sometimes write slightly denormalised quaternions;
+            // normalising keeps the rotation from also scaling.
+            let q = Quat::from_array(rotation);
+            let q = if q.is_finite() && q.length_squared() > 0.0 {
+                q.normalize()
+            } else {
+                return Err(format!("{}: rotation {rotation:?} is not a usable quaternion", node_name(node)));
+            };
+            Ok(Mat4::from_scale_rotation_translation(scale.into(), q, translation.into()))
+        }
+    }
+}
+
+fn node_name(node: &gltf::Node) -> String {
+    match node.name() {
+        Some(n) => format!("node `{n}`"),
+        None => format!("node {}", node.index()),
+    }
+}
+
+/// A primitive read once per glTF mesh, in the mesh's local space.
+struct LocalPrimitive {
+    mesh: Mesh,
+    material: Option<usize>,
+    what: String,
+}
+
+/// Reads the triangle primitives of a mesh; other modes are skipped with a
+/// warning.
+fn read_mesh(mesh: &gltf::Mesh, buffers: &[buffer::Data], b: &mut SceneBuilder) -> Result<Vec<LocalPrimitive>, String> {
+    let mesh_name = match mesh.name() {
+        Some(n) => format!("mesh `{n}`"),
+        None => format!("mesh {}", mesh.index()),
+    };
+    let mut out = Vec::new();
+    for prim in mesh.primitives() {
+        let what = format!("{mesh_name} primitive {}", prim.index());
+        if prim.mode() != Mode::Triangles {
+            b.warn(format!("{what}: mode {:?} is not supported (only TRIANGLES); skipped", prim.mode()));
+            continue;
+        }
+        let attr = |s: Semantic| prim.get(&s);
+        let Some(pos_acc) = attr(Semantic::Positions) else {
+            return Err(format!("{what}: has no POSITION attribute"));
+        };
+        let positions: Vec<Vec3> = read_floats(&pos_acc, buffers, 3)
+            .map_err(|e| format!("{what}: POSITION {e}"))?
+            .chunks_exact(3)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect();
+        let mut normals = Vec::new();
+        if let Some(acc) = attr(Semantic::Normals) {
+            normals = read_floats(&acc, buffers, 3)
+                .map_err(|e| format!("{what}: NORMAL {e}"))?
+                .chunks_exact(3)
+                .map(|c| Vec3::new(c[0], c[1], c[2]))
+                .collect();
+            if normals.len() != positions.len() {
+                b.warn(format!(
+                    "{what}: {} normals for {} positions; normals ignored",
+                    normals.len(),
+                    positions.len()
+                ));
+                normals.clear();
+            }
+        }
+        let mut uvs = Vec::new();
+        if let Some(acc) = attr(Semantic::TexCoords(0)) {
+            uvs = read_floats(&acc, buffers, 2)
+                .map_err(|e| format!("{what}: TEXCOORD_0 {e}"))?
+                .chunks_exact(2)
+                .map(|c| Vec2::new(c[0], c[1]))
+                .collect();
+            if uvs.len() != positions.len() {
+                b.warn(format!(
+                    "{what}: {} texture coordinates for {} positions; ignored",
+                    uvs.len(),
+                    positions.len()
+                ));
+                uvs.clear();
+            }
+        }
+        let flat: Vec<u32> = match prim.indices() {
+            Some(acc) => read_indices(&acc, buffers).map_err(|e| format!("{what}: indices {e}"))?,
+            None => {
+                let n = u32::try_from(positions.len())
+                    .map_err(|_| format!("{what}: too many vertices for 32-bit indices"))?;
+                (0..n).collect()
+            }
+        };
+        if flat.len() % 3 != 0 {
+            b.warn(format!(
+                "{what}: {} indices is not a multiple of 3; the trailing {} ignored",
+                flat.len(),
+                flat.len() % 3
+            ));
+        }
+        let indices = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        if prim.morph_targets().len() > 0 {
+            b.warn(format!("{what}: morph targets are not supported; the base shape is used"));
+        }
+        out.push(LocalPrimitive {
+            mesh: Mesh { positions, normals, uvs, indices },
+            material: prim.material().index(),
+            what,
+        });
+    }
+    Ok(out)
+}
+
+/// The bytes of a buffer view.
+fn view_bytes<'a>(view: &buffer::View, buffers: &'a [buffer::Data]) -> Result<&'a [u8], String> {
+    let data = buffers
+        .get(view.buffer().index())
+        .ok_or_else(|| format!("buffer view {} refers to buffer {}, which does not exist", view.index(), view.buffer().index()))?;
+    let start = view.offset();
+    let range = start.checked_add(view.length()).and_then(|end| data.get(start..end));
+    range.ok_or_else(|| {
+        format!(
+            "buffer view {} (bytes {start}..{}) lies outside buffer {} ({} bytes)",
+            view.index(),
+            start.saturating_add(view.length()),
+            view.buffer().index(),
+            data.len()
+        )
+    })
+}
+
+/// Reads an accessor of `n` components per element into a flat vector,
+/// decoding each component with `decode` (given its bytes). Every offset is
+/// checked, so a file whose accessors point outside their buffers is an error
+/// rather than a crash.
+fn read_accessor<T: Copy + Default>(
+    acc: &gltf::Accessor,
+    buffers: &[buffer::Data],
+    n: usize,
+    decode: impl Fn(&[u8]) -> T,
+) -> Result<Vec<T>, String> {
+    let id = acc.index();
+    let comp = acc.data_type().size();
+    let elem = comp * n;
+    let count = acc.count();
+    if count == 0 {
+        return Ok(Vec::new());
+    }
+    let mut out = match acc.view() {
+        Some(view) => {
+            let bytes = view_bytes(&view, buffers).map_err(|e| format!("(accessor {id}): {e}"))?;
+            let stride = view.stride().unwrap_or(elem);
+            if stride < elem {
+                return Err(format!(
+                    "(accessor {id}): buffer view {} has byteStride {stride}, smaller than one {elem}-byte element",
+                    view.index()
+                ));
+            }
+            let start = acc.offset();
+            let end = (count - 1).checked_mul(stride).and_then(|s| s.checked_add(start)).and_then(|s| s.checked_add(elem));
+            match end {
+                Some(end) if end <= bytes.len() => {}
+                _ => {
+                    return Err(format!(
+                        "(accessor {id}): {count} elements from byte {start} with stride {stride} do not fit in buffer view {} ({} bytes); the accessor is out of range",
+                        view.index(),
+                        bytes.len()
+                    ))
+                }
+            }
+            let mut out = Vec::with_capacity(count * n);
+            for i in 0..count {
+                let at = start + i * stride;
+                for c in 0..n {
+                    out.push(decode(&bytes[at + c * comp..at + (c + 1) * comp]));
+                }
+            }
+            out
+        }
+        None => {
+            if count > MAX_VIEWLESS_ELEMENTS {
+                return Err(format!("(accessor {id}): count {count} is implausibly large for an accessor without data"));
+            }
+            vec![T::default(); count * n]
+        }
+    };
+    if let Some(sparse) = acc.sparse() {
+        let k = sparse.count();
+        if k > count {
+            return Err(format!("(accessor {id}): {k} sparse substitutions for {count} elements"));
+        }
+        let idx = sparse.indices();
+        let idx_size = idx.index_type().size();
+        let idx_bytes = view_bytes(&idx.view(), buffers).map_err(|e| format!("(accessor {id}, sparse indices): {e}"))?;
+        let val_bytes =
+            view_bytes(&sparse.values().view(), buffers).map_err(|e| format!("(accessor {id}, sparse values): {e}"))?;
+        let idx_start = idx.offset();
+        let val_start = sparse.values().offset();
+        let fits = |start: usize, size: usize, len: usize| {
+            k.checked_mul(size).and_then(|s| s.checked_add(start)).is_some_and(|end| end <= len)
+        };
+        if !fits(idx_start, idx_size, idx_bytes.len()) || !fits(val_start, elem, val_bytes.len()) {
+            return Err(format!("(accessor {id}): the sparse indices or values lie outside their buffer views"));
+        }
+        for j in 0..k {
+            let at = idx_start + j * idx_size;
+            let target = match idx_size {
+                1 => idx_bytes[at] as usize,
+                2 => u16::from_le_bytes([idx_bytes[at], idx_bytes[at + 1]]) as usize,
+                _ => u32::from_le_bytes([idx_bytes[at], idx_bytes[at + 1], idx_bytes[at + 2], idx_bytes[at + 3]]) as usize,
+            };
+            if target >= count {
+                return Err(format!("(accessor {id}): sparse index {target} is out of range for {count} elements"));
+            }
+            for c in 0..n {
+                let v = val_start + j * elem + c * comp;
+                out[target * n + c] = decode(&val_bytes[v..v + comp]);
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn dims_name(d: Dimensions) -> &'static str {
+    match d {
+        Dimensions::Scalar => "SCALAR",
+        Dimensions::Vec2 => "VEC2",
+        Dimensions::Vec3 => "VEC3",
+        Dimensions::Vec4 => "VEC4",
+        Dimensions::Mat2 => "MAT2",
+        Dimensions::Mat3 => "MAT3",
+        Dimensions::Mat4 => "MAT4",
+    }
+}
+
+/// Reads a float attribute of `n` components; integer data is converted,
+/// normalised to [0, 1] or [-1, 1] when the accessor says so.
+fn read_floats(acc: &gltf::Accessor, buffers: &[buffer::Data], n: usize) -> Result<Vec<f32>, String> {
+    if acc.dimensions().multiplicity() != n {
+        return Err(format!(
+            "(accessor {}): has type {}, expected {}",
+            acc.index(),
+            dims_name(acc.dimensions()),
+            dims_name(match n {
+                2 => Dimensions::Vec2,
+                _ => Dimensions::Vec3,
+            })
+        ));
+    }
+    let norm = acc.normalized();
+    let dt = acc.data_type();
+    read_accessor(acc, buffers, n, |s| match dt {
+        DataType::F32 => f32::from_le_bytes([s[0], s[1], s[2], s[3]]),
+        DataType::U8 if norm => s[0] as f32 / 255.0,
+        DataType::U8 => s[0] as f32,
+        DataType::I8 if norm => (s[0] as i8 as f32 / 127.0).max(-1.0),
+        DataType::I8 => s[0] as i8 as f32,
+        DataType::U16 if norm => u16::from_le_bytes([s[0], s[1]]) as f32 / 65535.0,
+        DataType::U16 => u16::from_le_bytes([s[0], s[1]]) as f32,
+        DataType::I16 if norm => (i16::from_le_bytes([s[0], s[1]]) as f32 / 32767.0).max(-1.0),
+        DataType::I16 => i16::from_le_bytes([s[0], s[1]]) as f32,
+        DataType::U32 => u32::from_le_bytes([s[0], s[1], s[2], s[3]]) as f32,
+    })
+}
+
+/// Reads an index accessor: unsigned bytes, shorts or ints.
+fn read_indices(acc: &gltf::Accessor, buffers: &[buffer::Data]) -> Result<Vec<u32>, String> {
+    if acc.dimensions() != Dimensions::Scalar {
+        return Err(format!("(accessor {}): has type {}, expected SCALAR", acc.index(), dims_name(acc.dimensions())));
+    }
+    let dt = acc.data_type();
+    if !matches!(dt, DataType::U8 | DataType::U16 | DataType::U32) {
+        return Err(format!(
+            "(accessor {}): component type {dt:?} is not allowed; indices must be unsigned bytes, shorts or ints",
+            acc.index()
+        ));
+    }
+    read_accessor(acc, buffers, 1, |s| match dt {
+        DataType::U8 => s[0] as u32,
+        DataType::U16 => u16::from_le_bytes([s[0], s[1]]) as u32,
+        _ => u32::from_le_bytes([s[0], s[1], s[2], s[3]]),
+    })
+}
+
+/// Scene materials made from glTF materials on first use; `None` is the
+/// glTF default material of primitives that name none.
+#[derive(Default)]
+struct MaterialTable {
+    ids: HashMap<Option<usize>, MaterialId>,
+}
+
+impl MaterialTable {
+    fn get(&mut self, document: &Document, index: Option<usize>, b: &mut SceneBuilder) -> Result<MaterialId, SceneError> {
+        if let Some(&id) = self.ids.get(&index) {
+            return Ok(id);
+        }
+        let id = match index.and_then(|i| document.materials().nth(i)) {
+            Some(m) => {
+                let name = m.name().map_or_else(|| format!("material {}", index.unwrap_or(0)), str::to_string);
+                let material = convert_material(&m, &name, b);
+                b.add_material(&name, material)?
+            }
+            None => {
+                // The glTF default: white, metallic 1, roughness 1 and single
+                // sided, which the rule above makes a white Lambertian.
+                let m = Material { kind: MaterialKind::Diffuse { reflectance: Rgb::WHITE }, emission: Rgb::BLACK, two_sided: false };
+                b.add_material("glTF default material", m)?
+            }
+        };
+        self.ids.insert(index, id);
+        Ok(id)
+    }
+}
+
+fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Material {
+    let what = format!("material `{name}`");
+    let pbr = m.pbr_metallic_roughness();
+    let [r, g, bl, _] = pbr.base_color_factor();
+    let base = Rgb::new(r, g, bl);
+    let transmission = m.transmission().map_or(0.0, |t| t.transmission_factor());
+    let (metallic, roughness) = (pbr.metallic_factor(), pbr.roughness_factor());
+    let kind = if transmission > 0.0 {
+        if transmission < 1.0 {
+            b.warn(format!(
+                "{what}: transmissionFactor {transmission} is rendered as a fully transmissive smooth dielectric"
+            ));
+        }
+        MaterialKind::Dielectric { ior: m.ior().unwrap_or(1.5), tint: base }
+    } else if metallic >= 0.5 && roughness == 0.0 {
+        MaterialKind::Mirror { reflectance: base }
+    } else {
+        if metallic >= 0.5 {
+            b.warn(format!(
+                "{what}: rough metals are not supported yet (metallicFactor {metallic}, roughnessFactor {roughness}); \
+                 rendered as Lambertian with albedo baseColorFactor. Set roughnessFactor to 0 for a mirror, or metallicFactor to 0"
+            ));
+        }
+        MaterialKind::Diffuse { reflectance: base }
+    };
+    let mut ignored = Vec::new();
+    if pbr.base_color_texture().is_some() {
+        ignored.push("baseColorTexture");
+    }
+    if m.emissive_texture().is_some() {
+        ignored.push("emissiveTexture");
+    }
+    if !ignored.is_empty() {
+        b.warn(format!("{what}: textures are not supported; {} ignored, the factors alone are used", ignored.join(" and ")));
+    }
+    if m.alpha_mode() == gltf::material::AlphaMode::Blend {
+        b.warn(format!("{what}: alphaMode BLEND is ignored; the surface is opaque"));
+    }
+    let emission = Rgb::from_array(m.emissive_factor()) * m.emissive_strength().unwrap_or(1.0);
+    Material { kind, emission, two_sided: m.double_sided() }
+}
+
+fn add_light(
+    b: &mut SceneBuilder,
+    path: &Path,
+    light: &gltf::khr_lights_punctual::Light,
+    node: &gltf::Node,
+    world: &Mat4,
+    units: LightUnits,
+) -> Result<(), SceneError> {
+    use gltf::khr_lights_punctual::Kind;
+    let what = format!("light `{}` on {}", light.name().unwrap_or("unnamed"), node_name(node));
+    let scale = match units {
+        LightUnits::Photometric => 1.0 / LUMENS_PER_WATT,
+        LightUnits::Raw => 1.0,
+    };
+    let power = Rgb::from_array(light.color()) * (light.intensity() * scale);
+    let position = world.transform_point3(Vec3::ZERO);
+    let direction = world.transform_vector3(Vec3::NEG_Z).try_normalize().unwrap_or(Vec3::ZERO);
+    let l = match light.kind() {
+        Kind::Point => Light::Point { position, intensity: power },
+        Kind::Spot { inner_cone_angle, outer_cone_angle } => {
+            if !(0.0 <= inner_cone_angle && inner_cone_angle <= outer_cone_angle && outer_cone_angle > 0.0) {
+                return Err(SceneError::new(
+                    path,
+                    format!(
+                        "{what}: cone angles must satisfy 0 <= innerConeAngle ({inner_cone_angle}) <= outerConeAngle ({outer_cone_angle}) and outerConeAngle > 0"
+                    ),
+                ));
+            }
+            Light::Spot {
+                position,
+                direction,
+                intensity: power,
+                cos_inner: inner_cone_angle.cos(),
+                cos_outer: outer_cone_angle.cos(),
+            }
+        }
+        Kind::Directional => Light::Directional { direction, irradiance: power },
+    };
+    b.add_light(l, &what)
+}
+
+/// A perspective camera from a glTF camera and its node's world transform
+/// (glTF cameras look along local -Z with +Y up).
+fn perspective_camera(p: &gltf::camera::Perspective, world: &Mat4) -> Result<Camera, String> {
+    let (width, height) = match p.aspect_ratio() {
+        Some(a) if a.is_finite() && a > 0.0 => {
+            let w = (IMAGE_HEIGHT as f32 * a).round();
+            if !(1.0..=65536.0).contains(&w) {
+                return Err(format!("aspectRatio {a} gives an image width of {w} pixels at height {IMAGE_HEIGHT}"));
+            }
+            (w as u32, IMAGE_HEIGHT)
+        }
+        Some(a) => return Err(format!("aspectRatio {a} must be a positive number")),
+        None => (IMAGE_HEIGHT, IMAGE_HEIGHT),
+    };
+    let position = world.transform_point3(Vec3::ZERO);
+    let forward = world.transform_vector3(Vec3::NEG_Z).try_normalize();
+    let up = world.transform_vector3(Vec3::Y);
+    let forward = forward.ok_or("its node's transform collapses the view direction")?;
+    Camera::look_at(position, position + forward, up, p.yfov(), width, height)
+        .ok_or_else(|| "its node's transform makes the up direction parallel to the view direction".to_string())
 }

@@ -1,0 +1,151 @@
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// Caustic: a progressive photon mapping renderer for scenes full of
+/// caustics, glass and mirrors.
+#[derive(Parser, Debug)]
+#[command(name = "caustic", version, args_conflicts_with_subcommands = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub render: RenderArgs,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render a scene (the built-in default scene when none is given).
+    Render(RenderArgs),
+    /// Print what a scene contains and which effects it calls for.
+    Info(InfoArgs),
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, Default)]
+pub enum LightUnitsArg {
+    /// glTF punctual lights are photometric (candela, lux) and converted at 683 lm/W.
+    #[default]
+    Photometric,
+    /// glTF punctual light intensities are taken as radiometric (W/sr, W/m^2).
+    Raw,
+}
+
+impl From<LightUnitsArg> for caustic_scene::LightUnits {
+    fn from(a: LightUnitsArg) -> Self {
+        match a {
+            LightUnitsArg::Photometric => caustic_scene::LightUnits::Photometric,
+            LightUnitsArg::Raw => caustic_scene::LightUnits::Raw,
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// Scene file (.toml, .gltf, .glb, .obj); the built-in scene when omitted.
+    pub scene: Option<PathBuf>,
+    /// How glTF punctual light intensities are read.
+    #[arg(long, value_enum, default_value_t = LightUnitsArg::Photometric)]
+    pub light_units: LightUnitsArg,
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// Scene file (.toml, .gltf, .glb, .obj); the built-in scene when omitted.
+    pub scene: Option<PathBuf>,
+    /// Output image; .exr is linear float, .png tone-mapped sRGB. May be repeated.
+    /// Default: caustic.exr and caustic.png.
+    #[arg(short, long)]
+    pub output: Vec<PathBuf>,
+    /// Light transport algorithm: pt.
+    #[arg(long, default_value = "pt")]
+    pub integrator: String,
+    /// Number of passes (for pt: samples per pixel). Accepts 1e3, 4k, 1M.
+    #[arg(long, value_parser = parse_count)]
+    pub passes: Option<u64>,
+    /// Stop after this many seconds (the running pass is finished).
+    #[arg(long)]
+    pub time: Option<f64>,
+    /// Image size, overriding the scene's.
+    #[arg(long, value_parser = parse_resolution, value_name = "WxH")]
+    pub resolution: Option<(u32, u32)>,
+    /// Random seed; the same seed and options give the same image at any thread count.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (0: every core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Longest path in bounces.
+    #[arg(long, default_value_t = 64)]
+    pub max_depth: u32,
+    /// Write a JSON summary of the render here.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// Write a numbered EXR every N passes.
+    #[arg(long, value_parser = parse_count, value_name = "N")]
+    pub snapshot_every: Option<u64>,
+    /// Path prefix of the snapshots (default: the first output without its extension).
+    #[arg(long)]
+    pub snapshot_prefix: Option<PathBuf>,
+    /// Exposure of the PNG in stops.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub exposure: f32,
+    /// How glTF punctual light intensities are read.
+    #[arg(long, value_enum, default_value_t = LightUnitsArg::Photometric)]
+    pub light_units: LightUnitsArg,
+    /// Ray-tracing backend: obvhs (or embree in builds with the `embree` feature).
+    #[arg(long, default_value = "obvhs")]
+    pub accel: String,
+    /// No progress bar or summary.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+/// Parses counts such as `1000`, `1e6`, `4k`, `2.5M`, `1G`.
+pub fn parse_count(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let (num, mul) = match t.chars().last() {
+        Some('k' | 'K') => (&t[..t.len() - 1], 1e3),
+        Some('m' | 'M') => (&t[..t.len() - 1], 1e6),
+        Some('g' | 'G') => (&t[..t.len() - 1], 1e9),
+        _ => (t, 1.0),
+    };
+    let v: f64 = num.parse().map_err(|_| format!("`{s}` is not a count (examples: 1000, 1e6, 4k, 2.5M)"))?;
+    let v = v * mul;
+    if !(v.is_finite() && v >= 1.0 && v <= u64::MAX as f64 && v.fract() == 0.0) {
+        return Err(format!("`{s}` must be a positive whole number"));
+    }
+    Ok(v as u64)
+}
+
+fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT (e.g. 640x480)"))?;
+    let parse = |v: &str| v.trim().parse::<u32>().ok().filter(|&n| (1..=65536).contains(&n));
+    match (parse(w), parse(h)) {
+        (Some(w), Some(h)) => Ok((w, h)),
+        _ => Err(format!("`{s}`: width and height must be whole numbers from 1 to 65536")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_accept_scientific_and_suffixed_forms() {
+        assert_eq!(parse_count("1000"), Ok(1000));
+        assert_eq!(parse_count("1e6"), Ok(1_000_000));
+        assert_eq!(parse_count("1M"), Ok(1_000_000));
+        assert_eq!(parse_count("2.5k"), Ok(2500));
+        assert_eq!(parse_count("1G"), Ok(1_000_000_000));
+        assert!(parse_count("0").is_err());
+        assert!(parse_count("1.5").is_err());
+        assert!(parse_count("x").is_err());
+        assert!(parse_count("nan").is_err());
+    }
+
+    #[test]
+    fn resolutions_parse() {
+        assert_eq!(parse_resolution("640x480"), Ok((640, 480)));
+        assert!(parse_resolution("640").is_err());
+        assert!(parse_resolution("0x10").is_err());
+    }
+}
