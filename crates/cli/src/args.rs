@@ -55,10 +55,12 @@ pub struct RenderArgs {
     /// Default: caustic.exr and caustic.png.
     #[arg(short, long)]
     pub output: Vec<PathBuf>,
-    /// Light transport algorithm: pt.
-    #[arg(long, default_value = "pt")]
+    /// Light transport algorithm: ppm (progressive photon mapping), pppm
+    /// (probabilistic PPM), pm (photon mapping, memory-capped), pt (path tracing).
+    #[arg(long, default_value = "ppm")]
     pub integrator: String,
-    /// Number of passes (for pt: samples per pixel). Accepts 1e3, 4k, 1M.
+    /// Number of passes (pt: samples per pixel; ppm, pppm: photon passes).
+    /// Accepts 1e3, 4k, 1M. Default: 500 photon passes, or 256 samples for pt.
     #[arg(long, value_parser = parse_count)]
     pub passes: Option<u64>,
     /// Stop after this many seconds (the running pass is finished).
@@ -73,6 +75,22 @@ pub struct RenderArgs {
     /// Worker threads (0: every core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Measurement points (camera samples) per pixel for ppm, pppm and pm.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub spp: u32,
+    /// Photons per pass (ppm, pppm), or in all (pm). Accepts 1e6, 200k.
+    #[arg(long, value_parser = parse_count)]
+    pub photons: Option<u64>,
+    /// Fraction of new photons kept per pass (PPM's alpha), in (0, 1).
+    #[arg(long, default_value_t = 0.7)]
+    pub alpha: f64,
+    /// Initial gather radius in scene units (default: two pixel footprints
+    /// at each point, within [1e-5, 0.02] of the scene radius).
+    #[arg(long)]
+    pub radius: Option<f64>,
+    /// Memory for the pm photon map in bytes (accepts 512M, 1G; binary units).
+    #[arg(long, value_parser = parse_bytes, default_value = "1G")]
+    pub max_photon_memory: u64,
     /// Longest path in bounces.
     #[arg(long, default_value_t = 64)]
     pub max_depth: u32,
@@ -116,6 +134,24 @@ pub fn parse_count(s: &str) -> Result<u64, String> {
     Ok(v as u64)
 }
 
+/// Parses a byte size: `1073741824`, `512M`, `1G` (binary units: 1G = 2^30).
+pub fn parse_bytes(s: &str) -> Result<u64, String> {
+    let t = s.trim().trim_end_matches(['B', 'b']).trim_end_matches('i');
+    let (num, mul) = match t.chars().last() {
+        Some('k' | 'K') => (&t[..t.len() - 1], 1u64 << 10),
+        Some('m' | 'M') => (&t[..t.len() - 1], 1 << 20),
+        Some('g' | 'G') => (&t[..t.len() - 1], 1 << 30),
+        Some('t' | 'T') => (&t[..t.len() - 1], 1 << 40),
+        _ => (t, 1),
+    };
+    let v: f64 = num.parse().map_err(|_| format!("`{s}` is not a size (examples: 512M, 1G)"))?;
+    let bytes = v * mul as f64;
+    if !(bytes.is_finite() && bytes >= 1024.0 && bytes < 1.8e19) {
+        return Err(format!("`{s}` must be at least 1K"));
+    }
+    Ok(bytes as u64)
+}
+
 fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT (e.g. 640x480)"))?;
     let parse = |v: &str| v.trim().parse::<u32>().ok().filter(|&n| (1..=65536).contains(&n));
@@ -140,6 +176,13 @@ mod tests {
         assert!(parse_count("1.5").is_err());
         assert!(parse_count("x").is_err());
         assert!(parse_count("nan").is_err());
+    }
+
+    #[test]
+    fn sizes_use_binary_units() {
+        assert_eq!(parse_bytes("1G"), Ok(1 << 30));
+        assert_eq!(parse_bytes("512MiB"), Ok(512 << 20));
+        assert!(parse_bytes("0").is_err());
     }
 
     #[test]

@@ -95,8 +95,30 @@ fn run_render(a: RenderArgs) -> Result<()> {
     if a.time.is_some_and(|t| !(t > 0.0 && t.is_finite())) {
         return Err(input_error("--time must be a positive number of seconds"));
     }
+    if !(a.alpha > 0.0 && a.alpha < 1.0) {
+        return Err(input_error(format!("--alpha {} must lie strictly between 0 and 1", a.alpha)));
+    }
+    if a.radius.is_some_and(|r| !(r > 0.0 && r.is_finite())) {
+        return Err(input_error("--radius must be a positive number of scene units"));
+    }
+    let mut pm = caustic_render::PhotonMappingSettings {
+        spp: a.spp,
+        alpha: a.alpha,
+        radius: a.radius,
+        max_depth: a.max_depth,
+        max_photon_memory: a.max_photon_memory,
+        ..Default::default()
+    };
+    let integrator: caustic_render::Integrator = a.integrator.parse().map_err(input_error)?;
+    if let Some(n) = a.photons {
+        match integrator {
+            caustic_render::Integrator::Pm => pm.pm_photons = n,
+            _ => pm.photons_per_pass = n,
+        }
+    }
     let options = RenderOptions {
-        integrator: a.integrator.parse().map_err(input_error)?,
+        photon_mapping: pm,
+        integrator,
         passes: a.passes,
         time: a.time,
         seed: a.seed,

@@ -5,10 +5,12 @@
 
 mod film;
 pub mod output;
+mod photon_mapping;
 mod pt;
 mod stats;
 
 pub use film::{Film, Image};
+pub use photon_mapping::{initial_radii, PhotonMappingSettings, RADIUS_FOOTPRINTS, RADIUS_MAX_FRACTION, RADIUS_MIN_FRACTION};
 pub use pt::PtSettings;
 pub use stats::{peak_rss_bytes, RenderStats};
 
@@ -22,6 +24,12 @@ use std::time::Instant;
 /// The light-transport algorithms.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Integrator {
+    /// Progressive photon mapping (Hachisuka, Ogaki and Jensen 2008).
+    Ppm,
+    /// Probabilistic progressive photon mapping (Knaus and Zwicker 2011).
+    Pppm,
+    /// Standard two-pass photon mapping with a memory-capped photon map.
+    Pm,
     /// Unidirectional path tracing with next-event estimation and MIS.
     Pt,
 }
@@ -29,6 +37,9 @@ pub enum Integrator {
 impl Integrator {
     pub fn name(self) -> &'static str {
         match self {
+            Integrator::Ppm => "ppm",
+            Integrator::Pppm => "pppm",
+            Integrator::Pm => "pm",
             Integrator::Pt => "pt",
         }
     }
@@ -38,8 +49,11 @@ impl std::str::FromStr for Integrator {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
+            "ppm" => Ok(Integrator::Ppm),
+            "pppm" => Ok(Integrator::Pppm),
+            "pm" => Ok(Integrator::Pm),
             "pt" => Ok(Integrator::Pt),
-            other => Err(format!("unknown integrator `{other}` (expected pt)")),
+            other => Err(format!("unknown integrator `{other}` (expected ppm, pppm, pm or pt)")),
         }
     }
 }
@@ -59,12 +73,15 @@ pub struct RenderOptions {
     /// Write `<prefix>-<pass>.exr` every this many passes.
     pub snapshot_every: Option<u64>,
     pub snapshot_prefix: PathBuf,
+    /// Settings of ppm, pppm and pm.
+    pub photon_mapping: PhotonMappingSettings,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
         Self {
-            integrator: Integrator::Pt,
+            integrator: Integrator::Ppm,
+            photon_mapping: PhotonMappingSettings::default(),
             passes: None,
             time: None,
             seed: 0,
@@ -79,8 +96,20 @@ impl Default for RenderOptions {
 /// Default number of passes when neither `passes` nor `time` is given.
 pub fn default_passes(integrator: Integrator) -> u64 {
     match integrator {
+        Integrator::Ppm | Integrator::Pppm => DEFAULT_PHOTON_PASSES,
+        Integrator::Pm => u64::MAX,
         Integrator::Pt => 256,
     }
+}
+
+/// Default number of photon passes of ppm and pppm.
+pub const DEFAULT_PHOTON_PASSES: u64 = 500;
+
+/// Work done by one pass.
+#[derive(Clone, Copy, Debug, Default)]
+struct PassWork {
+    paths: u64,
+    photons: u64,
 }
 
 /// Progress of a render, reported after every pass.
@@ -119,11 +148,15 @@ pub struct RenderOutput {
 
 /// One progressive algorithm: passes, and the image of the passes so far.
 trait Progressive {
-    /// Runs pass number `pass` (from 0) and returns the paths or photons it traced.
-    fn run_pass(&mut self, pass: u64) -> u64;
+    /// Runs pass number `pass` (from 0) and returns the paths and photons it traced.
+    fn run_pass(&mut self, pass: u64) -> PassWork;
     fn image(&self) -> Image;
     fn finish_stats(&self, _stats: &mut RenderStats) {}
     fn rate_unit(&self) -> &'static str;
+    /// True when further passes would add nothing (pm after its gather).
+    fn done(&self) -> bool {
+        false
+    }
 }
 
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
@@ -134,6 +167,9 @@ pub fn render(scene: &Scene, options: &RenderOptions, observer: &mut (dyn Observ
     pool.install(|| {
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
+            Integrator::Ppm => Box::new(photon_mapping::Ppm::new(scene, options, &options.photon_mapping)),
+            Integrator::Pppm => Box::new(photon_mapping::Pppm::new(scene, options, &options.photon_mapping)),
+            Integrator::Pm => Box::new(photon_mapping::Pm::new(scene, options, &options.photon_mapping)),
         };
         run_passes(scene, options, integrator.as_mut(), observer, cancel, threads)
     })
@@ -162,14 +198,16 @@ fn run_passes(
     };
     let mut pass = 0u64;
     loop {
-        if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) {
+        if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() {
             break;
         }
         if options.time.is_some_and(|t| start.elapsed().as_secs_f64() >= t) && pass > 0 {
             break;
         }
         let t0 = Instant::now();
-        stats.paths_traced += integrator.run_pass(pass);
+        let work = integrator.run_pass(pass);
+        stats.paths_traced += work.paths;
+        stats.photons_emitted += work.photons;
         stats.pass_seconds.push(t0.elapsed().as_secs_f64());
         pass += 1;
         stats.passes = pass;
@@ -225,7 +263,7 @@ impl Progressive for PtRender<'_> {
     /// Adds one sample to every pixel; pixel `i` of pass `p` draws its
     /// numbers from the stream `(seed, p, i)`, so the image is independent
     /// of the thread count.
-    fn run_pass(&mut self, pass: u64) -> u64 {
+    fn run_pass(&mut self, pass: u64) -> PassWork {
         let (scene, settings, seed) = (self.scene, self.settings, self.seed);
         let width = self.film.width;
         let dropped: u64 = self
@@ -253,7 +291,7 @@ impl Progressive for PtRender<'_> {
             .sum();
         self.nonfinite += dropped;
         self.passes += 1;
-        (self.film.width * self.film.height) as u64
+        PassWork { paths: (self.film.width * self.film.height) as u64, photons: 0 }
     }
 
     fn image(&self) -> Image {

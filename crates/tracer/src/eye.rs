@@ -1,6 +1,225 @@
-//! The eye pass: placeholder until the measurement points are written.
+//! The eye pass of progressive photon mapping: camera rays are traced
+//! through chains of mirrors and glass to their first non-specular hit,
+//! where a measurement point is stored.
+//!
+//! At a smooth dielectric both the reflected and the refracted branch are
+//! followed, weighted by the Fresnel terms `F` and `1 - F`, as in the
+//! original ray-traced eye pass: choosing one branch at random would freeze
+//! that choice into the image forever, since the eye pass runs only once.
+//! Branches whose throughput falls below [`BRANCH_CUTOFF`] play Russian
+//! roulette, which keeps the estimate unbiased and the branch count bounded.
+
+use caustic_materials::{fresnel, Bsdf};
+use caustic_math::{reflect, spawn_ray, Frame, Ray, Rgb, Vec2, Vec3};
+use caustic_sampling::{PathRng, Sampler};
+use caustic_scene::Scene;
+use rayon::prelude::*;
+
+/// Throughput below which a branch survives only by Russian roulette.
+pub const BRANCH_CUTOFF: f32 = 0.02;
+/// Most branches alive at once for one camera sample.
+const MAX_BRANCHES: usize = 64;
+/// Key that separates the eye pass's random streams from the photons'.
+const EYE_STREAM: u64 = 0x0e7e_0e7e_0e7e_0e7e;
+
+/// Settings of the eye pass.
+#[derive(Clone, Copy, Debug)]
+pub struct EyeSettings {
+    /// Jittered camera samples per pixel.
+    pub spp: u32,
+    /// Longest specular chain followed.
+    pub max_depth: u32,
+    pub seed: u64,
+}
+
+/// Measurement points in structure-of-arrays form, grouped by pixel in
+/// pixel order, plus the emission seen directly or through specular chains.
 #[derive(Clone, Debug, Default)]
-pub struct MeasurementPoints;
-#[derive(Clone, Debug, Default)]
-pub struct EyePassStats;
-pub fn trace_measurement_points() {}
+pub struct MeasurementPoints {
+    pub position: Vec<Vec3>,
+    /// Unit geometric normal, oriented to the side the camera path arrived from.
+    pub normal: Vec<Vec3>,
+    /// Pixel weight: path throughput divided by samples per pixel.
+    pub weight: Vec<Rgb>,
+    /// BSDF value at the point; Lambertian, so the same for every photon direction.
+    pub f: Vec<Rgb>,
+    pub pixel: Vec<u32>,
+    /// World size of one pixel's footprint at the point (for the initial radius).
+    pub footprint: Vec<f32>,
+    /// Per pixel, emission seen directly or through specular chains (already
+    /// divided by the samples per pixel).
+    pub direct: Vec<Rgb>,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// Counts from the eye pass.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EyePassStats {
+    pub camera_paths: u64,
+    pub nonfinite: u64,
+}
+
+#[derive(Clone, Copy)]
+struct Branch {
+    ray: Ray,
+    beta: Rgb,
+    depth: u32,
+    distance: f32,
+}
+
+/// One row of the eye pass, appended to `out`.
+fn trace_row(scene: &Scene, s: &EyeSettings, y: u32, out: &mut MeasurementPoints, stats: &mut EyePassStats) {
+    let width = scene.camera.width;
+    let inv_spp = 1.0 / s.spp as f32;
+    let mut stack: Vec<Branch> = Vec::with_capacity(MAX_BRANCHES);
+    for x in 0..width {
+        let pixel = y * width + x;
+        let mut direct = Rgb::BLACK;
+        for k in 0..s.spp {
+            let mut rng = PathRng::new(s.seed ^ EYE_STREAM, 0, pixel as u64 * s.spp as u64 + k as u64);
+            let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
+            let ray = scene.camera.generate_ray(film, rng.next_2d());
+            stack.push(Branch { ray, beta: Rgb::splat(inv_spp), depth: 0, distance: 0.0 });
+            stats.camera_paths += 1;
+            while let Some(b) = stack.pop() {
+                trace_branch(scene, s, b, pixel, &mut rng, &mut stack, out, &mut direct, stats);
+            }
+        }
+        out.direct.push(if direct.is_valid() { direct } else { Rgb::BLACK });
+    }
+}
+
+/// Follows one branch to its next hit: stores a measurement point on a
+/// non-specular surface, or pushes the specular continuations.
+#[inline]
+fn trace_branch(
+    scene: &Scene,
+    s: &EyeSettings,
+    b: Branch,
+    pixel: u32,
+    rng: &mut PathRng,
+    stack: &mut Vec<Branch>,
+    out: &mut MeasurementPoints,
+    direct: &mut Rgb,
+    stats: &mut EyePassStats,
+) {
+    let Some(hit) = scene.intersect(&b.ray) else { return };
+    let mat = scene.material(hit.material);
+    let distance = b.distance + hit.t;
+    let le = mat.emitted(hit.front);
+    if !le.is_black() {
+        *direct += b.beta * le;
+    }
+    let bsdf = mat.bsdf(hit.front);
+    let wo = -b.ray.d;
+    let side = if wo.dot(hit.ng) >= 0.0 { hit.ng } else { -hit.ng };
+    let mut push = |dir: Vec3, beta: Rgb, rng: &mut PathRng| {
+        let mut beta = beta;
+        if b.depth + 1 >= s.max_depth || !beta.is_valid() || beta.is_black() {
+            return;
+        }
+        let m = beta.max_component();
+        if m < BRANCH_CUTOFF {
+            let q = m / BRANCH_CUTOFF;
+            if rng.next_1d() >= q {
+                return;
+            }
+            beta = beta / q;
+        }
+        if stack.len() < MAX_BRANCHES {
+            let ray = spawn_ray(hit.p, hit.p_err, hit.ng, dir);
+            stack.push(Branch { ray, beta, depth: b.depth + 1, distance });
+        }
+    };
+    match bsdf {
+        Bsdf::Diffuse(d) => {
+            if d.reflectance.is_black() {
+                return;
+            }
+            let f = d.reflectance * caustic_math::INV_PI;
+            if !(b.beta.is_valid() && hit.p.is_finite()) {
+                stats.nonfinite += 1;
+                return;
+            }
+            out.position.push(hit.p);
+            out.normal.push(side);
+            out.weight.push(b.beta);
+            out.f.push(f);
+            out.pixel.push(pixel);
+            out.footprint.push(scene.camera.pixel_footprint(distance));
+        }
+        Bsdf::Mirror(m) => {
+            // Mirrors reflect about the shading normal; a reflection that
+            // crosses the geometric surface is dropped (it would leak).
+            let dir = reflect(wo, shading_side(hit.ns, wo));
+            if dir.dot(side) > 0.0 {
+                push(dir, b.beta * m.reflectance, rng);
+            }
+        }
+        Bsdf::Dielectric(d) => {
+            let frame = Frame::from_normal(hit.ns);
+            let wo_l = frame.to_local(wo);
+            let f = fresnel::dielectric(wo_l.z, d.ior);
+            let r = frame.to_world(Vec3::new(-wo_l.x, -wo_l.y, wo_l.z));
+            if r.dot(side) > 0.0 {
+                push(r, b.beta * f, rng);
+            }
+            if let Some((t_l, etap)) = fresnel::refract(wo_l, d.ior) {
+                let t = frame.to_world(t_l);
+                if t.dot(side) < 0.0 {
+                    push(t, b.beta * d.tint * ((1.0 - f) / (etap * etap)), rng);
+                }
+            }
+        }
+    }
+}
+
+/// The shading normal flipped to the side of `wo`.
+#[inline]
+fn shading_side(ns: Vec3, wo: Vec3) -> Vec3 {
+    if ns.dot(wo) >= 0.0 {
+        ns
+    } else {
+        -ns
+    }
+}
+
+/// Traces `spp` jittered camera samples per pixel and stores a measurement
+/// point at the first non-specular hit of every branch. Rows are traced in
+/// parallel and concatenated in row order, so the points are the same for
+/// any thread count.
+pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (MeasurementPoints, EyePassStats) {
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let rows: Vec<(MeasurementPoints, EyePassStats)> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut out = MeasurementPoints::default();
+            let mut stats = EyePassStats::default();
+            trace_row(scene, settings, y, &mut out, &mut stats);
+            (out, stats)
+        })
+        .collect();
+    let total: usize = rows.iter().map(|r| r.0.position.len()).sum();
+    let mut all = MeasurementPoints { width: w, height: h, ..Default::default() };
+    all.position.reserve_exact(total);
+    all.normal.reserve_exact(total);
+    all.weight.reserve_exact(total);
+    all.f.reserve_exact(total);
+    all.pixel.reserve_exact(total);
+    all.footprint.reserve_exact(total);
+    all.direct.reserve_exact((w * h) as usize);
+    let mut stats = EyePassStats::default();
+    for (r, s) in rows {
+        all.position.extend(r.position);
+        all.normal.extend(r.normal);
+        all.weight.extend(r.weight);
+        all.f.extend(r.f);
+        all.pixel.extend(r.pixel);
+        all.footprint.extend(r.footprint);
+        all.direct.extend(r.direct);
+        stats.camera_paths += s.camera_paths;
+        stats.nonfinite += s.nonfinite;
+    }
+    (all, stats)
+}

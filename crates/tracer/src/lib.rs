@@ -6,8 +6,8 @@
 mod eye;
 mod photon;
 
-pub use eye::{trace_measurement_points, EyePassStats, MeasurementPoints};
-pub use photon::{trace_photons, PhotonPassStats, PhotonTracer};
+pub use eye::{trace_measurement_points, EyePassStats, EyeSettings, MeasurementPoints, BRANCH_CUTOFF};
+pub use photon::{PhotonHit, PhotonPassStats, PhotonSettings, PhotonTracer, PHOTON_CHUNK};
 
 use caustic_materials::{Bsdf, TransportMode};
 use caustic_math::{spawn_ray, Frame, Ray, Rgb, Vec3};

@@ -1,0 +1,406 @@
+//! The photon-mapping integrators, sharing one eye pass, one photon tracer
+//! and one estimator core:
+//!
+//! - `ppm`: progressive photon mapping (Hachisuka, Ogaki and Jensen 2008);
+//!   per-point statistics N, R, tau updated after every photon pass.
+//! - `pppm`: probabilistic PPM (Knaus and Zwicker 2011); one global radius
+//!   per pass shrinking as r_{i+1}^2 = r_i^2 (i + alpha) / (i + 1), passes
+//!   independent, the image the average of the per-pass images.
+//! - `pm`: standard photon mapping; one photon map of all photons, as many
+//!   as the memory cap allows, gathered once with a fixed radius.
+
+use crate::{Image, PassWork, Progressive, RenderOptions, RenderStats};
+use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, Photon, PointGrid, ProgressiveStats};
+use caustic_math::Rgb;
+use caustic_scene::Scene;
+use caustic_tracer::{trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer};
+
+/// Default initial radius in pixel footprints at the point.
+pub const RADIUS_FOOTPRINTS: f32 = 2.0;
+/// The initial radius never exceeds this fraction of the scene's bounding radius.
+pub const RADIUS_MAX_FRACTION: f32 = 0.02;
+/// Nor falls below this fraction (it would hold no photon for a long time).
+pub const RADIUS_MIN_FRACTION: f32 = 1e-5;
+
+/// Settings shared by the photon-mapping integrators.
+#[derive(Clone, Copy, Debug)]
+pub struct PhotonMappingSettings {
+    pub spp: u32,
+    pub photons_per_pass: u64,
+    pub alpha: f64,
+    /// Initial radius in scene units; `None` for the automatic rule.
+    pub radius: Option<f64>,
+    pub max_depth: u32,
+    /// Memory for the `pm` photon map in bytes.
+    pub max_photon_memory: u64,
+    /// Total photons for `pm` (capped by the memory).
+    pub pm_photons: u64,
+}
+
+impl Default for PhotonMappingSettings {
+    fn default() -> Self {
+        Self {
+            spp: 4,
+            photons_per_pass: 200_000,
+            alpha: 0.7,
+            radius: None,
+            max_depth: 64,
+            max_photon_memory: 1 << 30,
+            pm_photons: 20_000_000,
+        }
+    }
+}
+
+/// The automatic initial radius of each point: [`RADIUS_FOOTPRINTS`] pixel
+/// footprints at the point (the footprint grows with the length of the
+/// camera path, through mirrors and glass), clamped to
+/// `[RADIUS_MIN_FRACTION, RADIUS_MAX_FRACTION]` of the scene radius.
+pub fn initial_radii(scene: &Scene, points: &MeasurementPoints, radius: Option<f64>) -> Vec<f64> {
+    let sr = scene.radius().max(1e-30);
+    points
+        .footprint
+        .iter()
+        .map(|&fp| match radius {
+            Some(r) => r * r,
+            None => {
+                let r = (RADIUS_FOOTPRINTS * fp).clamp(RADIUS_MIN_FRACTION * sr, RADIUS_MAX_FRACTION * sr) as f64;
+                r * r
+            }
+        })
+        .collect()
+}
+
+fn to_photon(h: &PhotonHit) -> Photon {
+    Photon { p: h.p, wi: h.wi, n: h.n, flux: h.flux.to_array() }
+}
+
+/// State common to the three: the measurement points and the photon tracer.
+struct Core<'a> {
+    scene: &'a Scene,
+    points: MeasurementPoints,
+    tracer: PhotonTracer<Photon>,
+    photons: Vec<Photon>,
+    photon_settings: PhotonSettings,
+    grid: PointGrid,
+    gatherer: Gatherer,
+    n_emitted: u64,
+    nonfinite: u64,
+    deposited: u64,
+    eye_paths: u64,
+}
+
+impl<'a> Core<'a> {
+    fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
+        let eye = EyeSettings { spp: s.spp, max_depth: s.max_depth, seed: options.seed };
+        let (points, eye_stats) = trace_measurement_points(scene, &eye);
+        let photon_settings = PhotonSettings { photons_per_pass: s.photons_per_pass, max_depth: s.max_depth, rr_depth: 0, seed: options.seed };
+        Self {
+            scene,
+            points,
+            tracer: PhotonTracer::default(),
+            photons: Vec::new(),
+            photon_settings,
+            grid: PointGrid::new(),
+            gatherer: Gatherer::new(),
+            n_emitted: 0,
+            nonfinite: eye_stats.nonfinite,
+            deposited: 0,
+            eye_paths: eye_stats.camera_paths,
+        }
+    }
+
+    /// Traces photon pass `pass` into `self.photons`.
+    fn trace_pass(&mut self, pass: u64) -> u64 {
+        let st = self.tracer.trace(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon);
+        self.n_emitted += st.emitted;
+        self.nonfinite += st.nonfinite;
+        self.deposited += st.deposited;
+        st.emitted
+    }
+
+    /// The image: per pixel, the directly seen emission plus the weighted
+    /// radiance estimates of its points.
+    fn image(&self, radiance: impl Fn(usize) -> [f64; 3]) -> Image {
+        let p = &self.points;
+        let mut acc = vec![[0.0f64; 3]; p.direct.len()];
+        for (a, d) in acc.iter_mut().zip(&p.direct) {
+            *a = [d.r as f64, d.g as f64, d.b as f64];
+        }
+        for i in 0..p.position.len() {
+            let l = radiance(i);
+            let w = p.weight[i];
+            let a = &mut acc[p.pixel[i] as usize];
+            a[0] += w.r as f64 * l[0];
+            a[1] += w.g as f64 * l[1];
+            a[2] += w.b as f64 * l[2];
+        }
+        Image {
+            width: p.width,
+            height: p.height,
+            pixels: acc.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
+        }
+    }
+
+    fn finish_stats(&self, stats: &mut RenderStats) {
+        stats.photons_emitted = self.n_emitted;
+        stats.nonfinite_samples = self.nonfinite;
+        stats.extra.insert("measurement_points".into(), (self.points.position.len() as u64).into());
+        stats.extra.insert("camera_paths".into(), self.eye_paths.into());
+        stats.extra.insert("photons_deposited".into(), self.deposited.into());
+    }
+}
+
+/// Progressive photon mapping.
+pub struct Ppm<'a> {
+    core: Core<'a>,
+    stats: ProgressiveStats,
+    alpha: f64,
+}
+
+impl<'a> Ppm<'a> {
+    pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
+        let core = Core::new(scene, options, s);
+        let stats = ProgressiveStats::from_radii(initial_radii(scene, &core.points, s.radius));
+        Self { core, stats, alpha: s.alpha }
+    }
+}
+
+impl Progressive for Ppm<'_> {
+    /// One refinement pass: trace photons, then for every point with M new
+    /// photons of BRDF-weighted flux Phi within R apply N' = N + alpha M,
+    /// R'^2 = R^2 (N + alpha M)/(N + M), tau' = (tau + Phi) R'^2/R^2.
+    fn run_pass(&mut self, pass: u64) -> PassWork {
+        let emitted = self.core.trace_pass(pass);
+        let c = &mut self.core;
+        let f = &c.points.f;
+        c.gatherer.accumulate_pass(
+            &mut c.grid,
+            &c.points.position,
+            &c.points.normal,
+            &mut self.stats,
+            &c.photons,
+            |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+            self.alpha,
+        );
+        PassWork { paths: 0, photons: emitted }
+    }
+
+    /// L = tau / (pi R^2 N_emitted) per point, plus the direct emission.
+    fn image(&self) -> Image {
+        self.core.image(|i| self.stats.radiance(i, self.core.n_emitted))
+    }
+
+    fn finish_stats(&self, stats: &mut RenderStats) {
+        self.core.finish_stats(stats);
+        stats.paths_traced = self.core.eye_paths;
+        let r: Vec<f64> = self.stats.r2.iter().map(|r2| r2.sqrt()).collect();
+        if !r.is_empty() {
+            let mean = r.iter().sum::<f64>() / r.len() as f64;
+            stats.extra.insert("mean_radius".into(), mean.into());
+            let n_mean = self.stats.n.iter().sum::<f64>() / r.len() as f64;
+            stats.extra.insert("mean_photon_count".into(), n_mean.into());
+        }
+    }
+
+    fn rate_unit(&self) -> &'static str {
+        "photons/s"
+    }
+}
+
+/// Probabilistic progressive photon mapping.
+pub struct Pppm<'a> {
+    core: Core<'a>,
+    /// The radius of the first pass (global: the median of the automatic radii).
+    r0_2: f64,
+    alpha: f64,
+    /// Sum over passes of each point's per-pass radiance estimate.
+    sum: Vec<[f64; 3]>,
+    pass_stats: ProgressiveStats,
+    m: Vec<u32>,
+    phi: Vec<[f64; 3]>,
+    passes: u64,
+}
+
+impl<'a> Pppm<'a> {
+    pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
+        let core = Core::new(scene, options, s);
+        let mut radii = initial_radii(scene, &core.points, s.radius);
+        let r0_2 = if radii.is_empty() {
+            1.0
+        } else {
+            let mid = radii.len() / 2;
+            *radii.select_nth_unstable_by(mid, f64::total_cmp).1
+        };
+        let n = core.points.position.len();
+        Self {
+            core,
+            r0_2,
+            alpha: s.alpha,
+            sum: vec![[0.0; 3]; n],
+            pass_stats: ProgressiveStats::new(r0_2, n),
+            m: vec![0; n],
+            phi: vec![[0.0; 3]; n],
+            passes: 0,
+        }
+    }
+}
+
+impl Progressive for Pppm<'_> {
+    /// Pass i (from 1) is an independent photon-mapping estimate with the
+    /// global radius r_i^2 = r_1^2 prod_{k<i} (k + alpha)/(k + 1):
+    /// L_i = Phi / (pi r_i^2 N_pass). Any set of passes can be averaged.
+    fn run_pass(&mut self, pass: u64) -> PassWork {
+        let emitted = self.core.trace_pass(pass);
+        let r2 = pppm_radius2(self.r0_2, pass + 1, self.alpha);
+        self.pass_stats.r2.iter_mut().for_each(|x| *x = r2);
+        let c = &mut self.core;
+        let f = &c.points.f;
+        c.grid.build(&c.points.position, &self.pass_stats.r2);
+        c.gatherer.gather(
+            &c.grid,
+            &c.points.position,
+            &c.points.normal,
+            &self.pass_stats,
+            &c.photons,
+            |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+            &mut self.m,
+            &mut self.phi,
+        );
+        for (s, phi) in self.sum.iter_mut().zip(&self.phi) {
+            let l = pppm_pass_radiance(*phi, r2, emitted);
+            s[0] += l[0];
+            s[1] += l[1];
+            s[2] += l[2];
+        }
+        self.passes += 1;
+        PassWork { paths: 0, photons: emitted }
+    }
+
+    fn image(&self) -> Image {
+        let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
+        self.core.image(|i| self.sum[i].map(|v| v * inv))
+    }
+
+    fn finish_stats(&self, stats: &mut RenderStats) {
+        self.core.finish_stats(stats);
+        stats.paths_traced = self.core.eye_paths;
+        stats.extra.insert("radius".into(), pppm_radius2(self.r0_2, self.passes.max(1), self.alpha).sqrt().into());
+    }
+
+    fn rate_unit(&self) -> &'static str {
+        "photons/s"
+    }
+}
+
+/// Standard photon mapping with a memory-capped photon map.
+pub struct Pm<'a> {
+    core: Core<'a>,
+    map: Vec<Photon>,
+    total_photons: u64,
+    max_photons_stored: usize,
+    radius_stats: ProgressiveStats,
+    tau: Vec<[f64; 3]>,
+    traced: bool,
+    truncated: bool,
+    gathered: bool,
+}
+
+impl<'a> Pm<'a> {
+    pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
+        let core = Core::new(scene, options, s);
+        let max_photons_stored = (s.max_photon_memory / std::mem::size_of::<Photon>() as u64) as usize;
+        // One fixed radius per point: the automatic initial radius shrunk
+        // as PPM's would be after the same number of photons, so that pm
+        // and ppm compare at the same bandwidth.
+        let passes_equiv = (s.pm_photons as f64 / s.photons_per_pass.max(1) as f64).max(1.0);
+        let shrink = passes_equiv.powf(s.alpha - 1.0);
+        let r2: Vec<f64> = initial_radii(scene, &core.points, s.radius).iter().map(|r| r * shrink).collect();
+        let n = r2.len();
+        Self {
+            core,
+            map: Vec::new(),
+            total_photons: s.pm_photons,
+            max_photons_stored,
+            radius_stats: ProgressiveStats::from_radii(r2),
+            tau: vec![[0.0; 3]; n],
+            traced: false,
+            truncated: false,
+            gathered: false,
+        }
+    }
+}
+
+impl Progressive for Pm<'_> {
+    /// Pass k traces one batch of photons into the map until the total is
+    /// reached or the map is full; the pass after that gathers once:
+    /// L = sum f Phi / (pi r^2 N_emitted).
+    fn run_pass(&mut self, pass: u64) -> PassWork {
+        if self.traced {
+            if !self.gathered {
+                let c = &mut self.core;
+                let f = &c.points.f;
+                c.grid.build(&c.points.position, &self.radius_stats.r2);
+                let n = c.points.position.len();
+                let mut m = vec![0u32; n];
+                // Gather in slices of the map so that the pair buffers stay
+                // bounded by one slice, not by the whole map.
+                let mut phi = vec![[0.0f64; 3]; n];
+                for slice in self.map.chunks(1 << 20) {
+                    c.gatherer.gather(&c.grid, &c.points.position, &c.points.normal, &self.radius_stats, slice,
+                        |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(), &mut m, &mut phi);
+                    for (t, p) in self.tau.iter_mut().zip(&phi) {
+                        t[0] += p[0];
+                        t[1] += p[1];
+                        t[2] += p[2];
+                    }
+                }
+                self.gathered = true;
+            }
+            return PassWork::default();
+        }
+        let emitted = self.core.trace_pass(pass);
+        if self.map.len() + self.core.photons.len() > self.max_photons_stored {
+            self.truncated = true;
+            self.traced = true;
+            // The pass that would overflow the map is discarded whole, so
+            // the map holds exactly the photons of the passes kept.
+            self.core.n_emitted -= emitted;
+            return PassWork { paths: 0, photons: 0 };
+        }
+        self.map.extend_from_slice(&self.core.photons);
+        if self.core.n_emitted >= self.total_photons {
+            self.traced = true;
+        }
+        PassWork { paths: 0, photons: emitted }
+    }
+
+    fn image(&self) -> Image {
+        let n_e = self.core.n_emitted.max(1) as f64;
+        self.core.image(|i| {
+            let r2 = self.radius_stats.r2[i];
+            let t = self.tau[i];
+            let k = 1.0 / (std::f64::consts::PI * r2 * n_e);
+            if self.gathered {
+                [t[0] * k, t[1] * k, t[2] * k]
+            } else {
+                [0.0; 3]
+            }
+        })
+    }
+
+    fn finish_stats(&self, stats: &mut RenderStats) {
+        self.core.finish_stats(stats);
+        stats.paths_traced = self.core.eye_paths;
+        stats.extra.insert("photon_map_photons".into(), (self.map.len() as u64).into());
+        stats.extra.insert("photon_map_bytes".into(), ((self.map.len() * std::mem::size_of::<Photon>()) as u64).into());
+        stats.extra.insert("photon_map_truncated_by_memory".into(), self.truncated.into());
+    }
+
+    fn rate_unit(&self) -> &'static str {
+        "photons/s"
+    }
+
+    fn done(&self) -> bool {
+        self.gathered
+    }
+}
