@@ -9,13 +9,13 @@ pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
     #[command(flatten)]
-    pub render: RenderArgs,
+    pub render: Box<RenderArgs>,
 }
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Render a scene (the built-in default scene when none is given).
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Print what a scene contains and which effects it calls for.
     Info(InfoArgs),
 }
@@ -146,7 +146,7 @@ pub fn parse_bytes(s: &str) -> Result<u64, String> {
     };
     let v: f64 = num.parse().map_err(|_| format!("`{s}` is not a size (examples: 512M, 1G)"))?;
     let bytes = v * mul as f64;
-    if !(bytes.is_finite() && bytes >= 1024.0 && bytes < 1.8e19) {
+    if !(bytes.is_finite() && (1024.0..1.8e19).contains(&bytes)) {
         return Err(format!("`{s}` must be at least 1K"));
     }
     Ok(bytes as u64)

@@ -71,13 +71,19 @@ fn run_info(a: InfoArgs) -> Result<()> {
     let c = &scene.camera;
     println!("scene:           {}", scene.source);
     println!("{}", scene.features());
-    println!("camera:          {}x{}, vertical fov {:.1} deg, aperture radius {}", c.width, c.height, c.fov_y.to_degrees(), c.aperture_radius);
+    println!(
+        "camera:          {}x{}, vertical fov {:.1} deg, aperture radius {}",
+        c.width,
+        c.height,
+        c.fov_y.to_degrees(),
+        c.aperture_radius
+    );
     let (lo, hi) = scene.bounds;
     println!("bounds:          [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}]", lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
     Ok(())
 }
 
-fn run_render(a: RenderArgs) -> Result<()> {
+fn run_render(a: Box<RenderArgs>) -> Result<()> {
     let accel = a.accel.parse().map_err(input_error)?;
     let load = LoadOptions { light_units: a.light_units.into(), accel };
     let mut scene = load_scene(a.scene.as_deref(), &load)?;
@@ -85,7 +91,8 @@ fn run_render(a: RenderArgs) -> Result<()> {
         scene.camera.width = w;
         scene.camera.height = h;
     }
-    let outputs: Vec<PathBuf> = if a.output.is_empty() { vec!["caustic.exr".into(), "caustic.png".into()] } else { a.output.clone() };
+    let outputs: Vec<PathBuf> =
+        if a.output.is_empty() { vec!["caustic.exr".into(), "caustic.png".into()] } else { a.output.clone() };
     for o in &outputs {
         match o.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
             Some("exr" | "png") => {}

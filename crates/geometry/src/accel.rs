@@ -59,15 +59,14 @@ impl Accel {
     /// Builds the structure over `triangles` (ids `0..n`) and `spheres`
     /// (ids `n..n + m`).
     pub fn build(triangles: &[[Vec3; 3]], spheres: &[Sphere], _backend: AccelBackend) -> Self {
-        let tris: Vec<Triangle> = triangles
-            .iter()
-            .map(|t| Triangle { v0: t[0].into(), v1: t[1].into(), v2: t[2].into() })
-            .collect();
+        let tris: Vec<Triangle> =
+            triangles.iter().map(|t| Triangle { v0: t[0].into(), v1: t[1].into(), v2: t[2].into() }).collect();
         let (bvh, leaf_tris, leaf_to_prim) = if tris.is_empty() {
             (None, Vec::new(), Vec::new())
         } else {
             let mut build_time = Duration::ZERO;
-            let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut build_time);
+            let bvh =
+                obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut build_time);
             let leaf_to_prim = bvh.primitive_indices.clone();
             let leaf_tris = leaf_to_prim.iter().map(|&i| {
                 let t = &tris[i as usize];

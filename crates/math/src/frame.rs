@@ -41,13 +41,8 @@ mod tests {
 
     #[test]
     fn frames_are_orthonormal_everywhere() {
-        let dirs = [
-            Vec3::Z,
-            -Vec3::Z,
-            Vec3::X,
-            Vec3::new(1e-8, 0.0, -1.0).normalize(),
-            Vec3::new(0.3, -0.4, 0.5).normalize(),
-        ];
+        let dirs =
+            [Vec3::Z, -Vec3::Z, Vec3::X, Vec3::new(1e-8, 0.0, -1.0).normalize(), Vec3::new(0.3, -0.4, 0.5).normalize()];
         for n in dirs {
             let f = Frame::from_normal(n);
             assert!((f.s.length() - 1.0).abs() < 1e-5);

@@ -51,7 +51,11 @@ impl Film {
         Image {
             width: self.width,
             height: self.height,
-            pixels: self.sum.iter().map(|s| Rgb::new((s[0] * inv) as f32, (s[1] * inv) as f32, (s[2] * inv) as f32)).collect(),
+            pixels: self
+                .sum
+                .iter()
+                .map(|s| Rgb::new((s[0] * inv) as f32, (s[1] * inv) as f32, (s[2] * inv) as f32))
+                .collect(),
         }
     }
 }

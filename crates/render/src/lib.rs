@@ -10,7 +10,9 @@ mod pt;
 mod stats;
 
 pub use film::{Film, Image};
-pub use photon_mapping::{initial_radii, PhotonMappingSettings, RADIUS_FOOTPRINTS, RADIUS_MAX_FRACTION, RADIUS_MIN_FRACTION};
+pub use photon_mapping::{
+    initial_radii, PhotonMappingSettings, RADIUS_FOOTPRINTS, RADIUS_MAX_FRACTION, RADIUS_MIN_FRACTION,
+};
 pub use pt::PtSettings;
 pub use stats::{peak_rss_bytes, RenderStats};
 
@@ -161,9 +163,21 @@ trait Progressive {
 
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
 /// image of every completed pass is returned.
-pub fn render(scene: &Scene, options: &RenderOptions, observer: &mut (dyn Observer + Send), cancel: &AtomicBool) -> Result<RenderOutput, String> {
-    let threads = if options.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { options.threads };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| format!("cannot start threads: {e}"))?;
+pub fn render(
+    scene: &Scene,
+    options: &RenderOptions,
+    observer: &mut (dyn Observer + Send),
+    cancel: &AtomicBool,
+) -> Result<RenderOutput, String> {
+    let threads = if options.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        options.threads
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| format!("cannot start threads: {e}"))?;
     pool.install(|| {
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),

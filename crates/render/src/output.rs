@@ -29,7 +29,10 @@ pub fn write_exr_half(path: &Path, image: &Image) -> Result<(), String> {
         Encoding { compression: Compression::PIZ, ..Encoding::FAST_LOSSLESS },
         pixels,
     );
-    exr::image::Image::from_layer(layer).write().to_file(path).map_err(|e| format!("{}: cannot write EXR: {e}", path.display()))
+    exr::image::Image::from_layer(layer)
+        .write()
+        .to_file(path)
+        .map_err(|e| format!("{}: cannot write EXR: {e}", path.display()))
 }
 
 /// Reads the RGB channels of an EXR file (any channel type).

@@ -13,7 +13,9 @@ use crate::{Image, PassWork, Progressive, RenderOptions, RenderStats};
 use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, Photon, PointGrid, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
-use caustic_tracer::{trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer};
+use caustic_tracer::{
+    trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer,
+};
 
 /// Default initial radius in pixel footprints at the point.
 pub const RADIUS_FOOTPRINTS: f32 = 2.0;
@@ -93,7 +95,12 @@ impl<'a> Core<'a> {
     fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
         let eye = EyeSettings { spp: s.spp, max_depth: s.max_depth, seed: options.seed };
         let (points, eye_stats) = trace_measurement_points(scene, &eye);
-        let photon_settings = PhotonSettings { photons_per_pass: s.photons_per_pass, max_depth: s.max_depth, rr_depth: 0, seed: options.seed };
+        let photon_settings = PhotonSettings {
+            photons_per_pass: s.photons_per_pass,
+            max_depth: s.max_depth,
+            rr_depth: 0,
+            seed: options.seed,
+        };
         Self {
             scene,
             points,
@@ -285,6 +292,7 @@ impl Progressive for Pppm<'_> {
         self.core.finish_stats(stats);
         stats.paths_traced = self.core.eye_paths;
         stats.extra.insert("radius".into(), pppm_radius2(self.r0_2, self.passes.max(1), self.alpha).sqrt().into());
+        stats.extra.insert("initial_radius".into(), self.r0_2.sqrt().into());
     }
 
     fn rate_unit(&self) -> &'static str {
@@ -346,8 +354,16 @@ impl Progressive for Pm<'_> {
                 // bounded by one slice, not by the whole map.
                 let mut phi = vec![[0.0f64; 3]; n];
                 for slice in self.map.chunks(1 << 20) {
-                    c.gatherer.gather(&c.grid, &c.points.position, &c.points.normal, &self.radius_stats, slice,
-                        |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(), &mut m, &mut phi);
+                    c.gatherer.gather(
+                        &c.grid,
+                        &c.points.position,
+                        &c.points.normal,
+                        &self.radius_stats,
+                        slice,
+                        |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+                        &mut m,
+                        &mut phi,
+                    );
                     for (t, p) in self.tau.iter_mut().zip(&phi) {
                         t[0] += p[0];
                         t[1] += p[1];

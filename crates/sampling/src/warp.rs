@@ -42,11 +42,8 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
     if o.x == 0.0 && o.y == 0.0 {
         return Vec2::ZERO;
     }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, 0.25 * PI * (o.y / o.x))
-    } else {
-        (o.y, 0.5 * PI - 0.25 * PI * (o.x / o.y))
-    };
+    let (r, theta) =
+        if o.x.abs() > o.y.abs() { (o.x, 0.25 * PI * (o.y / o.x)) } else { (o.y, 0.5 * PI - 0.25 * PI * (o.x / o.y)) };
     Vec2::new(r * theta.cos(), r * theta.sin())
 }
 
@@ -196,7 +193,12 @@ mod tests {
                 let mut inside_count = 0;
                 for i in 0..sub {
                     for j in 0..sub {
-                        let p = lo + cell * Vec2::new(x as f32 + (i as f32 + 0.5) / sub as f32, y as f32 + (j as f32 + 0.5) / sub as f32);
+                        let p = lo
+                            + cell
+                                * Vec2::new(
+                                    x as f32 + (i as f32 + 0.5) / sub as f32,
+                                    y as f32 + (j as f32 + 0.5) / sub as f32,
+                                );
                         if inside(p) {
                             inside_count += 1;
                         }
@@ -221,12 +223,24 @@ mod tests {
 
     #[test]
     fn disk_warp_is_uniform() {
-        check_area(concentric_disk, |p| p.length() <= 1.0 + 1e-6, concentric_disk_pdf(), Vec2::splat(-1.0), Vec2::splat(1.0));
+        check_area(
+            concentric_disk,
+            |p| p.length() <= 1.0 + 1e-6,
+            concentric_disk_pdf(),
+            Vec2::splat(-1.0),
+            Vec2::splat(1.0),
+        );
     }
 
     #[test]
     fn triangle_warp_is_uniform() {
         // Barycentrics (b0, b1) of the unit right triangle have density 2.
-        check_area(uniform_triangle, |b| b.x >= 0.0 && b.y >= 0.0 && b.x + b.y <= 1.0 + 1e-6, 2.0, Vec2::ZERO, Vec2::ONE);
+        check_area(
+            uniform_triangle,
+            |b| b.x >= 0.0 && b.y >= 0.0 && b.x + b.y <= 1.0 + 1e-6,
+            2.0,
+            Vec2::ZERO,
+            Vec2::ONE,
+        );
     }
 }

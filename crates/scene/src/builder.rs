@@ -110,7 +110,8 @@ impl SceneBuilder {
         }
         if mesh.indices.is_empty() {
             if self.materials[material.0 as usize].is_emissive() {
-                return Err(self.error(format!("{what}: zero-area light: the emissive mesh has no triangle with positive area")));
+                return Err(self
+                    .error(format!("{what}: zero-area light: the emissive mesh has no triangle with positive area")));
             }
             self.warn(format!("{what}: no triangles left; skipped"));
             return Ok(());
@@ -176,7 +177,9 @@ impl SceneBuilder {
             return Err(self.error("camera: position and orientation must be finite"));
         }
         if !(c.fov_y > 0.0 && c.fov_y < std::f32::consts::PI) {
-            return Err(self.error(format!("camera: field of view {} degrees must be in (0, 180)", c.fov_y.to_degrees())));
+            return Err(
+                self.error(format!("camera: field of view {} degrees must be in (0, 180)", c.fov_y.to_degrees()))
+            );
         }
         if !(c.aperture_radius.is_finite() && c.aperture_radius >= 0.0) {
             return Err(self.error("camera: aperture must be a non-negative finite number"));
@@ -229,7 +232,8 @@ impl SceneBuilder {
         let radius = (0.5 * (hi - lo).length()).max(1e-3);
         let fov = 40f32.to_radians();
         let dist = radius / (0.5 * fov).sin() * 1.05;
-        Camera::look_at(center + Vec3::new(0.0, 0.0, dist), center, Vec3::Y, fov, width, height).expect("valid framing camera")
+        Camera::look_at(center + Vec3::new(0.0, 0.0, dist), center, Vec3::Y, fov, width, height)
+            .expect("valid framing camera")
     }
 
     /// Validates everything and builds the scene with its acceleration structure.

@@ -21,13 +21,8 @@ pub struct SceneFeatures {
 impl SceneFeatures {
     pub fn of(scene: &Scene) -> Self {
         let mut f = SceneFeatures::default();
-        let used: BTreeSet<u32> = scene
-            .triangles
-            .material
-            .iter()
-            .chain(scene.spheres.iter().map(|s| &s.material))
-            .map(|m| m.0)
-            .collect();
+        let used: BTreeSet<u32> =
+            scene.triangles.material.iter().chain(scene.spheres.iter().map(|s| &s.material)).map(|m| m.0).collect();
         for &m in &used {
             let mat = &scene.materials[m as usize];
             f.material_kinds.insert(mat.kind_name());
@@ -55,11 +50,21 @@ impl SceneFeatures {
 
 impl fmt::Display for SceneFeatures {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let join = |s: &BTreeSet<&str>| if s.is_empty() { "none".to_string() } else { s.iter().copied().collect::<Vec<_>>().join(", ") };
+        let join = |s: &BTreeSet<&str>| {
+            if s.is_empty() {
+                "none".to_string()
+            } else {
+                s.iter().copied().collect::<Vec<_>>().join(", ")
+            }
+        };
         writeln!(f, "geometry:        {} triangles, {} analytic spheres", self.triangles, self.spheres)?;
         writeln!(f, "materials:       {}", join(&self.material_kinds))?;
         writeln!(f, "lights:          {} ({})", self.lights, join(&self.light_kinds))?;
-        writeln!(f, "delta lights:    {}", if self.has_delta_light { "yes (only photon mapping renders their caustics)" } else { "no" })?;
+        writeln!(
+            f,
+            "delta lights:    {}",
+            if self.has_delta_light { "yes (only photon mapping renders their caustics)" } else { "no" }
+        )?;
         writeln!(f, "specular:        {}", if self.has_specular { "yes (mirror or glass)" } else { "no" })?;
         write!(f, "camera aperture: {}", if self.camera_aperture { "yes (depth of field)" } else { "no (pinhole)" })
     }

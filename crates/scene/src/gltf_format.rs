@@ -54,8 +54,10 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
     let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read the file: {e}")))?;
     check_glb_header(&bytes).map_err(err)?;
     let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| {
+        let detail = e.to_string();
         err(format!(
-            "not a valid glTF 2.0 file: {e}. Check that it is a .gltf (JSON) or .glb file written by a glTF 2.0 exporter"
+            "not a valid glTF 2.0 file: {}. Check that it is a .gltf (JSON) or .glb file written by a glTF 2.0 exporter",
+            detail.trim_end_matches(';')
         ))
     })?;
     let gltf::Gltf { document, blob } = gltf;
@@ -68,39 +70,40 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
     let mut b = SceneBuilder::new(path);
     let instances = walk_scene(&document, &mut b).map_err(err)?;
 
+    let nodes: Vec<gltf::Node> = document.nodes().collect();
     let mut materials = MaterialTable::default();
     let mut meshes: HashMap<usize, Vec<LocalPrimitive>> = HashMap::new();
     for inst in &instances {
-        let node = document.nodes().nth(inst.node).ok_or_else(|| err(format!("node {} does not exist", inst.node)))?;
+        let node = &nodes[inst.node];
         let Some(mesh) = node.mesh() else { continue };
         if node.skin().is_some() && inst.first_visit {
-            b.warn(format!("{}: skinning is not supported; the mesh is rendered in its bind pose", node_name(&node)));
+            b.warn(format!("{}: skinning is not supported; the mesh is rendered in its bind pose", node_name(node)));
         }
-        if !meshes.contains_key(&mesh.index()) {
-            let prims = read_mesh(&mesh, &buffers, &mut b).map_err(err)?;
-            meshes.insert(mesh.index(), prims);
-        }
-        for prim in &meshes[&mesh.index()] {
+        let prims = match meshes.entry(mesh.index()) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => e.insert(read_mesh(&mesh, &buffers, &mut b).map_err(err)?),
+        };
+        for prim in prims.iter() {
             let id = materials.get(&document, prim.material, &mut b)?;
             let mut world_mesh = prim.mesh.clone();
             world_mesh.transform(&inst.world);
-            b.add_mesh(world_mesh, id, &format!("{} on {}", prim.what, node_name(&node)))?;
+            b.add_mesh(world_mesh, id, &format!("{} on {}", prim.what, node_name(node)))?;
         }
     }
 
     for inst in &instances {
-        let Some(node) = document.nodes().nth(inst.node) else { continue };
+        let node = &nodes[inst.node];
         if let Some(light) = node.light() {
-            add_light(&mut b, path, &light, &node, &inst.world, options.light_units)?;
+            add_light(&mut b, path, &light, node, &inst.world, options.light_units)?;
         }
     }
 
     let camera_instance = instances.iter().find_map(|inst| {
-        let node = document.nodes().nth(inst.node)?;
+        let node = &nodes[inst.node];
         node.camera().map(|c| (c, node, inst.world))
     });
     if let Some((camera, node, world)) = camera_instance {
-        let what = format!("camera `{}` on {}", camera.name().unwrap_or("unnamed"), node_name(&node));
+        let what = format!("camera `{}` on {}", camera.name().unwrap_or("unnamed"), node_name(node));
         match camera.projection() {
             gltf::camera::Projection::Perspective(p) => {
                 let cam = perspective_camera(&p, &world).map_err(|m| err(format!("{what}: {m}")))?;
@@ -166,7 +169,11 @@ fn load_buffers(document: &Document, path: &Path, mut blob: Option<Vec<u8>>) -> 
         };
         let data = buffer::Data::from_source_and_blob(buf.source(), Some(base), &mut blob).map_err(|e| {
             let hint = match buf.source() {
-                buffer::Source::Bin => "the .glb file has no BIN chunk",
+                buffer::Source::Bin => "the .glb file has no BIN chunk, or several buffers claim it",
+                buffer::Source::Uri(uri) if uri.starts_with("data:") => "the data URI is not valid base64",
+                buffer::Source::Uri(uri) if uri.contains(':') && !uri.starts_with("file:") => {
+                    "only relative paths, file: and data: URIs are supported"
+                }
                 buffer::Source::Uri(_) => "check that the file exists next to the glTF and is readable",
             };
             format!("{what}: cannot load: {e} ({hint})")
@@ -343,11 +350,7 @@ fn read_mesh(mesh: &gltf::Mesh, buffers: &[buffer::Data], b: &mut SceneBuilder) 
                 .map(|c| Vec3::new(c[0], c[1], c[2]))
                 .collect();
             if normals.len() != positions.len() {
-                b.warn(format!(
-                    "{what}: {} normals for {} positions; normals ignored",
-                    normals.len(),
-                    positions.len()
-                ));
+                b.warn(format!("{what}: {} normals for {} positions; normals ignored", normals.len(), positions.len()));
                 normals.clear();
             }
         }
@@ -359,11 +362,7 @@ fn read_mesh(mesh: &gltf::Mesh, buffers: &[buffer::Data], b: &mut SceneBuilder) 
                 .map(|c| Vec2::new(c[0], c[1]))
                 .collect();
             if uvs.len() != positions.len() {
-                b.warn(format!(
-                    "{what}: {} texture coordinates for {} positions; ignored",
-                    uvs.len(),
-                    positions.len()
-                ));
+                b.warn(format!("{what}: {} texture coordinates for {} positions; ignored", uvs.len(), positions.len()));
                 uvs.clear();
             }
         }
@@ -397,9 +396,9 @@ fn read_mesh(mesh: &gltf::Mesh, buffers: &[buffer::Data], b: &mut SceneBuilder) 
 
 /// The bytes of a buffer view.
 fn view_bytes<'a>(view: &buffer::View, buffers: &'a [buffer::Data]) -> Result<&'a [u8], String> {
-    let data = buffers
-        .get(view.buffer().index())
-        .ok_or_else(|| format!("buffer view {} refers to buffer {}, which does not exist", view.index(), view.buffer().index()))?;
+    let data = buffers.get(view.buffer().index()).ok_or_else(|| {
+        format!("buffer view {} refers to buffer {}, which does not exist", view.index(), view.buffer().index())
+    })?;
     let start = view.offset();
     let range = start.checked_add(view.length()).and_then(|end| data.get(start..end));
     range.ok_or_else(|| {
@@ -441,7 +440,8 @@ fn read_accessor<T: Copy + Default>(
                 ));
             }
             let start = acc.offset();
-            let end = (count - 1).checked_mul(stride).and_then(|s| s.checked_add(start)).and_then(|s| s.checked_add(elem));
+            let end =
+                (count - 1).checked_mul(stride).and_then(|s| s.checked_add(start)).and_then(|s| s.checked_add(elem));
             match end {
                 Some(end) if end <= bytes.len() => {}
                 _ => {
@@ -463,7 +463,9 @@ fn read_accessor<T: Copy + Default>(
         }
         None => {
             if count > MAX_VIEWLESS_ELEMENTS {
-                return Err(format!("(accessor {id}): count {count} is implausibly large for an accessor without data"));
+                return Err(format!(
+                    "(accessor {id}): count {count} is implausibly large for an accessor without data"
+                ));
             }
             vec![T::default(); count * n]
         }
@@ -475,7 +477,8 @@ fn read_accessor<T: Copy + Default>(
         }
         let idx = sparse.indices();
         let idx_size = idx.index_type().size();
-        let idx_bytes = view_bytes(&idx.view(), buffers).map_err(|e| format!("(accessor {id}, sparse indices): {e}"))?;
+        let idx_bytes =
+            view_bytes(&idx.view(), buffers).map_err(|e| format!("(accessor {id}, sparse indices): {e}"))?;
         let val_bytes =
             view_bytes(&sparse.values().view(), buffers).map_err(|e| format!("(accessor {id}, sparse values): {e}"))?;
         let idx_start = idx.offset();
@@ -491,7 +494,8 @@ fn read_accessor<T: Copy + Default>(
             let target = match idx_size {
                 1 => idx_bytes[at] as usize,
                 2 => u16::from_le_bytes([idx_bytes[at], idx_bytes[at + 1]]) as usize,
-                _ => u32::from_le_bytes([idx_bytes[at], idx_bytes[at + 1], idx_bytes[at + 2], idx_bytes[at + 3]]) as usize,
+                _ => u32::from_le_bytes([idx_bytes[at], idx_bytes[at + 1], idx_bytes[at + 2], idx_bytes[at + 3]])
+                    as usize,
             };
             if target >= count {
                 return Err(format!("(accessor {id}): sparse index {target} is out of range for {count} elements"));
@@ -574,7 +578,12 @@ struct MaterialTable {
 }
 
 impl MaterialTable {
-    fn get(&mut self, document: &Document, index: Option<usize>, b: &mut SceneBuilder) -> Result<MaterialId, SceneError> {
+    fn get(
+        &mut self,
+        document: &Document,
+        index: Option<usize>,
+        b: &mut SceneBuilder,
+    ) -> Result<MaterialId, SceneError> {
         if let Some(&id) = self.ids.get(&index) {
             return Ok(id);
         }
@@ -587,7 +596,11 @@ impl MaterialTable {
             None => {
                 // The glTF default: white, metallic 1, roughness 1 and single
                 // sided, which the rule above makes a white Lambertian.
-                let m = Material { kind: MaterialKind::Diffuse { reflectance: Rgb::WHITE }, emission: Rgb::BLACK, two_sided: false };
+                let m = Material {
+                    kind: MaterialKind::Diffuse { reflectance: Rgb::WHITE },
+                    emission: Rgb::BLACK,
+                    two_sided: false,
+                };
                 b.add_material("glTF default material", m)?
             }
         };
@@ -629,7 +642,10 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Mat
         ignored.push("emissiveTexture");
     }
     if !ignored.is_empty() {
-        b.warn(format!("{what}: textures are not supported; {} ignored, the factors alone are used", ignored.join(" and ")));
+        b.warn(format!(
+            "{what}: textures are not supported; {} ignored, the factors alone are used",
+            ignored.join(" and ")
+        ));
     }
     if m.alpha_mode() == gltf::material::AlphaMode::Blend {
         b.warn(format!("{what}: alphaMode BLEND is ignored; the surface is opaque"));

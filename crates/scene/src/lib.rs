@@ -52,6 +52,12 @@ pub fn load_default(options: &LoadOptions) -> Result<Scene, SceneError> {
     toml_format::load_str(DEFAULT_SCENE_TOML, Path::new("<built-in default scene>"), Path::new("."), options)
 }
 
+/// Loads a native-format scene from text. `name` stands for the file in
+/// error messages and `dir` resolves relative mesh paths.
+pub fn load_toml_str(text: &str, name: &Path, dir: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
+    toml_format::load_str(text, name, dir, options)
+}
+
 /// Loads a scene file, choosing the format by extension: `.toml`, `.gltf`,
 /// `.glb` or `.obj`.
 pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {

@@ -133,7 +133,13 @@ impl LightSet {
                 let d = position - p;
                 let dist2 = d.length_squared();
                 let dist = dist2.sqrt();
-                (dist > 0.0).then(|| LightSample { wi: d / dist, distance: dist, li: intensity / dist2, pdf: 1.0, delta: true })
+                (dist > 0.0).then(|| LightSample {
+                    wi: d / dist,
+                    distance: dist,
+                    li: intensity / dist2,
+                    pdf: 1.0,
+                    delta: true,
+                })
             }
             Light::Spot { position, direction, intensity, cos_inner, cos_outer } => {
                 let d = position - p;
@@ -144,15 +150,17 @@ impl LightSet {
                 }
                 let wi = d / dist;
                 let fall = spot_falloff((-wi).dot(direction), cos_inner, cos_outer);
-                (fall > 0.0).then(|| LightSample { wi, distance: dist, li: intensity * (fall / dist2), pdf: 1.0, delta: true })
+                (fall > 0.0).then(|| LightSample {
+                    wi,
+                    distance: dist,
+                    li: intensity * (fall / dist2),
+                    pdf: 1.0,
+                    delta: true,
+                })
             }
-            Light::Directional { direction, irradiance } => Some(LightSample {
-                wi: -direction,
-                distance: f32::INFINITY,
-                li: irradiance,
-                pdf: 1.0,
-                delta: true,
-            }),
+            Light::Directional { direction, irradiance } => {
+                Some(LightSample { wi: -direction, distance: f32::INFINITY, li: irradiance, pdf: 1.0, delta: true })
+            }
             Light::Area { first, count, radiance, area } => {
                 let (q, n) = self.sample_area_point(first, count, u_pick, u);
                 let d = q - p;
@@ -294,7 +302,13 @@ mod tests {
     fn spot_power_matches_numerical_integral() {
         let set = LightSet::default();
         let (ci, co) = (0.9f32, 0.7f32);
-        let light = Light::Spot { position: Vec3::ZERO, direction: Vec3::Z, intensity: Rgb::WHITE, cos_inner: ci, cos_outer: co };
+        let light = Light::Spot {
+            position: Vec3::ZERO,
+            direction: Vec3::Z,
+            intensity: Rgb::WHITE,
+            cos_inner: ci,
+            cos_outer: co,
+        };
         let n = 100_000;
         let integral: f64 = (0..n)
             .map(|i| {

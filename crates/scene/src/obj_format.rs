@@ -48,7 +48,10 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
                         let material = convert_material(m, &mut b);
                         b.add_material(&m.name, material)?
                     }
-                    None => b.add_material("OBJ default material", Material::new(MaterialKind::Diffuse { reflectance: Rgb::WHITE }))?,
+                    None => b.add_material(
+                        "OBJ default material",
+                        Material::new(MaterialKind::Diffuse { reflectance: Rgb::WHITE }),
+                    )?,
                 };
                 ids.insert(index, id);
                 id
@@ -213,7 +216,12 @@ fn check_obj(text: &str) -> Result<CheckedObj, String> {
     }
     let totals = [nv, nvt, nvn];
     let mut seen = [0usize; 3];
-    let mut out = CheckedObj { text: String::with_capacity(text.len()), used_names: Vec::new(), lines_skipped: 0, small_faces: 0 };
+    let mut out = CheckedObj {
+        text: String::with_capacity(text.len()),
+        used_names: Vec::new(),
+        lines_skipped: 0,
+        small_faces: 0,
+    };
     for (i, line) in text.lines().enumerate() {
         let n = i + 1;
         let words: Vec<&str> = line.split_whitespace().collect();
@@ -223,7 +231,10 @@ fn check_obj(text: &str) -> Result<CheckedObj, String> {
             Some("v") => {
                 let nums = parse_numbers(rest);
                 match nums.as_deref() {
-                    Some([_, _, _]) | Some([_, _, _, _, _, _]) => {}
+                    Some([_, _, _]) => {}
+                    // Vertex colours are not used, and dropping them keeps the
+                    // parser from rejecting files that colour only some vertices.
+                    Some([_, _, _, _, _, _]) => replaced = Some(format!("v {} {} {}", rest[0], rest[1], rest[2])),
                     Some([_, _, _, w]) if *w != 0.0 => {}
                     Some([_, _, _, _]) => return Err(format!("line {n}: the vertex weight w is 0: `{line}`")),
                     _ => {
@@ -239,7 +250,12 @@ fn check_obj(text: &str) -> Result<CheckedObj, String> {
                 match parse_numbers(rest).as_deref() {
                     Some([u]) => replaced = Some(format!("vt {u} 0")),
                     Some([_, _, ..]) => {}
-                    _ => return Err(format!("line {n}: a texture coordinate needs one to three numbers: `{}`", line.trim())),
+                    _ => {
+                        return Err(format!(
+                            "line {n}: a texture coordinate needs one to three numbers: `{}`",
+                            line.trim()
+                        ))
+                    }
                 }
                 seen[1] += 1;
             }
@@ -303,7 +319,11 @@ fn check_face_vertex(v: &str, seen: &[usize; 3], totals: &[usize; 3]) -> Result<
             x => x as u64 <= totals[k] as u64,
         };
         if !ok {
-            return Err(format!("{} index {x} is out of range: the file defines {} of them", KIND[k], if x < 0 { seen[k] } else { totals[k] }));
+            return Err(format!(
+                "{} index {x} is out of range: the file defines {} of them",
+                KIND[k],
+                if x < 0 { seen[k] } else { totals[k] }
+            ));
         }
     }
     Ok(())
@@ -334,15 +354,11 @@ fn check_mtl(text: &str) -> Result<String, String> {
                     }
                 }
             }
-            Some(key @ ("Ns" | "Ni" | "d")) => {
-                if rest.first().and_then(|w| w.parse::<f32>().ok()).is_none() {
-                    return Err(format!("line {n}: `{key}` needs a number: `{}`", line.trim()));
-                }
+            Some(key @ ("Ns" | "Ni" | "d")) if rest.first().and_then(|w| w.parse::<f32>().ok()).is_none() => {
+                return Err(format!("line {n}: `{key}` needs a number: `{}`", line.trim()));
             }
-            Some("illum") => {
-                if rest.first().and_then(|w| w.parse::<u8>().ok()).is_none() {
-                    return Err(format!("line {n}: `illum` needs an illumination model number 0 to 10: `{}`", line.trim()));
-                }
+            Some("illum") if rest.first().and_then(|w| w.parse::<u8>().ok()).is_none() => {
+                return Err(format!("line {n}: `illum` needs an illumination model number 0 to 10: `{}`", line.trim()));
             }
             Some("newmtl") if line.trim().len() <= "newmtl".len() => {
                 return Err(format!("line {n}: `newmtl` needs a material name"));

@@ -12,7 +12,7 @@ use std::path::Path;
 
 /// A colour given as one number (grey) or three.
 #[derive(Deserialize, Clone, Copy, Debug)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a colour: one number or [r, g, b]")]
 enum Color {
     Grey(f32),
     Rgb([f32; 3]),
@@ -29,7 +29,7 @@ impl Color {
 
 /// A scale given as one number (uniform) or three.
 #[derive(Deserialize, Clone, Copy, Debug)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a scale: one number or [x, y, z]")]
 enum Scale {
     Uniform(f32),
     PerAxis([f32; 3]),
@@ -152,14 +152,15 @@ fn default_outer() -> f32 {
 
 /// Loads a native scene file.
 pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|e| SceneError::new(path, format!("cannot read the file: {e}")))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| SceneError::new(path, format!("cannot read the file: {e}")))?;
     let dir = path.parent().unwrap_or(Path::new("."));
     load_str(&text, path, dir, options)
 }
 
 /// Loads a native scene from text; `dir` resolves relative mesh paths.
 pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
-    let file: File = toml::from_str(text).map_err(|e| SceneError::new(path, format!("malformed scene: {e}")))?;
+    let file: File = toml::from_str(text).map_err(|e| SceneError::new(path, describe_toml_error(text, &e)))?;
     let mut b = SceneBuilder::new(path);
     for (name, m) in &file.materials {
         b.add_material(name, material(m))?;
@@ -186,7 +187,9 @@ pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> R
     if let Some(c) = &file.camera {
         let (w, h) = c.resolution.map(|r| (r[0], r[1])).unwrap_or(DEFAULT_RESOLUTION);
         let cam = Camera::look_at(c.position.into(), c.look_at.into(), c.up.into(), c.fov.to_radians(), w, h)
-            .ok_or_else(|| SceneError::new(path, "camera: `look_at` equals `position`, or `up` is parallel to the view"))?;
+            .ok_or_else(|| {
+                SceneError::new(path, "camera: `look_at` equals `position`, or `up` is parallel to the view")
+            })?;
         let cam = Camera {
             aperture_radius: c.aperture,
             focus_distance: c.focus_distance.unwrap_or(cam.focus_distance),
@@ -196,6 +199,20 @@ pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> R
     }
     let _ = options.light_units;
     b.build(options.accel)
+}
+
+/// One line: where in the file the problem is, and what it is.
+fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim().replace('\n', " ");
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("malformed scene at line {line}, column {column}: {message}")
+        }
+        None => format!("malformed scene: {message}"),
+    }
 }
 
 fn material(m: &MaterialDesc) -> Material {
@@ -210,16 +227,24 @@ fn material(m: &MaterialDesc) -> Material {
             emission: emission.map_or(Rgb::BLACK, Color::rgb),
             two_sided: true,
         },
-        MaterialDesc::Dielectric { ior, tint } => Material::new(MaterialKind::Dielectric { ior: *ior, tint: tint.map_or(Rgb::WHITE, Color::rgb) }),
+        MaterialDesc::Dielectric { ior, tint } => {
+            Material::new(MaterialKind::Dielectric { ior: *ior, tint: tint.map_or(Rgb::WHITE, Color::rgb) })
+        }
     }
 }
 
 fn shape_mesh(s: &ShapeDesc, dir: &Path) -> Result<Mesh, String> {
     let segments = s.segments.unwrap_or(64);
-    if segments < 3 || segments > 1 << 14 {
+    if !(3..=1 << 14).contains(&segments) {
         return Err(format!("segments = {segments} must be between 3 and 16384"));
     }
-    let unused = |name: &str, present: bool| if present { Err(format!("`{name}` does not apply to a {}", s.kind)) } else { Ok(()) };
+    let unused = |name: &str, present: bool| {
+        if present {
+            Err(format!("`{name}` does not apply to a {}", s.kind))
+        } else {
+            Ok(())
+        }
+    };
     if s.kind != "mesh" {
         unused("file", s.file.is_some())?;
     }
@@ -289,7 +314,9 @@ fn transform(s: &ShapeDesc) -> Result<Mat4, String> {
     if !r.is_finite() || !t.is_finite() {
         return Err("translate and rotate must be finite".into());
     }
-    let rot = Quat::from_rotation_z(r.z.to_radians()) * Quat::from_rotation_y(r.y.to_radians()) * Quat::from_rotation_x(r.x.to_radians());
+    let rot = Quat::from_rotation_z(r.z.to_radians())
+        * Quat::from_rotation_y(r.y.to_radians())
+        * Quat::from_rotation_x(r.x.to_radians());
     Ok(Mat4::from_scale_rotation_translation(scale, rot, t))
 }
 
@@ -308,7 +335,9 @@ fn add_light(b: &mut SceneBuilder, l: &LightDesc, what: &str) -> Result<(), Resu
             };
             let d = d.try_normalize().ok_or(Ok("the direction is zero".to_string()))?;
             if !(0.0..=180.0).contains(outer_angle) || !(0.0..=*outer_angle).contains(inner_angle) {
-                return Err(Ok(format!("need 0 <= inner_angle ({inner_angle}) <= outer_angle ({outer_angle}) <= 180 degrees")));
+                return Err(Ok(format!(
+                    "need 0 <= inner_angle ({inner_angle}) <= outer_angle ({outer_angle}) <= 180 degrees"
+                )));
             }
             let light = Light::Spot {
                 position: p,

@@ -53,7 +53,13 @@ pub struct Scatter {
 /// (importance transport) the weight carries the adjoint correction
 /// `|wo . ns| |wi . ng| / (|wo . ng| |wi . ns|)` of Veach's thesis (5.3.2).
 #[inline]
-pub fn scatter<S: Sampler>(hit: &SurfaceHit, sh: &Shading, dir: Vec3, mode: TransportMode, sampler: &mut S) -> Option<Scatter> {
+pub fn scatter<S: Sampler>(
+    hit: &SurfaceHit,
+    sh: &Shading,
+    dir: Vec3,
+    mode: TransportMode,
+    sampler: &mut S,
+) -> Option<Scatter> {
     let u_lobe = sampler.next_1d();
     let u = sampler.next_2d();
     let s = sh.bsdf.sample(sh.wo, u_lobe, u, mode)?;

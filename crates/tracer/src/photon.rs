@@ -61,7 +61,14 @@ impl<T: Send> PhotonTracer<T> {
     /// Traces pass `pass` and writes every deposit, converted by `make`, to
     /// `out` in photon order (cleared first). Photon `j` of pass `p` draws
     /// from the stream `(seed, p, j)`.
-    pub fn trace(&mut self, scene: &Scene, s: &PhotonSettings, pass: u64, out: &mut Vec<T>, make: impl Fn(&PhotonHit) -> T + Sync) -> PhotonPassStats {
+    pub fn trace(
+        &mut self,
+        scene: &Scene,
+        s: &PhotonSettings,
+        pass: u64,
+        out: &mut Vec<T>,
+        make: impl Fn(&PhotonHit) -> T + Sync,
+    ) -> PhotonPassStats {
         let n_chunks = s.photons_per_pass.div_ceil(PHOTON_CHUNK) as usize;
         self.chunks.resize_with(n_chunks, Vec::new);
         let stats: PhotonPassStats = self
@@ -96,7 +103,14 @@ impl<T: Send> PhotonTracer<T> {
 /// Traces photon `j` of a pass: emission by power, then scattering with
 /// the flux update `phi *= f |cos| / pdf` and Russian roulette.
 #[inline]
-fn trace_photon(scene: &Scene, s: &PhotonSettings, pass: u64, j: u64, st: &mut PhotonPassStats, deposit: &mut impl FnMut(&PhotonHit)) {
+fn trace_photon(
+    scene: &Scene,
+    s: &PhotonSettings,
+    pass: u64,
+    j: u64,
+    st: &mut PhotonPassStats,
+    deposit: &mut impl FnMut(&PhotonHit),
+) {
     let mut rng = PathRng::new(s.seed ^ PHOTON_STREAM, pass, j);
     let (li, pmf, _) = scene.light_distribution.sample(rng.next_1d());
     let light = &scene.lights.lights[li];

@@ -1,0 +1,340 @@
+//! The native TOML format: a scene using every material kind, shape type,
+//! transform and light type loads with the expected contents, and each kind
+//! of malformed file is an error naming the file and the problem.
+
+use caustic_materials::MaterialKind;
+use caustic_math::{Rgb, Vec3};
+use caustic_scene::{load, Light, LoadOptions, Scene, SceneError};
+use std::path::{Path, PathBuf};
+
+fn temp_dir(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("caustic-toml-tests-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn load_safely(path: &Path) -> Result<Scene, SceneError> {
+    match std::panic::catch_unwind(|| load(path, &LoadOptions::default())) {
+        Ok(r) => r,
+        Err(_) => panic!("loading {} panicked", path.display()),
+    }
+}
+
+/// Two objects in one OBJ file, merged into one mesh by `type = "mesh"`:
+/// a triangle and a quad, 3 triangles in all.
+const TWO_OBJECTS: &str = "\
+o tri
+v 0 0 0
+v 1 0 0
+v 0 1 0
+f 1 2 3
+o quad
+v 0 0 1
+v 1 0 1
+v 1 1 1
+v 0 1 1
+f 4 5 6 7
+";
+
+const FULL: &str = r#"
+[camera]
+position = [0.0, 1.0, 6.0]
+look_at = [0.0, 1.0, 0.0]
+up = [0.0, 1.0, 0.0]
+fov = 45.0
+aperture = 0.01
+focus_distance = 5.5
+resolution = [320, 240]
+
+[materials.white]
+type = "diffuse"
+reflectance = [0.7, 0.7, 0.7]
+
+[materials.grey]
+type = "diffuse"
+reflectance = 0.5
+two_sided = false
+
+[materials.lamp]
+type = "diffuse"
+reflectance = 0.5
+emission = [4.0, 4.0, 4.0]
+two_sided = false
+
+[materials.mirror]
+type = "mirror"
+reflectance = [0.9, 0.9, 0.9]
+
+[materials.chrome]
+type = "mirror"
+
+[materials.glass]
+type = "dielectric"
+ior = 1.33
+tint = [0.95, 1.0, 0.95]
+
+[[shapes]]
+name = "floor"
+type = "quad"
+material = "white"
+rotate = [-90.0, 0.0, 0.0]
+scale = 3.0
+
+[[shapes]]
+type = "cuboid"
+material = "glass"
+scale = [0.3, 0.5, 0.3]
+translate = [1.0, 0.5, 0.0]
+
+[[shapes]]
+type = "sphere"
+material = "mirror"
+segments = 16
+scale = 0.4
+translate = [-1.0, 0.4, 0.0]
+
+[[shapes]]
+name = "lamp"
+type = "disk"
+material = "lamp"
+segments = 12
+rotate = [90.0, 0.0, 0.0]
+scale = 0.3
+translate = [0.0, 2.5, 0.0]
+
+[[shapes]]
+name = "pipe"
+type = "cylinder"
+material = "chrome"
+caps = false
+segments = 8
+matrix = [0.2, 0.0, 0.0, 0.0,  0.0, 0.2, 0.0, 1.0,  0.0, 0.0, 0.2, -1.0,  0.0, 0.0, 0.0, 1.0]
+
+[[shapes]]
+type = "torus"
+material = "grey"
+major_radius = 0.5
+minor_radius = 0.1
+segments = 12
+translate = [0.0, 0.1, 1.0]
+flip_normals = true
+
+[[shapes]]
+name = "objects"
+type = "mesh"
+file = "two_objects.obj"
+material = "white"
+translate = [0.0, 0.0, 2.0]
+
+[[lights]]
+type = "point"
+position = [0.0, 2.0, 0.0]
+intensity = 3.0
+
+[[lights]]
+type = "spot"
+position = [1.0, 2.0, 0.0]
+look_at = [1.0, 0.0, 0.0]
+intensity = [5.0, 4.0, 3.0]
+inner_angle = 10.0
+outer_angle = 30.0
+
+[[lights]]
+type = "directional"
+direction = [0.0, -1.0, 0.0]
+irradiance = 0.5
+
+[[lights]]
+type = "sphere"
+center = [0.0, 3.0, 0.0]
+radius = 0.1
+radiance = [10.0, 10.0, 10.0]
+"#;
+
+#[test]
+fn a_scene_with_every_feature_loads() {
+    let dir = temp_dir("full");
+    std::fs::write(dir.join("two_objects.obj"), TWO_OBJECTS).unwrap();
+    let path = dir.join("full.toml");
+    std::fs::write(&path, FULL).unwrap();
+    let scene = load_safely(&path).unwrap();
+
+    // Six named materials plus the sphere light's emitter.
+    assert_eq!(scene.materials.len(), 7, "{:?}", scene.material_names);
+    let by_name = |n: &str| scene.materials[scene.material_names.iter().position(|m| m == n).unwrap()];
+    assert_eq!(by_name("glass").kind, MaterialKind::Dielectric { ior: 1.33, tint: Rgb::new(0.95, 1.0, 0.95) });
+    assert_eq!(by_name("chrome").kind, MaterialKind::Mirror { reflectance: Rgb::WHITE });
+    assert_eq!(by_name("grey").kind, MaterialKind::Diffuse { reflectance: Rgb::splat(0.5) });
+    assert!(!by_name("grey").two_sided);
+    assert_eq!(by_name("lamp").emission, Rgb::splat(4.0));
+
+    // The disk is an area light, then the sphere, then the punctual lights.
+    let l = &scene.lights.lights;
+    assert_eq!(l.len(), 5, "{l:?}");
+    assert!(matches!(l[0], Light::Area { count: 12, .. }), "{:?}", l[0]);
+    assert!(matches!(l[1], Light::Sphere { radius, .. } if radius == 0.1));
+    assert!(matches!(l[2], Light::Point { intensity, .. } if intensity == Rgb::splat(3.0)));
+    match l[3] {
+        Light::Spot { direction, cos_inner, cos_outer, .. } => {
+            assert!((direction - Vec3::NEG_Y).length() < 1e-6);
+            assert!((cos_inner - 10f32.to_radians().cos()).abs() < 1e-6);
+            assert!((cos_outer - 30f32.to_radians().cos()).abs() < 1e-6);
+        }
+        other => panic!("expected a spot light, got {other:?}"),
+    }
+    assert!(matches!(l[4], Light::Directional { irradiance, .. } if irradiance == Rgb::splat(0.5)));
+    assert_eq!(scene.spheres.len(), 1);
+    // The lamp disk faces down after its rotation.
+    assert!((scene.lights.emitters[0].n - Vec3::NEG_Y).length() < 1e-5);
+
+    // The OBJ's two objects are merged: 3 triangles, plus the floor's 2.
+    let white = scene.material_names.iter().position(|m| m == "white").unwrap() as u32;
+    let white_tris = scene.triangles.material.iter().filter(|m| m.0 == white).count();
+    assert_eq!(white_tris, 5);
+
+    // The cylinder is placed by its row-major matrix.
+    let chrome = scene.material_names.iter().position(|m| m == "chrome").unwrap() as u32;
+    for (t, p) in scene.triangles.positions.iter().enumerate() {
+        if scene.triangles.material[t].0 == chrome {
+            for q in p {
+                assert!(
+                    q.x.abs() <= 0.2 + 1e-5 && (q.y - 1.0).abs() <= 0.2 + 1e-5 && (q.z + 1.0).abs() <= 0.2 + 1e-5,
+                    "{q}"
+                );
+            }
+        }
+    }
+
+    let c = &scene.camera;
+    assert_eq!((c.width, c.height), (320, 240));
+    assert!((c.position - Vec3::new(0.0, 1.0, 6.0)).length() < 1e-6);
+    assert!((c.forward - Vec3::NEG_Z).length() < 1e-6);
+    assert!((c.fov_y - 45f32.to_radians()).abs() < 1e-6);
+    assert_eq!(c.aperture_radius, 0.01);
+    assert_eq!(c.focus_distance, 5.5);
+    // The floor spans [-3, 3] in x and z; the sphere light reaches y = 3.1.
+    assert!((scene.bounds.0.x + 3.0).abs() < 1e-5 && (scene.bounds.1.y - 3.1).abs() < 1e-5, "{:?}", scene.bounds);
+    assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A valid small scene that the malformed cases start from.
+const BASE: &str = r#"
+[materials.white]
+type = "diffuse"
+reflectance = [0.5, 0.5, 0.5]
+
+[materials.lamp]
+type = "diffuse"
+reflectance = 0.5
+emission = 2.0
+
+[[shapes]]
+type = "quad"
+material = "white"
+
+[[shapes]]
+type = "disk"
+material = "lamp"
+translate = [0.0, 0.0, 1.0]
+"#;
+
+#[test]
+fn the_base_scene_loads() {
+    let dir = temp_dir("base");
+    let path = dir.join("base.toml");
+    std::fs::write(&path, BASE).unwrap();
+    let scene = load_safely(&path).unwrap();
+    assert_eq!(scene.lights.lights.len(), 1);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn malformed_scenes_are_errors_naming_the_file_and_the_problem() {
+    let dir = temp_dir("malformed");
+    let cases: [(&str, String, &[&str]); 13] = [
+        ("syntax", format!("{BASE}\n[camera\nposition = [0, 0, 1]\n"), &["line"]),
+        (
+            "unknown_key",
+            format!("{BASE}\n[camera]\npositon = [0.0, 0.0, 3.0]\nlook_at = [0.0, 0.0, 0.0]\n"),
+            &["unknown field", "positon"],
+        ),
+        (
+            "unknown_material_kind",
+            format!("{BASE}\n[materials.plastic]\ntype = \"plastic\"\nreflectance = 0.5\n"),
+            &["plastic"],
+        ),
+        (
+            "unknown_shape_type",
+            format!("{BASE}\n[[shapes]]\ntype = \"cone\"\nmaterial = \"white\"\n"),
+            &["unknown shape type `cone`"],
+        ),
+        (
+            "undefined_material",
+            format!("{BASE}\n[[shapes]]\ntype = \"quad\"\nmaterial = \"marble\"\n"),
+            &["unknown material `marble`"],
+        ),
+        (
+            "nan",
+            BASE.replace("reflectance = [0.5, 0.5, 0.5]", "reflectance = [nan, 0.0, 0.0]"),
+            &["white", "not a finite"],
+        ),
+        (
+            "negative",
+            BASE.replace("reflectance = [0.5, 0.5, 0.5]", "reflectance = [-0.1, 0.5, 0.5]"),
+            &["white", "negative"],
+        ),
+        (
+            "above_one",
+            BASE.replace("reflectance = [0.5, 0.5, 0.5]", "reflectance = [1.2, 0.5, 0.5]"),
+            &["white", "exceeds 1"],
+        ),
+        (
+            "zero_radius",
+            format!("{BASE}\n[[lights]]\ntype = \"sphere\"\ncenter = [0.0, 1.0, 0.0]\nradius = 0.0\nradiance = 1.0\n"),
+            &["lights[0]", "zero-area light"],
+        ),
+        (
+            "missing_mesh",
+            format!("{BASE}\n[[shapes]]\ntype = \"mesh\"\nfile = \"no_such_mesh.obj\"\nmaterial = \"white\"\n"),
+            &["no_such_mesh.obj"],
+        ),
+        ("no_light", BASE.replace("emission = 2.0\n", ""), &["no light"]),
+        (
+            "degenerate_camera",
+            format!("{BASE}\n[camera]\nposition = [0.0, 0.0, 3.0]\nlook_at = [0.0, 0.0, 3.0]\n"),
+            &["camera"],
+        ),
+        ("wrong_type", BASE.replace("reflectance = [0.5, 0.5, 0.5]", "reflectance = \"white\""), &["line 2"]),
+    ];
+    for (name, text, expect) in cases {
+        let file = format!("{name}.toml");
+        let path = dir.join(&file);
+        std::fs::write(&path, text).unwrap();
+        let msg = match load_safely(&path) {
+            Ok(_) => panic!("{file} loaded but should have failed"),
+            Err(e) => e.to_string(),
+        };
+        assert!(msg.contains(&file), "{name}: the error does not name the file: {msg}");
+        for e in expect {
+            assert!(msg.contains(e), "{name}: expected `{e}` in: {msg}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_mesh_file_without_triangles_is_an_error() {
+    let dir = temp_dir("empty_mesh");
+    std::fs::write(dir.join("points.obj"), "v 0 0 0\nv 1 0 0\n").unwrap();
+    let path = dir.join("scene.toml");
+    std::fs::write(
+        &path,
+        format!("{BASE}\n[[shapes]]\ntype = \"mesh\"\nfile = \"points.obj\"\nmaterial = \"white\"\n"),
+    )
+    .unwrap();
+    let msg = load_safely(&path).unwrap_err().to_string();
+    assert!(msg.contains("scene.toml") && msg.contains("points.obj") && msg.contains("no triangles"), "{msg}");
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1,0 +1,344 @@
+//! Integrators on scenes with known answers: a point light over a diffuse
+//! plane, the same light inside a clear glass sphere, a directional light,
+//! and white furnaces with glass and mirror spheres inside.
+
+use caustic_math::{Vec2, Vec3};
+use caustic_render::{Integrator, PhotonMappingSettings};
+use caustic_tests::{all_valid, region_stats, render_with, scene};
+
+const ALBEDO: f32 = 0.5;
+const INTENSITY: f32 = 10.0;
+const LIGHT: [f32; 3] = [0.3, -0.2, 1.0];
+
+fn point_light_scene(camera: &str, extra: &str) -> String {
+    format!(
+        r#"
+{camera}
+[materials.floor]
+type = "diffuse"
+reflectance = {ALBEDO}
+
+[materials.glass]
+type = "dielectric"
+ior = 1.5
+
+[[shapes]]
+type = "quad"
+material = "floor"
+scale = 100.0
+
+[[lights]]
+type = "point"
+position = [{}, {}, {}]
+intensity = {INTENSITY}
+{extra}
+"#,
+        LIGHT[0], LIGHT[1], LIGHT[2]
+    )
+}
+
+const TOP_CAMERA: &str = r#"
+[camera]
+position = [0.0, 0.0, 4.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 30.0
+resolution = [32, 32]
+"#;
+
+const SIDE_CAMERA: &str = r#"
+[camera]
+position = [0.0, -3.0, 0.5]
+look_at = [0.3, -0.2, 0.0]
+fov = 30.0
+resolution = [32, 32]
+"#;
+
+/// Radiance of the plane z = 0 at `p` under the point light:
+/// L = a / pi * I cos(theta) / d^2.
+fn exact_radiance(p: Vec3) -> f32 {
+    let l = Vec3::from(LIGHT) - p;
+    let d2 = l.length_squared();
+    ALBEDO / std::f32::consts::PI * INTENSITY * (l.z / d2.sqrt()) / d2
+}
+
+/// The exact radiance at 8 x 8 sub-pixel positions of pixel (x, y): their
+/// mean, minimum and maximum. `None` when a ray misses the plane or passes
+/// through the sphere of radius `block` around the light.
+fn exact_pixel(s: &caustic_scene::Scene, x: u32, y: u32, block: f32) -> Option<(f64, f64, f64)> {
+    let (mut sum, mut lo, mut hi) = (0.0f64, f64::MAX, f64::MIN);
+    for i in 0..8 {
+        for j in 0..8 {
+            let film = Vec2::new(x as f32 + (i as f32 + 0.5) / 8.0, y as f32 + (j as f32 + 0.5) / 8.0);
+            let r = s.camera.generate_ray(film, Vec2::ZERO);
+            if r.d.z >= 0.0 {
+                return None;
+            }
+            let t = -r.o.z / r.d.z;
+            let p = r.at(t);
+            // Skip pixels whose ray passes near the light sphere.
+            let c = Vec3::from(LIGHT);
+            let closest = r.at((c - r.o).dot(r.d).clamp(0.0, t));
+            if (closest - c).length() < block * 1.5 {
+                return None;
+            }
+            let l = exact_radiance(p) as f64;
+            sum += l;
+            lo = lo.min(l);
+            hi = hi.max(l);
+        }
+    }
+    Some((sum / 64.0, lo, hi))
+}
+
+#[test]
+fn path_tracer_point_light_over_plane_is_exact() {
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let out = render_with(&s, Integrator::Pt, 16, PhotonMappingSettings::default(), 2);
+    assert!(all_valid(&out.image));
+    // With next-event estimation the only randomness is the position in
+    // the pixel, so every pixel lies between the extremes of the exact
+    // radiance over the pixel (widened by f32 rounding).
+    for y in 0..32 {
+        for x in 0..32 {
+            let (_, lo, hi) = exact_pixel(&s, x, y, 0.0).unwrap();
+            let v = out.image.get(x, y).average() as f64;
+            assert!(v >= lo * (1.0 - 1e-4) && v <= hi * (1.0 + 1e-4), "pixel ({x}, {y}): {v} not in [{lo}, {hi}]");
+        }
+    }
+}
+
+#[test]
+fn path_tracer_directional_light_on_plane_is_exact() {
+    let s = scene(
+        r#"
+[camera]
+position = [0.0, 0.0, 4.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 30.0
+resolution = [16, 16]
+[materials.floor]
+type = "diffuse"
+reflectance = 0.6
+[[shapes]]
+type = "quad"
+material = "floor"
+scale = 100.0
+[[lights]]
+type = "directional"
+direction = [0.6, 0.0, -0.8]
+irradiance = 3.0
+"#,
+    );
+    let out = render_with(&s, Integrator::Pt, 4, PhotonMappingSettings::default(), 2);
+    // L = a / pi * E cos(theta) with cos(theta) = 0.8, the same everywhere.
+    let exact = 0.6 / std::f32::consts::PI * 3.0 * 0.8;
+    for p in &out.image.pixels {
+        assert!((p.average() - exact).abs() < 1e-5 * exact, "{p:?} vs {exact}");
+    }
+}
+
+/// PPM estimate of a region against the exact radiance. The tolerance is
+/// four standard deviations of the region mean plus a bias bound: a point
+/// with N accumulated photons has relative standard deviation 1/sqrt(N);
+/// points closer than 2R share photons, so the region holds about
+/// area / (pi R^2) independent estimates. The radius bias of a disc
+/// average of a smooth density is below R^2 |lap E| / (8 E), under 0.2% here
+/// (R < 0.05, and E varies on the scale of the light height, 1).
+fn check_ppm_region(s: &caustic_scene::Scene, out: &caustic_render::RenderOutput, block: f32) -> f64 {
+    let mut ratio = Vec::new();
+    let mut pixels_area = 0.0f64;
+    for y in 0..32 {
+        for x in 0..32 {
+            if let Some((mean, _, _)) = exact_pixel(s, x, y, block) {
+                ratio.push(out.image.get(x, y).average() as f64 / mean);
+                // World area of this pixel on the plane (by finite differences).
+                let at = |fx: f32, fy: f32| {
+                    let r = s.camera.generate_ray(Vec2::new(fx, fy), Vec2::ZERO);
+                    r.at(-r.o.z / r.d.z)
+                };
+                let (a, b, c) = (at(x as f32, y as f32), at(x as f32 + 1.0, y as f32), at(x as f32, y as f32 + 1.0));
+                pixels_area += (b - a).cross(c - a).length() as f64;
+            }
+        }
+    }
+    assert!(ratio.len() > 200, "too few pixels see the plane: {}", ratio.len());
+    let mean = ratio.iter().sum::<f64>() / ratio.len() as f64;
+    let n_photons = out.stats.extra["mean_photon_count"].as_f64().unwrap();
+    let radius = out.stats.extra["mean_radius"].as_f64().unwrap();
+    let independent = (pixels_area / (std::f64::consts::PI * radius * radius)).clamp(1.0, ratio.len() as f64);
+    let sigma = 1.0 / (n_photons * independent).sqrt();
+    let tol = 4.0 * sigma + 0.002;
+    eprintln!("ppm/exact = {mean}, tolerance {tol} (N = {n_photons}, R = {radius})");
+    assert!((mean - 1.0).abs() < tol, "ppm/exact = {mean}, tolerance {tol} (N = {n_photons}, R = {radius})");
+    mean
+}
+
+fn ppm_settings() -> PhotonMappingSettings {
+    PhotonMappingSettings { spp: 1, photons_per_pass: 100_000, ..Default::default() }
+}
+
+#[test]
+fn ppm_point_light_over_plane_matches_the_formula() {
+    // Budget: 30 passes of 1e5 photons, 32 x 32 points.
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let out = render_with(&s, Integrator::Ppm, 30, ppm_settings(), 2);
+    assert!(all_valid(&out.image));
+    check_ppm_region(&s, &out, 0.0);
+}
+
+const GLASS_AROUND_LIGHT: &str = r#"
+[[shapes]]
+type = "sphere"
+material = "glass"
+segments = 192
+scale = 0.15
+translate = [0.3, -0.2, 1.0]
+"#;
+
+#[test]
+fn a_point_light_in_a_glass_sphere_lights_the_plane_the_same_and_pt_sees_nothing() {
+    // Radial photons cross the sphere at normal incidence, and what the
+    // surfaces reflect back passes through the centre and leaves on the
+    // other side: the emission stays isotropic, so the plane must look the
+    // same as without the sphere. Budget: 30 passes of 1e5 photons.
+    let bare = scene(&point_light_scene(SIDE_CAMERA, ""));
+    let cased = scene(&point_light_scene(SIDE_CAMERA, GLASS_AROUND_LIGHT));
+    let a = render_with(&bare, Integrator::Ppm, 30, ppm_settings(), 2);
+    let b = render_with(&cased, Integrator::Ppm, 30, ppm_settings(), 2);
+    let ra = check_ppm_region(&bare, &a, 0.15);
+    let rb = check_ppm_region(&cased, &b, 0.15);
+    assert!((ra - rb).abs() < 0.03, "bare {ra}, in glass {rb}");
+    // A path tracer cannot connect the plane to a point light behind glass:
+    // shadow rays are blocked and BSDF samples never hit a point.
+    let pt = render_with(&cased, Integrator::Pt, 4, PhotonMappingSettings::default(), 2);
+    let (mean, _) = region_stats(&pt.image, 0, 0, 32, 32, |_, _, p| p.average() as f64);
+    assert_eq!(mean, 0.0, "the path tracer saw light through the glass");
+}
+
+fn furnace(extra: &str) -> String {
+    format!(
+        r#"
+[camera]
+position = [0.0, 0.0, 0.9]
+look_at = [0.0, 0.0, -1.0]
+fov = 70.0
+resolution = [32, 32]
+
+[materials.wall]
+type = "diffuse"
+reflectance = 0.5
+emission = 1.0
+
+[materials.glass]
+type = "dielectric"
+ior = 1.5
+
+[materials.mirror]
+type = "mirror"
+reflectance = 1.0
+
+[[shapes]]
+type = "cuboid"
+material = "wall"
+flip_normals = true
+{extra}
+"#
+    )
+}
+
+const FURNACE_SPHERES: &str = r#"
+[[shapes]]
+type = "sphere"
+material = "glass"
+scale = 0.3
+translate = [0.4, 0.0, -0.3]
+
+[[shapes]]
+type = "sphere"
+material = "mirror"
+scale = 0.3
+translate = [-0.4, 0.0, -0.3]
+"#;
+
+/// In a closed box of albedo a emitting L_e everywhere, L = L_e / (1 - a) = 2.
+const FURNACE_L: f64 = 2.0;
+
+#[test]
+fn path_tracer_white_furnace_with_glass_and_mirror_inside() {
+    for extra in ["", FURNACE_SPHERES] {
+        let s = scene(&furnace(extra));
+        let out = render_with(&s, Integrator::Pt, 64, PhotonMappingSettings::default(), 2);
+        assert!(all_valid(&out.image));
+        // Pixels are independent here, so the standard error of the mean
+        // over pixels is the sample deviation over sqrt(n); five of them.
+        for (x0, x1) in [(0, 32), (2, 14), (18, 30)] {
+            let (mean, se) = region_stats(&out.image, x0, 8, x1, 24, |_, _, p| p.average() as f64);
+            assert!((mean - FURNACE_L).abs() < 5.0 * se + 1e-6, "columns {x0}..{x1}: {mean} +- {se}");
+        }
+    }
+}
+
+#[test]
+fn ppm_white_furnace_with_glass_and_mirror_inside() {
+    // Budget: 20 passes of 1e5 photons. The radius estimate is biased only
+    // where a disc reaches past the edge of a face, so the test looks at
+    // the back wall's centre, directly and through the two spheres.
+    for extra in ["", FURNACE_SPHERES] {
+        let s = scene(&furnace(extra));
+        let out = render_with(&s, Integrator::Ppm, 20, PhotonMappingSettings { spp: 1, ..ppm_settings() }, 2);
+        assert!(all_valid(&out.image));
+        let n = out.stats.extra["mean_photon_count"].as_f64().unwrap();
+        let r = out.stats.extra["mean_radius"].as_f64().unwrap();
+        // The indirect half of each pixel (L - L_e = 1) has relative
+        // deviation 1/sqrt(N). An 8 x 8 region of the back wall (1.9 away,
+        // 70 degree field over 32 pixels) covers (8 x 0.083)^2 of wall and
+        // so about that area / (pi R^2) independent estimates; regions seen
+        // through the spheres are minified and hold more, so this is
+        // conservative for them.
+        let footprint = 2.0 * (35f64).to_radians().tan() * 1.9 / 32.0;
+        let independent = ((8.0 * footprint).powi(2) / (std::f64::consts::PI * r * r)).clamp(1.0, 64.0);
+        let tol = 4.0 / (n * independent).sqrt() + 0.002;
+        for (x0, x1) in [(12, 20), (3, 11), (21, 29)] {
+            let (mean, _) = region_stats(&out.image, x0, 12, x1, 20, |_, _, p| p.average() as f64);
+            eprintln!("furnace columns {x0}..{x1}: {mean}, tolerance {tol}");
+            assert!((mean - FURNACE_L).abs() < tol, "columns {x0}..{x1}: {mean}, tolerance {tol}");
+        }
+    }
+}
+
+#[test]
+fn pppm_point_light_over_plane_matches_the_formula() {
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let out = render_with(&s, Integrator::Pppm, 30, ppm_settings(), 2);
+    assert!(all_valid(&out.image));
+    let mut ratio = 0.0;
+    let mut n = 0;
+    for y in 8..24 {
+        for x in 8..24 {
+            let (mean, _, _) = exact_pixel(&s, x, y, 0.0).unwrap();
+            ratio += out.image.get(x, y).average() as f64 / mean;
+            n += 1;
+        }
+    }
+    let ratio = ratio / n as f64;
+    // Pass i gathers with radius r_i; near the centre its photon count is
+    // Poisson with mean N_pass pi r_i^2 cos(theta) / (4 pi d^2), so the
+    // average of P passes has relative variance sum_i (1 / E[M_i]) / P^2.
+    // The 16 x 16 central pixels (0.067 wide) hold about
+    // (16 x 0.067)^2 / (pi r^2) independent estimates at the mean radius.
+    let r0 = out.stats.extra["initial_radius"].as_f64().unwrap();
+    let passes = 30u64;
+    let h = LIGHT[2] as f64;
+    let var: f64 = (1..=passes)
+        .map(|i| {
+            let r2 = caustic_estimator::pppm_radius2(r0 * r0, i, 0.7);
+            1.0 / (100_000.0 * r2 / (4.0 * h * h))
+        })
+        .sum::<f64>()
+        / (passes * passes) as f64;
+    let r_mean = (caustic_estimator::pppm_radius2(r0 * r0, passes / 2, 0.7)).sqrt();
+    let independent = ((16.0f64 * 0.067).powi(2) / (std::f64::consts::PI * r_mean * r_mean)).clamp(1.0, 256.0);
+    let tol = 4.0 * (var / independent).sqrt() + 0.002;
+    eprintln!("pppm/exact = {ratio}, tolerance {tol}");
+    assert!((ratio - 1.0).abs() < tol, "pppm/exact = {ratio}, tolerance {tol}");
+}
