@@ -18,7 +18,7 @@ impl std::str::FromStr for AccelBackend {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "obvhs" => Ok(AccelBackend::Obvhs),
-            "embree" => Err("this build of Caustic has no Embree backend (build with `--features embree`)".into()),
+            "embree" => Err("the Embree backend is not available in this build of Caustic".into()),
             other => Err(format!("unknown acceleration backend `{other}` (expected `obvhs` or `embree`)")),
         }
     }

@@ -159,6 +159,9 @@ trait Progressive {
     fn done(&self) -> bool {
         false
     }
+    /// Completes work the image needs when the budget ends (pm gathers its
+    /// photon map, however full, if it has not yet).
+    fn finish(&mut self) {}
 }
 
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
@@ -243,6 +246,7 @@ fn run_passes(
             }
         }
     }
+    integrator.finish();
     stats.seconds = start.elapsed().as_secs_f64();
     integrator.finish_stats(&mut stats);
     stats.peak_rss_bytes = peak_rss_bytes();

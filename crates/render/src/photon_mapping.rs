@@ -89,6 +89,7 @@ struct Core<'a> {
     nonfinite: u64,
     deposited: u64,
     eye_paths: u64,
+    dropped_branches: u64,
 }
 
 impl<'a> Core<'a> {
@@ -113,6 +114,7 @@ impl<'a> Core<'a> {
             nonfinite: eye_stats.nonfinite,
             deposited: 0,
             eye_paths: eye_stats.camera_paths,
+            dropped_branches: eye_stats.dropped_branches,
         }
     }
 
@@ -154,6 +156,7 @@ impl<'a> Core<'a> {
         stats.extra.insert("measurement_points".into(), (self.points.position.len() as u64).into());
         stats.extra.insert("camera_paths".into(), self.eye_paths.into());
         stats.extra.insert("photons_deposited".into(), self.deposited.into());
+        stats.extra.insert("dropped_eye_branches".into(), self.dropped_branches.into());
     }
 }
 
@@ -308,7 +311,6 @@ pub struct Pm<'a> {
     max_photons_stored: usize,
     radius_stats: ProgressiveStats,
     tau: Vec<[f64; 3]>,
-    traced: bool,
     truncated: bool,
     gathered: bool,
 }
@@ -331,63 +333,74 @@ impl<'a> Pm<'a> {
             max_photons_stored,
             radius_stats: ProgressiveStats::from_radii(r2),
             tau: vec![[0.0; 3]; n],
-            traced: false,
             truncated: false,
             gathered: false,
         }
     }
 }
 
+impl Pm<'_> {
+    /// The single gather of standard photon mapping:
+    /// tau_i = sum over the map's photons within r_i of f Phi.
+    fn gather(&mut self) {
+        let c = &mut self.core;
+        let f = &c.points.f;
+        c.grid.build(&c.points.position, &self.radius_stats.r2);
+        let n = c.points.position.len();
+        let mut m = vec![0u32; n];
+        let mut phi = vec![[0.0f64; 3]; n];
+        // Gather in slices of the map so that the pair buffers stay bounded
+        // by one slice, not by the whole map.
+        for slice in self.map.chunks(1 << 20) {
+            c.gatherer.gather(
+                &c.grid,
+                &c.points.position,
+                &c.points.normal,
+                &self.radius_stats,
+                slice,
+                |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+                &mut m,
+                &mut phi,
+            );
+            for (t, p) in self.tau.iter_mut().zip(&phi) {
+                t[0] += p[0];
+                t[1] += p[1];
+                t[2] += p[2];
+            }
+        }
+        self.gathered = true;
+    }
+}
+
 impl Progressive for Pm<'_> {
-    /// Pass k traces one batch of photons into the map until the total is
-    /// reached or the map is full; the pass after that gathers once:
+    /// Pass k traces one batch of photons into the map; when the total is
+    /// reached or the map is full, the same pass gathers once:
     /// L = sum f Phi / (pi r^2 N_emitted).
     fn run_pass(&mut self, pass: u64) -> PassWork {
-        if self.traced {
-            if !self.gathered {
-                let c = &mut self.core;
-                let f = &c.points.f;
-                c.grid.build(&c.points.position, &self.radius_stats.r2);
-                let n = c.points.position.len();
-                let mut m = vec![0u32; n];
-                // Gather in slices of the map so that the pair buffers stay
-                // bounded by one slice, not by the whole map.
-                let mut phi = vec![[0.0f64; 3]; n];
-                for slice in self.map.chunks(1 << 20) {
-                    c.gatherer.gather(
-                        &c.grid,
-                        &c.points.position,
-                        &c.points.normal,
-                        &self.radius_stats,
-                        slice,
-                        |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(),
-                        &mut m,
-                        &mut phi,
-                    );
-                    for (t, p) in self.tau.iter_mut().zip(&phi) {
-                        t[0] += p[0];
-                        t[1] += p[1];
-                        t[2] += p[2];
-                    }
-                }
-                self.gathered = true;
-            }
+        if self.gathered {
             return PassWork::default();
         }
         let emitted = self.core.trace_pass(pass);
+        let mut work = PassWork { paths: 0, photons: emitted };
         if self.map.len() + self.core.photons.len() > self.max_photons_stored {
+            // The batch that would overflow the map is discarded whole, so
+            // the map holds exactly the photons of the batches kept.
             self.truncated = true;
-            self.traced = true;
-            // The pass that would overflow the map is discarded whole, so
-            // the map holds exactly the photons of the passes kept.
             self.core.n_emitted -= emitted;
-            return PassWork { paths: 0, photons: 0 };
+            work.photons = 0;
+        } else {
+            self.map.extend_from_slice(&self.core.photons);
         }
-        self.map.extend_from_slice(&self.core.photons);
-        if self.core.n_emitted >= self.total_photons {
-            self.traced = true;
+        if self.truncated || self.core.n_emitted >= self.total_photons {
+            self.gather();
         }
-        PassWork { paths: 0, photons: emitted }
+        work
+    }
+
+    fn finish(&mut self) {
+        if !self.gathered {
+            self.gather();
+        }
     }
 
     fn image(&self) -> Image {

@@ -15,10 +15,11 @@ use caustic_sampling::{PathRng, Sampler};
 use caustic_scene::Scene;
 use rayon::prelude::*;
 
-/// Throughput below which a branch survives only by Russian roulette.
+/// Throughput (relative to the camera sample's own weight) below which a
+/// branch survives only by Russian roulette.
 pub const BRANCH_CUTOFF: f32 = 0.02;
 /// Most branches alive at once for one camera sample.
-const MAX_BRANCHES: usize = 64;
+pub const MAX_BRANCHES: usize = 64;
 /// Key that separates the eye pass's random streams from the photons'.
 const EYE_STREAM: u64 = 0x0e7e_0e7e_0e7e_0e7e;
 
@@ -58,6 +59,9 @@ pub struct MeasurementPoints {
 pub struct EyePassStats {
     pub camera_paths: u64,
     pub nonfinite: u64,
+    /// Branches not followed because a sample already had the most branches
+    /// alive ([`MAX_BRANCHES`]); their light is lost, so this should be 0.
+    pub dropped_branches: u64,
 }
 
 #[derive(Clone, Copy)]
@@ -114,12 +118,13 @@ fn trace_branch(
     let bsdf = mat.bsdf(hit.front);
     let wo = -b.ray.d;
     let side = if wo.dot(hit.ng) >= 0.0 { hit.ng } else { -hit.ng };
+    let dropped = &mut stats.dropped_branches;
     let mut push = |dir: Vec3, beta: Rgb, rng: &mut PathRng| {
         let mut beta = beta;
         if b.depth + 1 >= s.max_depth || !beta.is_valid() || beta.is_black() {
             return;
         }
-        let m = beta.max_component();
+        let m = beta.max_component() * s.spp as f32;
         if m < BRANCH_CUTOFF {
             let q = m / BRANCH_CUTOFF;
             if rng.next_1d() >= q {
@@ -130,6 +135,8 @@ fn trace_branch(
         if stack.len() < MAX_BRANCHES {
             let ray = spawn_ray(hit.p, hit.p_err, hit.ng, dir);
             stack.push(Branch { ray, beta, depth: b.depth + 1, distance });
+        } else {
+            *dropped += 1;
         }
     };
     match bsdf {
@@ -220,6 +227,7 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
         all.direct.extend(r.direct);
         stats.camera_paths += s.camera_paths;
         stats.nonfinite += s.nonfinite;
+        stats.dropped_branches += s.dropped_branches;
     }
     (all, stats)
 }

@@ -138,8 +138,9 @@ fn trace_photon(
             }
         }
         let Some(sc) = scatter(&hit, &sh, ray.d, TransportMode::Importance, &mut rng) else { return };
-        // Roulette on the throughput relative to the emitted flux, so that
-        // photons keep roughly equal power as they bounce.
+        // Roulette on this bounce's weight (the albedo seen by the photon):
+        // survivors are divided by their survival probability, so photons
+        // keep roughly the power they were emitted with.
         let mut beta = Rgb::new(sc.weight.r, sc.weight.g, sc.weight.b);
         if !russian_roulette(&mut beta, depth + 1, s.rr_depth, &mut rng) {
             return;

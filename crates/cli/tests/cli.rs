@@ -1,0 +1,135 @@
+//! The command line as a user runs it: outputs, statistics, bad input with
+//! exit status 2 and no panic, and Ctrl-C keeping finished work.
+
+use std::path::PathBuf;
+use std::process::{Command, Output, Stdio};
+
+fn caustic() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_caustic"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("caustic-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Exit status 2 with a message naming `what`, and no panic.
+fn assert_input_error(o: &Output, what: &str) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert!(err.contains(what), "`{what}` not in: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+}
+
+#[test]
+fn renders_the_default_scene_to_exr_png_and_stats() {
+    let (exr, png, stats) = (tmp("default.exr"), tmp("default.png"), tmp("default.json"));
+    let o = caustic()
+        .args(["--passes", "2", "--photons", "20k", "--resolution", "32x24", "-q", "-o"])
+        .arg(&exr)
+        .arg("-o")
+        .arg(&png)
+        .arg("--stats")
+        .arg(&stats)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::metadata(&exr).unwrap().len() > 0);
+    assert!(std::fs::metadata(&png).unwrap().len() > 0);
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    for key in ["integrator", "passes", "seconds", "photons_emitted", "paths_traced", "peak_rss_bytes", "pass_seconds", "nonfinite_samples"] {
+        assert!(json.get(key).is_some(), "stats lack `{key}`");
+    }
+    assert_eq!(json["integrator"], "ppm");
+    assert_eq!(json["passes"], 2);
+    assert_eq!(json["photons_emitted"], 40_000);
+    assert_eq!(json["pass_seconds"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn a_missing_scene_file_is_an_input_error() {
+    let o = caustic().args(["render", "/nonexistent/scene.toml"]).output().unwrap();
+    assert_input_error(&o, "/nonexistent/scene.toml");
+}
+
+#[test]
+fn a_malformed_scene_names_file_and_line() {
+    let p = tmp("bad.toml");
+    std::fs::write(&p, "[camera]\nposition = [0, 0\n").unwrap();
+    let o = caustic().arg("render").arg(&p).output().unwrap();
+    assert_input_error(&o, "bad.toml");
+    assert!(stderr(&o).contains("line 3, column 1"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_nan_in_a_material_is_an_input_error() {
+    let p = tmp("nan.toml");
+    std::fs::write(
+        &p,
+        "[materials.m]\ntype = \"diffuse\"\nreflectance = [nan, 0.5, 0.5]\n[[shapes]]\ntype = \"quad\"\nmaterial = \"m\"\n[[lights]]\ntype = \"point\"\nposition = [0, 0, 1]\nintensity = 1\n",
+    )
+    .unwrap();
+    let o = caustic().arg("info").arg(&p).output().unwrap();
+    assert_input_error(&o, "not a finite number");
+}
+
+#[test]
+fn a_zero_area_light_is_an_input_error() {
+    let p = tmp("zero.toml");
+    std::fs::write(&p, "[[lights]]\ntype = \"sphere\"\ncenter = [0, 0, 0]\nradius = 0\nradiance = 1\n").unwrap();
+    let o = caustic().arg("render").arg(&p).output().unwrap();
+    assert_input_error(&o, "zero-area light");
+}
+
+#[test]
+fn unknown_options_and_values_are_input_errors() {
+    let o = caustic().args(["--no-such-option"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let o = caustic().args(["--integrator", "bdpt"]).output().unwrap();
+    assert_input_error(&o, "unknown integrator");
+    let o = caustic().args(["--passes", "many"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let o = caustic().args(["--alpha", "1.5"]).output().unwrap();
+    assert_input_error(&o, "--alpha");
+    let o = caustic().args(["-o", "out.jpg"]).output().unwrap();
+    assert_input_error(&o, "out.jpg");
+}
+
+#[test]
+fn info_reports_what_the_scene_calls_for() {
+    let o = caustic().arg("info").output().unwrap();
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("dielectric") && out.contains("mirror") && out.contains("area"), "{out}");
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_writes_the_finished_passes_and_exits_zero() {
+    let exr = tmp("interrupted.exr");
+    let stats = tmp("interrupted.json");
+    let mut child = caustic()
+        .args(["--passes", "1000000", "--photons", "20k", "--resolution", "32x32", "-q", "-o"])
+        .arg(&exr)
+        .arg("--stats")
+        .arg(&stats)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until a few passes are done (the render cannot finish a million).
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let passes = json["passes"].as_u64().unwrap();
+    assert!(passes >= 1 && passes < 1_000_000, "passes {passes}");
+    assert!(std::fs::metadata(&exr).unwrap().len() > 0);
+}

@@ -1,0 +1,81 @@
+//! ppm and pppm against the unbiased path tracer on a Cornell box with an
+//! area light and a glass sphere, a scene path tracing renders well.
+
+use caustic_render::{Image, Integrator, PhotonMappingSettings, RenderOptions, Silent};
+use caustic_scene::LoadOptions;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+fn cornell(resolution: u32) -> caustic_scene::Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/cornell-area/scene.toml");
+    let mut s = caustic_scene::load(&path, &LoadOptions::default()).unwrap();
+    s.camera.width = resolution;
+    s.camera.height = resolution;
+    s
+}
+
+fn run(scene: &caustic_scene::Scene, integrator: Integrator, passes: u64, seed: u64) -> caustic_render::RenderOutput {
+    let options = RenderOptions {
+        integrator,
+        passes: Some(passes),
+        seed,
+        photon_mapping: PhotonMappingSettings { spp: 4, photons_per_pass: 200_000, ..Default::default() },
+        ..Default::default()
+    };
+    caustic_render::render(scene, &options, &mut Silent, &AtomicBool::new(false)).unwrap()
+}
+
+fn block_mean(img: &Image, bx: u32, by: u32, b: u32) -> f64 {
+    let mut s = 0.0;
+    for y in by * b..(by + 1) * b {
+        for x in bx * b..(bx + 1) * b {
+            s += img.get(x, y).average() as f64;
+        }
+    }
+    s / (b * b) as f64
+}
+
+#[test]
+fn ppm_and_pppm_agree_with_the_path_tracer() {
+    const RES: u32 = 48;
+    const B: u32 = 8;
+    let scene = cornell(RES);
+    // Two independent path-traced images give the path tracer's per-pixel
+    // variance, var = mean((A - B)^2) / 2 pooled over a block; the block mean
+    // of their average then has variance var / (2 n). Pixels of a path
+    // tracer are independent, so this estimate is sound.
+    let a = run(&scene, Integrator::Pt, 256, 1).image;
+    let b = run(&scene, Integrator::Pt, 256, 2).image;
+    let ppm = run(&scene, Integrator::Ppm, 60, 3);
+    let pppm = run(&scene, Integrator::Pppm, 60, 4);
+    let n_ppm = ppm.stats.extra["mean_photon_count"].as_f64().unwrap();
+    let blocks = RES / B;
+    let mut worst = (0.0f64, 0, 0);
+    for by in 0..blocks {
+        for bx in 0..blocks {
+            let n = (B * B) as f64;
+            let mut d2 = 0.0;
+            for y in by * B..(by + 1) * B {
+                for x in bx * B..(bx + 1) * B {
+                    d2 += (a.get(x, y).average() as f64 - b.get(x, y).average() as f64).powi(2);
+                }
+            }
+            let var_pixel = d2 / n / 2.0;
+            let pt_mean = 0.5 * (block_mean(&a, bx, by, B) + block_mean(&b, bx, by, B));
+            let sigma_pt = (var_pixel / (2.0 * n)).sqrt();
+            // The photon-mapping estimates share photons between nearby
+            // points, so their block mean is bounded by the per-point
+            // relative deviation 1/sqrt(N) taken as fully correlated.
+            let sigma_pm = pt_mean / n_ppm.sqrt();
+            for (name, img) in [("ppm", &ppm.image), ("pppm", &pppm.image)] {
+                let m = block_mean(img, bx, by, B);
+                let z = (m - pt_mean).abs() / (sigma_pt * sigma_pt + sigma_pm * sigma_pm).sqrt();
+                eprintln!("{name} block ({bx}, {by}): {m:.4} vs pt {pt_mean:.4} (sigma pt {sigma_pt:.4}, pm {sigma_pm:.4}) z {z:.2}");
+                if z > worst.0 {
+                    worst = (z, bx, by);
+                }
+            }
+        }
+    }
+    assert!(worst.0 < 5.0, "block ({}, {}) differs by {:.1} standard deviations", worst.1, worst.2, worst.0);
+}
