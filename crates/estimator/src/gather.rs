@@ -1,9 +1,21 @@
 //! Deterministic parallel gather of one pass's photons into the measurement points.
 //!
-//! The gather runs in three phases whose results do not depend on how rayon schedules them:
-//! fixed-size photon chunks find the (point, photon) pairs that pass the acceptance rule, a stable counting sort
-//! groups the pairs by point in photon order, and every point then sums its photons in that order.
-//! The sums are therefore bit-identical for any number of threads.
+//! The gather runs in two phases whose results do not depend on how rayon schedules them.
+//! First a counting sort files every photon, in photon order, under the grid bucket that holds it in each level of
+//! the [`PointGrid`], as a packed copy of the photon data the acceptance test reads.
+//! Then every point, in parallel over fixed point chunks, scans the photons filed under its own buckets, keeps those
+//! that pass the acceptance rule, puts them in photon order and sums them in that order.
+//! Each point's sum depends only on its own inputs, so the sums are bit-identical for any number of threads.
+//!
+//! Earlier versions searched per photon: each photon visited the points of its bucket, recorded the accepted
+//! (point, photon) pairs, and a sequential counting sort grouped the pairs by point before the sums.
+//! Consecutive photons land in unrelated buckets, so every candidate was a cache miss into the point arrays, and the
+//! pair buffer and its sort cost as much again.
+//! Consecutive points, in contrast, are screen neighbours that share their buckets, so a chunk of points reuses the
+//! same filed photons from cache, no pairs are stored, and no global sort is needed.
+//! On the synthetic gather benchmark (`examples/gather_bench.rs`: 1 M points, 330 k photons, about 50 accepted per
+//! photon) the gather went from 18.3 to 2.3 us per photon on one thread and from 18.0 to 1.3 us on two, with
+//! unchanged bits.
 
 use caustic_math::Vec3;
 use rayon::prelude::*;
@@ -11,13 +23,16 @@ use rayon::prelude::*;
 use crate::grid::PointGrid;
 use crate::stats::ProgressiveStats;
 
-/// Photons per parallel work item of the search phase.
+/// Photons per work item of the photon-centric search that earlier versions of the gather ran.
 ///
-/// The chunking is part of the result's definition (records are concatenated in chunk order), so it is a constant
-/// rather than something derived from the number of threads.
+/// The gather now works per point and its result depends on no chunking; the constant remains for callers that size
+/// photon batches by it.
 pub const PHOTON_CHUNK: usize = 4096;
 
-/// Points per parallel work item of the summation phase.
+/// Points per parallel work item of the per-point phase.
+///
+/// Consecutive points are neighbours on screen and share most of their buckets, so a chunk of them reuses the same
+/// filed photons from cache.
 const POINT_CHUNK: usize = 1024;
 
 /// Smallest cosine between a point's normal and a photon's normal for the photon to count.
@@ -44,9 +59,234 @@ pub struct Photon {
 /// The rule is |p - c|^2 < R^2 (strict, evaluated in f64) and dot(n_point, n_photon) > [`MIN_NORMAL_COSINE`].
 #[inline]
 pub fn accepts(c: Vec3, n: Vec3, r2: f64, photon: &Photon) -> bool {
-    let d = [photon.p.x, photon.p.y, photon.p.z].into_iter().zip([c.x, c.y, c.z]);
-    let d2: f64 = d.map(|(a, b)| f64::from(a) - f64::from(b)).map(|d| d * d).sum();
-    d2 < r2 && n.dot(photon.n) > MIN_NORMAL_COSINE
+    accepts_at(c, n, r2, photon.p, photon.n)
+}
+
+/// The acceptance rule of [`accepts`] for a photon at `p` with normal `photon_n`.
+///
+/// The squared distance is (p_x - c_x)^2 + (p_y - c_y)^2 + (p_z - c_z)^2 summed left to right in f64 from the
+/// f32 coordinates, so every caller rounds identically.
+/// It is written out rather than as the iterator chain over coordinate arrays it used to be, which rounds the same
+/// way (the sum's -0.0 start adds nothing to a non-negative term) but compiled to much slower code: the original
+/// photon-centric search of the synthetic gather benchmark went from 16.6 to 5.8 us per photon with this alone.
+#[inline]
+fn accepts_at(c: Vec3, n: Vec3, r2: f64, p: Vec3, photon_n: Vec3) -> bool {
+    let dx = f64::from(p.x) - f64::from(c.x);
+    let dy = f64::from(p.y) - f64::from(c.y);
+    let dz = f64::from(p.z) - f64::from(c.z);
+    dx * dx + dy * dy + dz * dz < r2 && n.dot(photon_n) > MIN_NORMAL_COSINE
+}
+
+/// What the acceptance test reads of the filed photons, as a struct of arrays grouped by bucket.
+///
+/// A point's scan of a bucket streams through contiguous memory instead of chasing photon indices, and the separate
+/// coordinate arrays let the compiler evaluate the f32 prefilter of [`PointTest`] four photons at a time.
+#[derive(Clone, Debug, Default)]
+struct FiledPhotons {
+    /// Hit positions.
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+    /// Geometric normals at the hits.
+    nx: Vec<f32>,
+    ny: Vec<f32>,
+    nz: Vec<f32>,
+    /// Indices of the photons in the pass.
+    j: Vec<u32>,
+}
+
+impl FiledPhotons {
+    /// Resizes every array to `len` slots, reusing the allocations.
+    fn reset(&mut self, len: usize) {
+        for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.nx, &mut self.ny, &mut self.nz] {
+            v.clear();
+            v.resize(len, 0.0);
+        }
+        self.j.clear();
+        self.j.resize(len, 0);
+    }
+
+    #[inline]
+    fn set(&mut self, slot: usize, photon: &Photon, j: u32) {
+        (self.x[slot], self.y[slot], self.z[slot]) = (photon.p.x, photon.p.y, photon.p.z);
+        (self.nx[slot], self.ny[slot], self.nz[slot]) = (photon.n.x, photon.n.y, photon.n.z);
+        self.j[slot] = j;
+    }
+
+    /// The photons in `start..end`.
+    #[inline]
+    fn run(&self, start: usize, end: usize) -> Run<'_> {
+        Run {
+            x: &self.x[start..end],
+            y: &self.y[start..end],
+            z: &self.z[start..end],
+            nx: &self.nx[start..end],
+            ny: &self.ny[start..end],
+            nz: &self.nz[start..end],
+            j: &self.j[start..end],
+        }
+    }
+}
+
+/// The filed photons of one bucket; all slices have the same length.
+#[derive(Clone, Copy, Debug)]
+struct Run<'a> {
+    x: &'a [f32],
+    y: &'a [f32],
+    z: &'a [f32],
+    nx: &'a [f32],
+    ny: &'a [f32],
+    nz: &'a [f32],
+    j: &'a [u32],
+}
+
+impl Run<'_> {
+    #[inline]
+    fn p(&self, k: usize) -> Vec3 {
+        Vec3::new(self.x[k], self.y[k], self.z[k])
+    }
+
+    #[inline]
+    fn n(&self, k: usize) -> Vec3 {
+        Vec3::new(self.nx[k], self.ny[k], self.nz[k])
+    }
+}
+
+/// Per-thread scratch space of the per-point phase.
+#[derive(Debug, Default)]
+struct Scratch {
+    /// Accepted photon indices of the current point; entries past the point's count are scratch.
+    accepted: Vec<u32>,
+    /// Acceptance flag of every photon of the current run.
+    flags: Vec<u8>,
+}
+
+/// Smallest squared radius for which the f32 prefilter of [`PointTest`] is used; below it, f32 underflow could
+/// exceed the prefilter's margin.
+const PREFILTER_MIN_R2: f64 = 1e-30;
+
+/// Largest squared radius for which the f32 prefilter of [`PointTest`] is used, far below the f32 overflow threshold.
+const PREFILTER_MAX_R2: f64 = 1e30;
+
+/// Relative margin 2^-18 of the f32 prefilter, well above the at most 5 u = 5 * 2^-24 relative error of an f32
+/// squared distance of finite f32 coordinates plus the 5 * 2^-53 of the f64 one.
+const PREFILTER_MARGIN: f64 = 1.0 / (1u32 << 18) as f64;
+
+/// The acceptance test of one point, evaluated over runs of filed photons.
+///
+/// The exact rule compares the f64 squared distance with R^2.
+/// Most candidates are decided by an f32 prefilter instead: the f32 squared distance d is within 5 * 2^-24 of the
+/// exact one (every term is non-negative, and 1e-30 <= R^2 <= 1e30 keeps underflow and overflow out of the margin),
+/// so d < `inside` = R^2 (1 - 2^-18) implies the f64 test accepts and d >= `outside` = R^2 (1 + 2^-18) implies it
+/// rejects; only the rare d in between, and every candidate of a point outside that radius range, take the f64 test.
+/// The normal test is the f32 dot product of [`accepts`], evaluated in the same order.
+/// The decision is therefore exactly that of [`accepts`], and deterministic.
+#[derive(Clone, Copy, Debug)]
+struct PointTest {
+    c: Vec3,
+    n: Vec3,
+    r2: f64,
+    /// Largest f32 at most R^2 (1 - 2^-18).
+    inside: f32,
+    /// Smallest f32 at least R^2 (1 + 2^-18).
+    outside: f32,
+    /// Whether R^2 lies in the range where the prefilter is sound.
+    prefilter: bool,
+}
+
+impl PointTest {
+    #[inline]
+    fn new(c: Vec3, n: Vec3, r2: f64) -> Self {
+        let prefilter = (PREFILTER_MIN_R2..=PREFILTER_MAX_R2).contains(&r2);
+        let (inside, outside) = if prefilter {
+            (f32_at_most(r2 * (1.0 - PREFILTER_MARGIN)), f32_at_least(r2 * (1.0 + PREFILTER_MARGIN)))
+        } else {
+            (0.0, 0.0)
+        };
+        Self { c, n, r2, inside, outside, prefilter }
+    }
+
+    /// Appends to `scratch.accepted`, from position `len` on, the indices of the photons of `run` this point
+    /// accepts, in run order, and returns the new length.
+    #[inline]
+    fn scan(&self, run: Run<'_>, scratch: &mut Scratch, len: usize) -> usize {
+        let l = run.j.len();
+        if scratch.accepted.len() < len + l {
+            scratch.accepted.resize(len + l, 0);
+        }
+        if scratch.flags.len() < l {
+            scratch.flags.resize(l, 0);
+        }
+        let flags = &mut scratch.flags[..l];
+        if self.prefilter {
+            self.prefilter_run(run, flags);
+        } else {
+            for k in 0..l {
+                flags[k] = u8::from(accepts_at(self.c, self.n, self.r2, run.p(k), run.n(k)));
+            }
+        }
+        // Every index is written at the next free slot, which advances only past accepted photons, so the append has
+        // no branch to mispredict although about half of the candidates are accepted.
+        let slots = &mut scratch.accepted[len..len + l];
+        let mut m = 0;
+        for k in 0..l {
+            slots[m] = run.j[k];
+            m += usize::from(flags[k]);
+        }
+        len + m
+    }
+
+    /// Sets `flags[k]` to whether photon k of `run` is accepted, deciding by the f32 prefilter where it is conclusive.
+    ///
+    /// The first loop has no branches and reads only contiguous f32 arrays, so the compiler vectorises it.
+    /// Compared side by side with the exact f64 test applied to every candidate of the same arrays, this took the
+    /// gather of the synthetic benchmark (`examples/gather_bench.rs`) from 3040 to 1910 ns of CPU time per photon.
+    #[inline]
+    fn prefilter_run(&self, run: Run<'_>, flags: &mut [u8]) {
+        let l = flags.len();
+        let (x, y, z) = (&run.x[..l], &run.y[..l], &run.z[..l]);
+        let (nx, ny, nz) = (&run.nx[..l], &run.ny[..l], &run.nz[..l]);
+        let (c, n) = (self.c, self.n);
+        let mut borderline = false;
+        for k in 0..l {
+            let (dx, dy, dz) = (x[k] - c.x, y[k] - c.y, z[k] - c.z);
+            let d2 = dx * dx + dy * dy + dz * dz;
+            let cosine = n.x * nx[k] + n.y * ny[k] + n.z * nz[k];
+            flags[k] = u8::from((d2 < self.inside) & (cosine > MIN_NORMAL_COSINE));
+            borderline |= (d2 >= self.inside) & (d2 < self.outside);
+        }
+        if borderline {
+            for k in 0..l {
+                let d = run.p(k) - c;
+                let d2 = d.x * d.x + d.y * d.y + d.z * d.z;
+                if d2 >= self.inside && d2 < self.outside {
+                    flags[k] = u8::from(accepts_at(c, n, self.r2, run.p(k), run.n(k)));
+                }
+            }
+        }
+    }
+}
+
+/// Largest f32 that is at most the positive, normal-range `x`.
+#[inline]
+fn f32_at_most(x: f64) -> f32 {
+    let f = x as f32;
+    if f64::from(f) > x {
+        f32::from_bits(f.to_bits() - 1)
+    } else {
+        f
+    }
+}
+
+/// Smallest f32 that is at least the positive, normal-range `x`.
+#[inline]
+fn f32_at_least(x: f64) -> f32 {
+    let f = x as f32;
+    if f64::from(f) < x {
+        f32::from_bits(f.to_bits() + 1)
+    } else {
+        f
+    }
 }
 
 /// Reusable buffers of the photon gather; one instance serves every pass of a render.
@@ -60,13 +300,11 @@ pub fn accepts(c: Vec3, n: Vec3, r2: f64, photon: &Photon) -> bool {
 /// contribution is zero, and counting them in M would shrink the radius without adding flux.
 #[derive(Clone, Debug, Default)]
 pub struct Gatherer {
-    /// Accepted (point, photon) pairs of every photon chunk, in photon order within a chunk.
-    chunk_records: Vec<Vec<(u32, u32)>>,
-    /// CSR offsets: the photons of point i are `photon_ids[offsets[i]..offsets[i + 1]]`.
+    /// The photons of grid bucket b are `filed[offsets[b]..offsets[b + 1]]`, in photon order.
     offsets: Vec<u32>,
-    /// Photon indices grouped by point, ascending within a point.
-    photon_ids: Vec<u32>,
-    /// Scatter position of every point during the counting sort.
+    /// Packed photons grouped by bucket; a photon appears once per level whose bucket at its position holds points.
+    filed: FiledPhotons,
+    /// Scatter position of every bucket during the filing.
     cursor: Vec<u32>,
     /// Photon counts of the last [`Gatherer::accumulate_pass`].
     pass_m: Vec<u32>,
@@ -111,15 +349,16 @@ impl Gatherer {
         assert!(out_m.len() == count && out_phi.len() == count, "one output slot per point is required");
         assert_eq!(grid.point_count(), count, "the grid was built for a different set of points");
         assert!(photons.len() <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
-        self.find_pairs(grid, centres, normals, &stats.r2, photons);
-        self.sort_by_point(count);
-        self.sum_per_point(photons, &weight, out_m, out_phi);
+        self.file_photons(grid, photons);
+        self.gather_points(grid, centres, normals, &stats.r2, photons, &weight, out_m, out_phi);
     }
 
     /// Runs one full progressive pass: rebuilds `grid` from the current radii, gathers `photons`, and applies
     /// N' = N + alpha M, R'^2 = R^2 (N + alpha M) / (N + M), tau' = (tau + Phi) R'^2 / R^2 to every point.
     ///
     /// The per-pass counts and sums live in the gatherer, so a render loop needs no buffers of its own.
+    /// The gather does not read the grid's point entries, so the rebuild leaves them to be filled by the grid's
+    /// first [`PointGrid::for_each_candidate`], if any.
     pub fn accumulate_pass<W>(
         &mut self,
         grid: &mut PointGrid,
@@ -132,7 +371,7 @@ impl Gatherer {
     ) where
         W: Fn(u32, &Photon) -> [f32; 3] + Sync,
     {
-        grid.build(centres, &stats.r2);
+        grid.build_buckets(centres, &stats.r2);
         let mut m = std::mem::take(&mut self.pass_m);
         let mut phi = std::mem::take(&mut self.pass_phi);
         m.resize(centres.len(), 0);
@@ -143,81 +382,82 @@ impl Gatherer {
         self.pass_phi = phi;
     }
 
-    /// Finds, for every photon j, the points i with |p_j - c_i|^2 < R_i^2 and dot(n_i, n_j) > 1e-3, recording
-    /// (i, j) per fixed-size photon chunk in photon order.
-    fn find_pairs(&mut self, grid: &PointGrid, centres: &[Vec3], normals: &[Vec3], r2: &[f64], photons: &[Photon]) {
-        let chunks = photons.len().div_ceil(PHOTON_CHUNK);
-        // Chunk buffers beyond the current pass keep their capacity for later, larger passes.
-        if self.chunk_records.len() < chunks {
-            self.chunk_records.resize_with(chunks, Vec::new);
-        }
-        photons.par_chunks(PHOTON_CHUNK).zip(self.chunk_records[..chunks].par_iter_mut()).enumerate().for_each(
-            |(chunk, (photons, records))| {
-                records.clear();
-                let first = chunk * PHOTON_CHUNK;
-                for (k, photon) in photons.iter().enumerate() {
-                    let j = (first + k) as u32;
-                    grid.for_each_candidate(photon.p, |i| {
-                        let i_us = i as usize;
-                        if accepts(centres[i_us], normals[i_us], r2[i_us], photon) {
-                            records.push((i, j));
-                        }
-                    });
-                }
-            },
-        );
-        self.chunk_records[chunks..].iter_mut().for_each(Vec::clear);
-    }
-
-    /// Stable counting sort of the records by point index into CSR form: offset_i = sum_{i' < i} M_i', then
-    /// photon_ids[cursor_i++] = j for the records read in chunk order, which keeps each point's photons in
-    /// photon-index order.
-    fn sort_by_point(&mut self, count: usize) {
+    /// Files every photon under its bucket in each level that stores points, by a stable counting sort:
+    /// offset_b = sum_{b' < b} count_b', then filed[cursor_b++] = photon j for the photons read in index order, which
+    /// keeps each bucket's photons in photon-index order.
+    ///
+    /// Buckets without points are skipped, since no point would ever scan them.
+    fn file_photons(&mut self, grid: &PointGrid, photons: &[Photon]) {
         self.offsets.clear();
-        self.offsets.resize(count + 1, 0);
-        for records in &self.chunk_records {
-            for &(i, _) in records {
-                self.offsets[i as usize + 1] += 1;
-            }
+        self.offsets.resize(grid.bucket_count() + 1, 0);
+        for photon in photons {
+            grid.for_each_occupied_bucket(photon.p, |b| self.offsets[b + 1] += 1);
         }
-        for i in 1..self.offsets.len() {
-            self.offsets[i] += self.offsets[i - 1];
+        for b in 1..self.offsets.len() {
+            self.offsets[b] += self.offsets[b - 1];
         }
-        self.photon_ids.clear();
-        self.photon_ids.resize(self.offsets[count] as usize, 0);
+        let total = *self.offsets.last().unwrap_or(&0) as usize;
+        self.filed.reset(total);
         self.cursor.clear();
-        self.cursor.extend_from_slice(&self.offsets[..count]);
-        for records in &self.chunk_records {
-            for &(i, j) in records {
-                let slot = &mut self.cursor[i as usize];
-                self.photon_ids[*slot as usize] = j;
+        self.cursor.extend_from_slice(&self.offsets[..self.offsets.len() - 1]);
+        for (j, photon) in photons.iter().enumerate() {
+            grid.for_each_occupied_bucket(photon.p, |b| {
+                let slot = &mut self.cursor[b];
+                self.filed.set(*slot as usize, photon, j as u32);
                 *slot += 1;
-            }
+            });
         }
     }
 
-    /// Computes M_i = offsets_{i+1} - offsets_i and Phi_i = sum_j weight(i, photon_j) in photon order, in parallel
-    /// over points.
-    fn sum_per_point<W>(&self, photons: &[Photon], weight: &W, out_m: &mut [u32], out_phi: &mut [[f64; 3]])
-    where
+    /// Computes, in parallel over points, M_i = |A_i| and Phi_i = sum_{j in A_i} weight(i, photon_j) in ascending j,
+    /// where A_i is the set of photons filed under point i's buckets that pass the acceptance rule.
+    ///
+    /// A photon that point i accepts lies in the box c_i +- R'_i, so it is filed under one of point i's buckets at the
+    /// point's level; each bucket of a point is distinct and holds a photon at most once, so no photon counts twice.
+    fn gather_points<W>(
+        &self,
+        grid: &PointGrid,
+        centres: &[Vec3],
+        normals: &[Vec3],
+        r2: &[f64],
+        photons: &[Photon],
+        weight: &W,
+        out_m: &mut [u32],
+        out_phi: &mut [[f64; 3]],
+    ) where
         W: Fn(u32, &Photon) -> [f32; 3] + Sync,
     {
-        let offsets = &self.offsets;
-        let photon_ids = &self.photon_ids;
-        out_m.par_chunks_mut(POINT_CHUNK).zip(out_phi.par_chunks_mut(POINT_CHUNK)).enumerate().for_each(
-            |(chunk, (m, phi))| {
+        let (offsets, filed) = (&self.offsets, &self.filed);
+        out_m.par_chunks_mut(POINT_CHUNK).zip(out_phi.par_chunks_mut(POINT_CHUNK)).enumerate().for_each_init(
+            Scratch::default,
+            |scratch: &mut Scratch, (chunk, (m, phi))| {
                 let first = chunk * POINT_CHUNK;
                 for k in 0..m.len() {
                     let i = first + k;
-                    let ids = &photon_ids[offsets[i] as usize..offsets[i + 1] as usize];
+                    let mut len = 0;
+                    let buckets = grid.buckets_of_point(i);
+                    if !buckets.is_empty() {
+                        let test = PointTest::new(centres[i], normals[i], r2[i]);
+                        for &b in buckets {
+                            let b = b as usize;
+                            let run = filed.run(offsets[b] as usize, offsets[b + 1] as usize);
+                            len = test.scan(run, scratch, len);
+                        }
+                        // Every bucket lists its photons in photon order, so only photons from several buckets
+                        // need to be merged; the indices are distinct, so an unstable sort is exact.
+                        if buckets.len() > 1 {
+                            scratch.accepted[..len].sort_unstable();
+                        }
+                    }
+                    let accepted = &scratch.accepted[..len];
                     let mut sum = [0.0f64; 3];
-                    for &j in ids {
+                    for &j in accepted.iter() {
                         let w = weight(i as u32, &photons[j as usize]);
                         for c in 0..3 {
                             sum[c] += f64::from(w[c]);
                         }
                     }
-                    m[k] = ids.len() as u32;
+                    m[k] = len as u32;
                     phi[k] = sum;
                 }
             },

@@ -183,6 +183,63 @@ fn accumulate_pass_equals_separate_steps() {
 }
 
 #[test]
+fn photons_at_the_exact_radius_follow_the_f64_rule() {
+    // Every point's squared radius equals the f64 squared distance of one photon, nudged by at most a few ulps, so
+    // the decisions fall inside any f32 shortcut's margin and must come out exactly as `accepts` says.
+    let mut rng = SplitMix64::new(0x6564_6765);
+    let mut photons = random_photons(&mut rng, 2000);
+    for photon in &mut photons {
+        photon.n = Vec3::Z;
+    }
+    let mut centres = Vec::new();
+    let mut r2 = Vec::new();
+    // The tiny points near the origin lie below any f32 shortcut's radius range.
+    let tiny = [Vec3::new(1e-17, 0.0, 0.0), Vec3::new(0.0, 3e-18, 0.0), Vec3::new(0.0, 0.0, 0.0)];
+    photons.extend(tiny.iter().map(|&p| Photon { p, wi: Vec3::Z, n: Vec3::Z, flux: [1.0; 3] }));
+    for k in 0..600 {
+        let (target, c) = if k % 10 == 0 {
+            (tiny[k / 10 % 3], Vec3::new(2e-17, 1e-18, 0.0))
+        } else {
+            let target = photons[(k * 7) % 2000].p;
+            let offset = 0.03 * rng.in_box(-1.0, 1.0);
+            (target, Vec3::new(target.x + offset.x, target.y + offset.y, 0.0))
+        };
+        let d = [target.x - c.x, target.y - c.y, target.z - c.z];
+        let d2: f64 = d.iter().map(|&d| f64::from(d) * f64::from(d)).sum();
+        let nudge = (k % 5) as i64 - 2;
+        centres.push(c);
+        r2.push(f64::from_bits((d2.to_bits() as i64 + nudge) as u64).max(f64::MIN_POSITIVE));
+    }
+    let normals = vec![Vec3::Z; centres.len()];
+    let points = Points { centres, normals, stats: ProgressiveStats::from_radii(r2) };
+    let (m, phi) = gather_with_threads(2, &points, &photons);
+    let (m_ref, phi_ref) = brute_force(&points, &photons);
+    assert_eq!(m, m_ref);
+    assert_eq!(bits(&phi), bits(&phi_ref));
+    assert!(m.iter().filter(|&&m| m > 0).count() > 200, "too few points accepted their boundary photon");
+}
+
+#[test]
+fn points_outside_the_grid_gather_nothing() {
+    let mut rng = SplitMix64::new(5);
+    let photons = random_photons(&mut rng, 500);
+    let centres = vec![Vec3::new(0.5, 0.5, 0.0); 3];
+    let normals = vec![Vec3::Z; 3];
+    let mut grid = PointGrid::new();
+    // No point has a positive radius, then only the middle one has.
+    for r2 in [vec![0.0; 3], vec![0.0, 0.01, 0.0]] {
+        let mut stats = ProgressiveStats::from_radii(r2);
+        let before = stats.clone();
+        Gatherer::new().accumulate_pass(&mut grid, &centres, &normals, &mut stats, &photons, |_, p| p.flux, 0.7);
+        assert_eq!((stats.n[0], stats.r2[0], stats.n[2]), (0.0, 0.0, 0.0));
+        assert_eq!(stats.n[1] > 0.0, before.r2[1] > 0.0);
+        let mut found = Vec::new();
+        grid.for_each_candidate(centres[0], |i| found.push(i));
+        assert_eq!(found, if before.r2[1] > 0.0 { vec![1] } else { vec![] });
+    }
+}
+
+#[test]
 fn no_points_and_no_photons() {
     let mut grid = PointGrid::new();
     let mut stats = ProgressiveStats::new(1.0, 0);
