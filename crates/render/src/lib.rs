@@ -105,7 +105,7 @@ pub fn default_passes(integrator: Integrator) -> u64 {
 }
 
 /// Default number of photon passes of ppm and pppm.
-pub const DEFAULT_PHOTON_PASSES: u64 = 500;
+pub const DEFAULT_PHOTON_PASSES: u64 = 32;
 
 /// Work done by one pass.
 #[derive(Clone, Copy, Debug, Default)]

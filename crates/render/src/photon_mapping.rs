@@ -43,7 +43,7 @@ impl Default for PhotonMappingSettings {
     fn default() -> Self {
         Self {
             spp: 4,
-            photons_per_pass: 200_000,
+            photons_per_pass: 1_000_000,
             alpha: 0.7,
             radius: None,
             max_depth: 64,
