@@ -30,7 +30,9 @@ fn eye(c: &mut Criterion) {
     let mut g = c.benchmark_group("eye_pass");
     g.throughput(Throughput::Elements(128 * 128 * 4));
     g.sample_size(10);
-    g.bench_function("128x128_spp4", |b| b.iter(|| trace_measurement_points(&scene, &EyeSettings { spp: 4, max_depth: 64, seed: 1 })));
+    g.bench_function("128x128_spp4", |b| {
+        b.iter(|| trace_measurement_points(&scene, &EyeSettings { spp: 4, max_depth: 64, seed: 1 }))
+    });
     g.finish();
 }
 
@@ -40,7 +42,9 @@ fn pt(c: &mut Criterion) {
     g.throughput(Throughput::Elements(128 * 128));
     g.sample_size(10);
     let options = RenderOptions { integrator: Integrator::Pt, passes: Some(1), ..Default::default() };
-    g.bench_function("128x128_1spp", |b| b.iter(|| render(&scene, &options, &mut Silent, &AtomicBool::new(false)).unwrap()));
+    g.bench_function("128x128_1spp", |b| {
+        b.iter(|| render(&scene, &options, &mut Silent, &AtomicBool::new(false)).unwrap())
+    });
     g.finish();
 }
 

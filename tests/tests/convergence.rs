@@ -57,20 +57,26 @@ fn ppm_error_falls_at_the_predicted_rate() {
     for seed in 1..=4u64 {
         let mut pts = Vec::new();
         for &p in &passes {
-            let out = caustic_render::render(&s, &options(Integrator::Ppm, p, seed, 2), &mut Silent, &AtomicBool::new(false)).unwrap();
-            let mse: f64 = out.image.pixels.iter().zip(&exact).map(|(a, e)| (a.average() as f64 / e - 1.0).powi(2)).sum::<f64>()
-                / exact.len() as f64;
+            let out =
+                caustic_render::render(&s, &options(Integrator::Ppm, p, seed, 2), &mut Silent, &AtomicBool::new(false))
+                    .unwrap();
+            let mse: f64 =
+                out.image.pixels.iter().zip(&exact).map(|(a, e)| (a.average() as f64 / e - 1.0).powi(2)).sum::<f64>()
+                    / exact.len() as f64;
             pts.push(((out.stats.photons_emitted as f64).ln(), mse.ln()));
         }
         let n = pts.len() as f64;
         let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
-        let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+        let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+            / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
         slopes.push(slope);
     }
     let k = slopes.len() as f64;
     let mean = slopes.iter().sum::<f64>() / k;
     let se = (slopes.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / (k - 1.0) / k).sqrt();
-    eprintln!("measured log-log slope of relMSE against photons: {mean:.3} +- {se:.3} (slopes {slopes:?}); theory -0.7");
+    eprintln!(
+        "measured log-log slope of relMSE against photons: {mean:.3} +- {se:.3} (slopes {slopes:?}); theory -0.7"
+    );
     // Four standard errors of the seeds' spread, plus 0.05 for the first
     // passes, where the radius has not yet settled into its asymptotic law.
     assert!((mean + 0.7).abs() < 4.0 * se + 0.05, "slope {mean} +- {se}");
@@ -83,9 +89,21 @@ fn images_are_bit_identical_at_one_and_two_threads() {
     let mut small = cornell;
     small.camera.width = 24;
     small.camera.height = 24;
-    for (sc, integrator) in [(&s, Integrator::Ppm), (&small, Integrator::Ppm), (&small, Integrator::Pppm), (&small, Integrator::Pt)] {
-        let run = |threads| caustic_render::render(sc, &options(integrator, 3, 5, threads), &mut Silent, &AtomicBool::new(false)).unwrap().image;
+    for (sc, integrator) in
+        [(&s, Integrator::Ppm), (&small, Integrator::Ppm), (&small, Integrator::Pppm), (&small, Integrator::Pt)]
+    {
+        let run = |threads| {
+            caustic_render::render(sc, &options(integrator, 3, 5, threads), &mut Silent, &AtomicBool::new(false))
+                .unwrap()
+                .image
+        };
         let (one, two) = (run(1), run(2));
-        assert!(one.pixels.iter().zip(&two.pixels).all(|(a, b)| a.to_array().map(f32::to_bits) == b.to_array().map(f32::to_bits)), "{integrator:?} differs");
+        assert!(
+            one.pixels
+                .iter()
+                .zip(&two.pixels)
+                .all(|(a, b)| a.to_array().map(f32::to_bits) == b.to_array().map(f32::to_bits)),
+            "{integrator:?} differs"
+        );
     }
 }

@@ -60,7 +60,7 @@ pub struct RenderArgs {
     #[arg(long, default_value = "ppm")]
     pub integrator: String,
     /// Number of passes (pt: samples per pixel; ppm, pppm: photon passes).
-    /// Accepts 1e3, 4k, 1M. Default: 500 photon passes, or 256 samples for pt.
+    /// Accepts 1e3, 4k, 1M. Default: 32 photon passes, or 256 samples for pt.
     #[arg(long, value_parser = parse_count)]
     pub passes: Option<u64>,
     /// Stop after this many seconds (the running pass is finished).

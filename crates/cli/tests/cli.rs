@@ -42,7 +42,16 @@ fn renders_the_default_scene_to_exr_png_and_stats() {
     assert!(std::fs::metadata(&exr).unwrap().len() > 0);
     assert!(std::fs::metadata(&png).unwrap().len() > 0);
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
-    for key in ["integrator", "passes", "seconds", "photons_emitted", "paths_traced", "peak_rss_bytes", "pass_seconds", "nonfinite_samples"] {
+    for key in [
+        "integrator",
+        "passes",
+        "seconds",
+        "photons_emitted",
+        "paths_traced",
+        "peak_rss_bytes",
+        "pass_seconds",
+        "nonfinite_samples",
+    ] {
         assert!(json.get(key).is_some(), "stats lack `{key}`");
     }
     assert_eq!(json["integrator"], "ppm");
