@@ -122,7 +122,7 @@ fn info_reports_what_the_scene_calls_for() {
 fn ctrl_c_writes_the_finished_passes_and_exits_zero() {
     let exr = tmp("interrupted.exr");
     let stats = tmp("interrupted.json");
-    let mut child = caustic()
+    let child = caustic()
         .args(["--passes", "1000000", "--photons", "20k", "--resolution", "32x32", "-q", "-o"])
         .arg(&exr)
         .arg("--stats")
@@ -139,6 +139,6 @@ fn ctrl_c_writes_the_finished_passes_and_exits_zero() {
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     let passes = json["passes"].as_u64().unwrap();
-    assert!(passes >= 1 && passes < 1_000_000, "passes {passes}");
+    assert!((1..1_000_000).contains(&passes), "passes {passes}");
     assert!(std::fs::metadata(&exr).unwrap().len() > 0);
 }
