@@ -3,7 +3,8 @@
 //! reciprocity. Every variant's tests call these with a fixed seed.
 
 use crate::{Bsdf, TransportMode};
-use caustic_math::{Rgb, Vec3, PI};
+use caustic_math::{Rgb, Vec3};
+use caustic_sampling::testing::{assert_chi_square, SphereGrid};
 use caustic_sampling::{PathRng, Sampler};
 
 /// Outgoing directions the harness tries: near normal, oblique, grazing,
@@ -17,22 +18,14 @@ pub fn test_directions() -> Vec<Vec3> {
 
 /// Chi-square test of the sampled directions' histogram over a
 /// (cos theta, phi) grid on the whole sphere against the integral of `pdf`
-/// over each cell. Cells with fewer than 5 expected samples are pooled.
-/// The threshold is the statistic's mean plus five standard deviations,
-/// `k + 5 sqrt(2k)`, which a correct sampler exceeds with probability
-/// below 1e-5 at this fixed seed.
+/// over each cell (see [`caustic_sampling::testing::assert_chi_square`] for
+/// the pooling and the threshold). Also checks that every sample's pdf
+/// matches [`Bsdf::pdf`] and that samples fail only where the pdf has no mass.
 pub fn chi_square(bsdf: &Bsdf, wo: Vec3, mode: TransportMode, seed: u64) {
-    const NT: usize = 16;
-    const NP: usize = 32;
+    let grid = SphereGrid { n_theta: 16, n_phi: 32 };
     let n = 400_000usize;
-    let mut hist = vec![0.0f64; NT * NP];
+    let mut hist = vec![0.0f64; grid.n_theta * grid.n_phi];
     let mut rng = PathRng::new(seed, 0, 0);
-    let cell = |d: Vec3| {
-        let t = (((d.z + 1.0) * 0.5 * NT as f32) as usize).min(NT - 1);
-        let phi = d.y.atan2(d.x).rem_euclid(2.0 * PI);
-        let p = ((phi / (2.0 * PI) * NP as f32) as usize).min(NP - 1);
-        t * NP + p
-    };
     let mut produced = 0usize;
     for _ in 0..n {
         let u_lobe = rng.next_1d();
@@ -41,52 +34,17 @@ pub fn chi_square(bsdf: &Bsdf, wo: Vec3, mode: TransportMode, seed: u64) {
             assert!(s.pdf > 0.0 && s.weight.is_valid(), "bad sample {s:?}");
             let p = bsdf.pdf(wo, s.wi);
             assert!((p - s.pdf).abs() <= 1e-3 * s.pdf.max(1.0), "pdf {p} vs sampled {}", s.pdf);
-            hist[cell(s.wi)] += 1.0;
+            hist[grid.cell(s.wi)] += 1.0;
             produced += 1;
         }
     }
-    let sub = 8;
-    let mut expected = vec![0.0f64; NT * NP];
-    for t in 0..NT {
-        for p in 0..NP {
-            let mut e = 0.0f64;
-            for i in 0..sub {
-                for j in 0..sub {
-                    let z = -1.0 + 2.0 * (t as f32 + (i as f32 + 0.5) / sub as f32) / NT as f32;
-                    let phi = 2.0 * PI * (p as f32 + (j as f32 + 0.5) / sub as f32) / NP as f32;
-                    let r = (1.0 - z * z).max(0.0).sqrt();
-                    let d = Vec3::new(r * phi.cos(), r * phi.sin(), z);
-                    let area = (2.0 / NT as f32) * (2.0 * PI / NP as f32) / (sub * sub) as f32;
-                    e += (bsdf.pdf(wo, d) * area) as f64;
-                }
-            }
-            expected[t * NP + p] = e * n as f64;
-        }
-    }
+    let expected = grid.expected(|d| bsdf.pdf(wo, d), n, 8);
     let total_expected: f64 = expected.iter().sum();
-    // The sampler may fail (return None) exactly where the pdf has no mass.
     assert!(
         (total_expected - produced as f64).abs() < 0.01 * n as f64 + 5.0 * (n as f64).sqrt(),
         "pdf mass {total_expected} vs {produced} samples produced"
     );
-    let (mut chi2, mut dof, mut pooled_e, mut pooled_o) = (0.0, 0usize, 0.0, 0.0);
-    for (o, e) in hist.iter().zip(&expected) {
-        if *e < 5.0 {
-            pooled_e += e;
-            pooled_o += o;
-        } else {
-            chi2 += (o - e).powi(2) / e;
-            dof += 1;
-        }
-    }
-    if pooled_e >= 5.0 {
-        chi2 += (pooled_o - pooled_e).powi(2) / pooled_e;
-        dof += 1;
-    } else {
-        assert!(pooled_o <= 5.0 + 5.0 * pooled_e.sqrt().max(1.0), "{pooled_o} samples where the pdf is ~0");
-    }
-    let k = dof.saturating_sub(1).max(1) as f64;
-    assert!(chi2 < k + 5.0 * (2.0 * k).sqrt(), "chi-square {chi2} over {dof} cells for wo {wo:?}");
+    assert_chi_square(&hist, &expected, &format!("wo {wo:?}"));
 }
 
 /// For non-delta samples, `weight == eval * |cos| / pdf`.

@@ -7,6 +7,8 @@
 
 mod distribution;
 mod rng;
+#[doc(hidden)]
+pub mod testing;
 pub mod warp;
 
 pub use distribution::Distribution1D;

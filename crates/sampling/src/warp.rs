@@ -95,56 +95,30 @@ mod tests {
     use super::*;
     use crate::{PathRng, Sampler};
 
-    /// Chi-square style check on the sphere: the fraction of samples in each
-    /// cell of a (cos theta, phi) grid matches the integral of the pdf there.
+    /// Chi-square test on the sphere: the samples' histogram over a
+    /// (cos theta, phi) grid against the pdf integrated over each cell.
     fn check_directions(sample: impl Fn(Vec2) -> Vec3, pdf: impl Fn(Vec3) -> f32, seed: u64) {
-        const NT: usize = 10;
-        const NP: usize = 20;
+        let grid = crate::testing::SphereGrid { n_theta: 10, n_phi: 20 };
         let n = 200_000usize;
-        let mut hist = vec![0.0f64; NT * NP];
+        let mut hist = vec![0.0f64; 200];
         let mut rng = PathRng::new(seed, 0, 0);
         for _ in 0..n {
             let d = sample(rng.next_2d());
             assert!((d.length() - 1.0).abs() < 1e-4);
             assert!(pdf(d) > 0.0, "sample with zero density: {d:?}");
-            let t = (((d.z + 1.0) * 0.5 * NT as f32) as usize).min(NT - 1);
-            let phi = d.y.atan2(d.x).rem_euclid(2.0 * PI);
-            let p = ((phi / (2.0 * PI) * NP as f32) as usize).min(NP - 1);
-            hist[t * NP + p] += 1.0;
+            hist[grid.cell(d)] += 1.0;
         }
-        // Integrate the pdf over each cell by the midpoint rule on a fine grid.
-        let sub = 16;
-        let mut chi2 = 0.0;
-        let mut dof = 0;
-        let mut total = 0.0;
-        for t in 0..NT {
-            for p in 0..NP {
-                let mut e = 0.0f64;
-                for i in 0..sub {
-                    for j in 0..sub {
-                        let z = -1.0 + 2.0 * (t as f32 + (i as f32 + 0.5) / sub as f32) / NT as f32;
-                        let phi = 2.0 * PI * (p as f32 + (j as f32 + 0.5) / sub as f32) / NP as f32;
-                        let r = (1.0 - z * z).max(0.0).sqrt();
-                        let d = Vec3::new(r * phi.cos(), r * phi.sin(), z);
-                        let area = (2.0 / NT as f32) * (2.0 * PI / NP as f32) / (sub * sub) as f32;
-                        e += (pdf(d) * area) as f64;
-                    }
-                }
-                total += e;
-                let expected = e * n as f64;
-                if expected > 5.0 {
-                    chi2 += (hist[t * NP + p] - expected).powi(2) / expected;
-                    dof += 1;
-                } else {
-                    assert!(hist[t * NP + p] < 5.0 + 5.0 * expected.sqrt().max(1.0));
-                }
-            }
-        }
+        let expected = grid.expected(&pdf, n, 16);
+        let total: f64 = expected.iter().sum::<f64>() / n as f64;
         assert!((total - 1.0).abs() < 2e-2, "pdf integrates to {total}");
-        // For k degrees of freedom the chi-square statistic has mean k and
-        // standard deviation sqrt(2k); 5 sigma keeps the fixed-seed test meaningful.
-        let k = dof as f64;
-        assert!(chi2 < k + 5.0 * (2.0 * k).sqrt(), "chi2 {chi2} with {dof} cells");
+        crate::testing::assert_chi_square(&hist, &expected, "warp");
+    }
+
+    #[test]
+    #[should_panic(expected = "chi-square")]
+    fn the_harness_rejects_a_sampler_that_disagrees_with_its_pdf() {
+        // Uniform hemisphere samples checked against the cosine density.
+        check_directions(uniform_hemisphere, |d| cosine_hemisphere_pdf(d.z), 5);
     }
 
     #[test]
