@@ -107,3 +107,25 @@ fn images_are_bit_identical_at_one_and_two_threads() {
         );
     }
 }
+
+#[test]
+fn pppm_passes_rendered_apart_merge_into_the_same_image() {
+    // Probabilistic PPM's passes are independent estimates: rendering
+    // passes 0..4 and 4..8 separately and averaging the two images gives
+    // the image of passes 0..8, up to the rounding of the average.
+    let s = scene(SCENE);
+    let run = |first, passes| {
+        let o = RenderOptions { first_pass: first, ..options(Integrator::Pppm, passes, 9, 2) };
+        caustic_render::render(&s, &o, &mut Silent, &AtomicBool::new(false)).unwrap().image
+    };
+    let (a, b, whole) = (run(0, 4), run(4, 4), run(0, 8));
+    for ((pa, pb), pw) in a.pixels.iter().zip(&b.pixels).zip(&whole.pixels) {
+        let merged = (*pa + *pb) * 0.5;
+        assert!(
+            (merged - *pw).map(f32::abs).max_component() <= 1e-5 * pw.max_component().max(1e-3),
+            "{merged:?} vs {pw:?}"
+        );
+    }
+    // And the halves really are different estimates.
+    assert!(a.pixels.iter().zip(&b.pixels).any(|(x, y)| x != y));
+}

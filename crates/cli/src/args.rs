@@ -63,6 +63,10 @@ pub struct RenderArgs {
     /// Accepts 1e3, 4k, 1M. Default: 32 photon passes, or 256 samples for pt.
     #[arg(long, value_parser = parse_count)]
     pub passes: Option<u64>,
+    /// Index of the first pass: renders of disjoint pass ranges are
+    /// independent, so pppm and pt images of ranges can be averaged.
+    #[arg(long, default_value_t = 0)]
+    pub first_pass: u64,
     /// Stop after this many seconds (the running pass is finished).
     #[arg(long)]
     pub time: Option<f64>,

@@ -125,6 +125,7 @@ fn run_render(a: Box<RenderArgs>) -> Result<()> {
     }
     let options = RenderOptions {
         photon_mapping: pm,
+        first_pass: a.first_pass,
         integrator,
         passes: a.passes,
         time: a.time,

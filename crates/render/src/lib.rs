@@ -77,6 +77,11 @@ pub struct RenderOptions {
     pub snapshot_prefix: PathBuf,
     /// Settings of ppm, pppm and pm.
     pub photon_mapping: PhotonMappingSettings,
+    /// Index of the first pass. Pass `i` draws its random numbers from
+    /// streams keyed by `i`, so renders of disjoint pass ranges are
+    /// independent: pppm images of ranges can be merged by averaging them
+    /// weighted by their pass counts, and pt images likewise.
+    pub first_pass: u64,
 }
 
 impl Default for RenderOptions {
@@ -84,6 +89,7 @@ impl Default for RenderOptions {
         Self {
             integrator: Integrator::Ppm,
             photon_mapping: PhotonMappingSettings::default(),
+            first_pass: 0,
             passes: None,
             time: None,
             seed: 0,
@@ -222,7 +228,7 @@ fn run_passes(
             break;
         }
         let t0 = Instant::now();
-        let work = integrator.run_pass(pass);
+        let work = integrator.run_pass(options.first_pass + pass);
         stats.paths_traced += work.paths;
         stats.photons_emitted += work.photons;
         stats.pass_seconds.push(t0.elapsed().as_secs_f64());

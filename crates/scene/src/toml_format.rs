@@ -272,6 +272,12 @@ fn shape_mesh(s: &ShapeDesc, dir: &Path) -> Result<Mesh, String> {
         "mesh" => {
             let file = s.file.as_ref().ok_or("a mesh shape needs `file`")?;
             let full = dir.join(file);
+            let ext = full.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+            if ext != "obj" {
+                return Err(format!(
+                    "mesh file `{file}`: only OBJ meshes can be placed by a native scene (load glTF scenes directly)"
+                ));
+            }
             crate::obj_format::read_meshes(&full).map_err(|e| e.to_string())?
         }
         other => {
