@@ -43,6 +43,10 @@ pub struct Hit {
 /// tested by brute force after the BVH.
 pub struct Accel {
     bvh: Option<CwBvh>,
+    /// Power of two by which the BVH's space is scaled from world space;
+    /// see [`traversal_scale`]. Distances along rays in BVH space are
+    /// `1 / dir_scale` times those in world space.
+    dir_scale: f32,
     leaf_tris: Vec<[Vec3A; 3]>,
     leaf_to_prim: Vec<u32>,
     spheres: Vec<Sphere>,
@@ -59,8 +63,12 @@ impl Accel {
     /// Builds the structure over `triangles` (ids `0..n`) and `spheres`
     /// (ids `n..n + m`).
     pub fn build(triangles: &[[Vec3; 3]], spheres: &[Sphere], _backend: AccelBackend) -> Self {
-        let tris: Vec<Triangle> =
-            triangles.iter().map(|t| Triangle { v0: t[0].into(), v1: t[1].into(), v2: t[2].into() }).collect();
+        let dir_scale = traversal_scale(triangles);
+        let space = 1.0 / dir_scale;
+        let tris: Vec<Triangle> = triangles
+            .iter()
+            .map(|t| Triangle { v0: (t[0] * space).into(), v1: (t[1] * space).into(), v2: (t[2] * space).into() })
+            .collect();
         let (bvh, leaf_tris, leaf_to_prim) = if tris.is_empty() {
             (None, Vec::new(), Vec::new())
         } else {
@@ -68,13 +76,17 @@ impl Accel {
             let bvh =
                 obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut build_time);
             let leaf_to_prim = bvh.primitive_indices.clone();
-            let leaf_tris = leaf_to_prim.iter().map(|&i| {
-                let t = &tris[i as usize];
-                [t.v0, t.v1, t.v2]
-            });
+            let leaf_tris = leaf_to_prim.iter().map(|&i| triangles[i as usize].map(Vec3A::from));
             (Some(bvh), leaf_tris.collect(), leaf_to_prim)
         };
-        Self { bvh, leaf_tris, leaf_to_prim, spheres: spheres.to_vec(), triangle_count: triangles.len() as u32 }
+        Self {
+            bvh,
+            dir_scale,
+            leaf_tris,
+            leaf_to_prim,
+            spheres: spheres.to_vec(),
+            triangle_count: triangles.len() as u32,
+        }
     }
 
     /// Number of triangles.
@@ -88,23 +100,27 @@ impl Accel {
         let mut best: Option<Hit> = None;
         let mut t_max = ray.t_max;
         if let Some(bvh) = &self.bvh {
-            let o = Vec3A::from(ray.o);
-            let d = Vec3A::from(ray.d);
-            let bray = obvhs::ray::Ray::new(o, d, 0.0, ray.t_max);
+            let k = self.dir_scale;
+            let bray = self.traversal_ray(ray);
             let mut rh = obvhs::ray::RayHit::none();
             let mut bary = (0.0f32, 0.0f32);
             let tris = &self.leaf_tris;
+            // Triangles are intersected with the caller's unit-direction ray;
+            // distances cross to and from the traversal's units by the exact
+            // power-of-two factor k.
             bvh.ray_traverse(bray, &mut rh, |r, id| {
                 let [p0, p1, p2] = tris[id];
-                match intersect_triangle(ray.o, ray.d, r.tmax, p0.into(), p1.into(), p2.into()) {
+                match intersect_triangle(ray.o, ray.d, r.tmax * k, p0.into(), p1.into(), p2.into()) {
                     Some(h) => {
                         bary = (h.b1, h.b2);
-                        h.t
+                        h.t / k
                     }
                     None => f32::INFINITY,
                 }
             });
-            if rh.t < ray.t_max {
+            let t_hit = rh.t * k;
+            if rh.t.is_finite() && t_hit < ray.t_max {
+                rh.t = t_hit;
                 t_max = rh.t;
                 let prim = self.leaf_to_prim[rh.primitive_id as usize];
                 best = Some(Hit { prim, t: rh.t, b1: bary.0, b2: bary.1 });
@@ -127,13 +143,58 @@ impl Accel {
             return true;
         }
         let Some(bvh) = &self.bvh else { return false };
-        let bray = obvhs::ray::Ray::new(Vec3A::from(ray.o), Vec3A::from(ray.d), 0.0, ray.t_max);
+        let k = self.dir_scale;
         let tris = &self.leaf_tris;
-        !bvh.ray_traverse_miss(bray, |r, id| {
+        !bvh.ray_traverse_miss(self.traversal_ray(ray), |r, id| {
             let [p0, p1, p2] = tris[id];
-            intersect_triangle(ray.o, ray.d, r.tmax, p0.into(), p1.into(), p2.into()).map_or(f32::INFINITY, |h| h.t)
+            intersect_triangle(ray.o, ray.d, r.tmax * k, p0.into(), p1.into(), p2.into())
+                .map_or(f32::INFINITY, |h| h.t / k)
         })
     }
+
+    /// The ray handed to obvhs, in the BVH's scaled space: the origin
+    /// scaled by `1 / dir_scale`, the unit direction unchanged, so distances
+    /// are `1 / dir_scale` times the world's.
+    ///
+    /// Negative zeros in the direction become positive: obvhs picks the near
+    /// and far box planes by `d < 0` but inverts `-0.0` to `-1/eps`, so an
+    /// axis-aligned ray such as `-Vec3::Z` (whose other components are
+    /// `-0.0`) would test its boxes inside out and miss everything.
+    #[inline]
+    fn traversal_ray(&self, ray: &Ray) -> obvhs::ray::Ray {
+        let k = self.dir_scale;
+        let d = ray.d + Vec3::ZERO;
+        obvhs::ray::Ray::new(Vec3A::from(ray.o / k), Vec3A::from(d), 0.0, ray.t_max / k)
+    }
+}
+
+/// obvhs' wide-node test culls boxes whose entry lies within an absolute
+/// `t < 1e-4` of the ray origin (`cwbvh::node::EPSILON`), which misses
+/// surfaces nearer than 0.1 mm in a metre-sized scene and a tenth of a
+/// millimetre-sized scene altogether (the brute-force test at scale 1e-3
+/// failed before this). The BVH is therefore built in a space scaled by
+/// `2^(12 - floor(log2 L))`, with `L` the largest extent of the triangles,
+/// which moves that cull to about `L / 4096 x 1e-4` at every scene scale.
+/// Ray directions stay unit vectors, since obvhs clamps direction
+/// components below f32 epsilon. A power of two scales coordinates and
+/// distances exactly, so the hits are those of world space; triangles are
+/// still intersected in world space. Returns the world size of one unit
+/// of that space.
+fn traversal_scale(triangles: &[[Vec3; 3]]) -> f32 {
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for t in triangles {
+        for p in t {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+    }
+    let extent = (hi - lo).max_element();
+    if !(extent.is_finite() && extent > 0.0) {
+        return 1.0;
+    }
+    let e = (extent.log2().floor() as i32 - 12).clamp(-100, 100);
+    2f32.powi(e)
 }
 
 #[cfg(test)]
@@ -144,12 +205,19 @@ mod tests {
 
     #[test]
     fn bvh_agrees_with_brute_force() {
+        for scale in [1.0f32, 1e-3, 1e3] {
+            agrees_with_brute_force_at(scale);
+        }
+    }
+
+    fn agrees_with_brute_force_at(scale: f32) {
         let mut mesh = procedural::torus(1.0, 0.3, 24);
         let mut s = procedural::sphere(12);
         s.transform(&Mat4::from_translation(Vec3::new(0.0, 0.0, 1.5)));
         mesh.append(&s);
+        mesh.transform(&Mat4::from_scale(Vec3::splat(scale)));
         let tris: Vec<[Vec3; 3]> = (0..mesh.triangle_count()).map(|i| mesh.triangle(i)).collect();
-        let spheres = [Sphere { center: Vec3::new(0.5, 0.5, -1.0), radius: 0.4 }];
+        let spheres = [Sphere { center: Vec3::new(0.5, 0.5, -1.0) * scale, radius: 0.4 * scale }];
         let accel = Accel::build(&tris, &spheres, AccelBackend::Obvhs);
         let mut state = 12345u64;
         let mut next = || {
@@ -158,7 +226,7 @@ mod tests {
         };
         let mut hits = 0;
         for _ in 0..2000 {
-            let o = Vec3::new(next(), next(), next()) * 3.0;
+            let o = Vec3::new(next(), next(), next()) * 3.0 * scale;
             let d = Vec3::new(next(), next(), next()).normalize();
             let ray = Ray::new(o, d);
             let mut brute: Option<(u32, f32)> = None;
@@ -175,11 +243,32 @@ mod tests {
                 }
             }
             let got = accel.intersect(&ray);
-            assert_eq!(got.map(|h| h.prim), brute.map(|b| b.0));
-            assert_eq!(accel.occluded(&ray), brute.is_some());
+            assert_eq!(got.map(|h| h.prim), brute.map(|b| b.0), "scale {scale}");
+            assert_eq!(accel.occluded(&ray), brute.is_some(), "scale {scale}");
             hits += brute.is_some() as u32;
         }
         assert!(hits > 200);
+    }
+
+    #[test]
+    fn hits_much_nearer_than_the_traversal_epsilon_are_found() {
+        // A floor two metres wide and rays starting a few micrometres above
+        // it, as at the contact of a sphere resting on it.
+        let mut floor = procedural::quad();
+        floor.append(&{
+            let mut q = procedural::quad();
+            q.transform(&Mat4::from_translation(Vec3::new(0.0, 0.0, 1.0)));
+            q
+        });
+        let tris: Vec<[Vec3; 3]> = (0..floor.triangle_count()).map(|i| floor.triangle(i)).collect();
+        let accel = Accel::build(&tris, &[], AccelBackend::Obvhs);
+        for h in [0.5f32, 1e-3, 1e-5, 1e-6] {
+            // -Vec3::Z has negative zeros in x and y, the case obvhs inverts wrongly.
+            let ray = Ray::new(Vec3::new(0.3, 0.2, h), -Vec3::Z);
+            let hit = accel.intersect(&ray).unwrap_or_else(|| panic!("missed the floor {h} below"));
+            assert!((hit.t - h).abs() < 1e-3 * h);
+            assert!(accel.occluded(&ray));
+        }
     }
 
     #[test]

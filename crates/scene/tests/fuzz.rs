@@ -1,0 +1,92 @@
+//! A bounded fuzzing campaign over the three loaders: valid files mutated
+//! at random (bytes flipped, inserted, deleted, the file truncated) must
+//! load or fail with an error, and never panic.
+
+use caustic_scene::{load, LoadOptions};
+use proptest::prelude::*;
+use std::path::PathBuf;
+
+const OBJ: &str = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nvt 0 0\nvt 1 0\nvt 1 1\nusemtl lamp\nf 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/1/1\n";
+const MTL: &str = "newmtl lamp\nKd 0.5 0.5 0.5\nKe 2 2 2\nnewmtl glass\nillum 7\nNi 1.5\nTf 0.9 0.9 0.9\n";
+
+/// The seed files: the built-in scene, a glTF binary written by trimesh,
+/// and a small OBJ with its material library.
+fn seeds() -> Vec<(&'static str, Vec<u8>)> {
+    let glb = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/trimesh-scene.glb")).unwrap();
+    vec![
+        ("scene.toml", caustic_scene::DEFAULT_SCENE_TOML.as_bytes().to_vec()),
+        ("scene.glb", glb),
+        ("scene.obj", OBJ.as_bytes().to_vec()),
+    ]
+}
+
+#[derive(Clone, Debug)]
+enum Mutation {
+    Flip(usize, u8),
+    Insert(usize, u8),
+    Delete(usize, usize),
+    Truncate(usize),
+    /// Overwrite with a token that often breaks parsers: a huge or special number.
+    Token(usize, usize),
+}
+
+const TOKENS: [&str; 8] = ["nan", "-inf", "1e39", "-0", "4294967296", "\"", "]", "[[shapes]]\n"];
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    prop_oneof![
+        (any::<usize>(), any::<u8>()).prop_map(|(i, b)| Mutation::Flip(i, b)),
+        (any::<usize>(), any::<u8>()).prop_map(|(i, b)| Mutation::Insert(i, b)),
+        (any::<usize>(), 1usize..64).prop_map(|(i, n)| Mutation::Delete(i, n)),
+        any::<usize>().prop_map(Mutation::Truncate),
+        (any::<usize>(), 0usize..TOKENS.len()).prop_map(|(i, t)| Mutation::Token(i, t)),
+    ]
+}
+
+fn apply(data: &mut Vec<u8>, m: &Mutation) {
+    if data.is_empty() {
+        return;
+    }
+    let len = data.len();
+    match *m {
+        Mutation::Flip(i, b) => data[i % len] ^= b | 1,
+        Mutation::Insert(i, b) => data.insert(i % (len + 1), b),
+        Mutation::Delete(i, n) => {
+            let s = i % len;
+            data.drain(s..(s + n).min(len));
+        }
+        Mutation::Truncate(i) => data.truncate(i % len),
+        Mutation::Token(i, t) => {
+            let s = i % len;
+            let tok = TOKENS[t].as_bytes();
+            let end = (s + tok.len()).min(len);
+            data.splice(s..end, tok.iter().copied());
+        }
+    }
+}
+
+fn dir() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("caustic-fuzz-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(d.join("m.mtl"), MTL).unwrap();
+    d
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn mutated_scene_files_never_panic(which in 0usize..3, mutations in proptest::collection::vec(mutation(), 1..8)) {
+        let (name, mut data) = seeds().swap_remove(which);
+        for m in &mutations {
+            apply(&mut data, m);
+        }
+        let path = dir().join(format!("{which}-{name}"));
+        std::fs::write(&path, &data).unwrap();
+        let result = std::panic::catch_unwind(|| load(&path, &LoadOptions::default()).map(|_| ()));
+        prop_assert!(result.is_ok(), "loading a mutated {} panicked ({:?})", name, mutations);
+        if let Ok(Err(e)) = result {
+            // Every error names the file it is about.
+            prop_assert!(e.to_string().contains(name) || e.to_string().contains("m.mtl"), "{}", e);
+        }
+    }
+}
