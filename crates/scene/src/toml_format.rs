@@ -197,7 +197,7 @@ pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> R
         };
         b.set_camera(cam)?;
     }
-    let _ = options.light_units;
+    // Light units concern glTF punctual lights only; native lights are radiometric.
     b.build(options.accel)
 }
 
