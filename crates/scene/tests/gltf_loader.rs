@@ -2,11 +2,14 @@
 //! small files written at test time (as .gltf with data-URI or external
 //! buffers, and as .glb), and malformed files that must fail cleanly.
 
+mod common;
+use common::{load_safely_with, temp_dir};
+
 use caustic_materials::{Material, MaterialKind};
 use caustic_math::{Quat, Rgb, Vec3};
-use caustic_scene::{load, Light, LightUnits, LoadOptions, Scene, SceneError};
+use caustic_scene::{load, Light, LightUnits, LoadOptions, Scene};
 use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 // ---------------------------------------------------------------------------
 // A small glTF writer.
@@ -184,25 +187,9 @@ fn glb(json: &[u8], bin: &[u8]) -> Vec<u8> {
 }
 
 /// A fresh directory for one test's files.
-fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("caustic-gltf-tests-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// Loads without letting a panic escape: a panic fails the test with a
-/// clear message instead of aborting it.
-fn load_safely(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
-    match std::panic::catch_unwind(|| load(path, options)) {
-        Ok(r) => r,
-        Err(_) => panic!("loading {} panicked", path.display()),
-    }
-}
-
 /// The error of a load that must fail, checked to name the file.
 fn load_err(path: &Path) -> String {
-    match load_safely(path, &LoadOptions::default()) {
+    match load_safely_with(path, &LoadOptions::default()) {
         Ok(_) => panic!("{} loaded but should have failed", path.display()),
         Err(e) => {
             let msg = e.to_string();
@@ -450,10 +437,10 @@ fn check_lights(scene: &Scene, scale: f32) {
 
 #[test]
 fn gltf_with_a_data_uri_maps_materials_lights_camera_and_hierarchy() {
-    let dir = temp_dir("data_uri");
+    let dir = temp_dir("gltf", "data_uri");
     let path = dir.join("scene.gltf");
     test_scene().write_gltf(&path);
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     check_test_scene(&scene);
     // Photometric: 683 cd is 1 W/sr, 683 lux is 1 W/m^2.
     check_lights(&scene, 1.0 / 683.0);
@@ -463,20 +450,20 @@ fn gltf_with_a_data_uri_maps_materials_lights_camera_and_hierarchy() {
 
 #[test]
 fn raw_light_units_take_intensities_as_radiometric() {
-    let dir = temp_dir("raw_units");
+    let dir = temp_dir("gltf", "raw_units");
     let path = dir.join("scene.gltf");
     test_scene().write_gltf(&path);
-    let scene = load_safely(&path, &RAW).unwrap();
+    let scene = load_safely_with(&path, &RAW).unwrap();
     check_lights(&scene, 1.0);
     let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
 fn glb_loads_the_same_scene() {
-    let dir = temp_dir("glb");
+    let dir = temp_dir("gltf", "glb");
     let path = dir.join("scene.glb");
     test_scene().write_glb(&path);
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     check_test_scene(&scene);
     check_lights(&scene, 1.0 / 683.0);
     let _ = std::fs::remove_dir_all(dir);
@@ -484,12 +471,12 @@ fn glb_loads_the_same_scene() {
 
 #[test]
 fn gltf_with_an_external_buffer_file_loads() {
-    let dir = temp_dir("external");
+    let dir = temp_dir("gltf", "external");
     let doc = test_scene();
     std::fs::write(dir.join("scene data.bin"), &doc.bin).unwrap();
     let path = dir.join("scene.gltf");
     std::fs::write(&path, serde_json::to_vec(&doc.json(Some("scene%20data.bin".into()))).unwrap()).unwrap();
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     check_test_scene(&scene);
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -506,14 +493,14 @@ fn minimal(extra: impl FnOnce(&mut Doc)) -> Doc {
 
 #[test]
 fn a_primitive_without_material_gets_the_gltf_default_material() {
-    let dir = temp_dir("default_material");
+    let dir = temp_dir("gltf", "default_material");
     let path = dir.join("default.gltf");
     minimal(|d| {
         let plain = d.mesh(&[[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]], &[0, 1, 2], None);
         d.root(json!({"mesh": plain}));
     })
     .write_gltf(&path);
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     let (m, _, _) = material_where(&scene, |c| (c.z + 1.0).abs() < 1e-6);
     // White, metallic 1, roughness 1: by the rule a white Lambertian, single sided.
     assert_eq!(m.kind, MaterialKind::Diffuse { reflectance: Rgb::WHITE });
@@ -532,7 +519,7 @@ fn a_primitive_without_material_gets_the_gltf_default_material() {
 
 #[test]
 fn rough_metal_warns_once_and_textures_are_ignored_with_a_warning() {
-    let dir = temp_dir("rough_metal");
+    let dir = temp_dir("gltf", "rough_metal");
     let path = dir.join("metal.gltf");
     minimal(|d| {
         let m = d.material(json!({
@@ -554,7 +541,7 @@ fn rough_metal_warns_once_and_textures_are_ignored_with_a_warning() {
     doc["images"] = json!([{"uri": "missing.png"}]);
     doc["textures"] = json!([{"source": 0}]);
     std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     let (m, _, _) = material_where(&scene, |c| (c.z + 1.0).abs() < 1e-6);
     assert_eq!(m.kind, MaterialKind::Diffuse { reflectance: Rgb::splat(0.6) });
     let rough = scene.warnings.iter().filter(|w| w.contains("brushed") && w.contains("rough")).count();
@@ -565,7 +552,7 @@ fn rough_metal_warns_once_and_textures_are_ignored_with_a_warning() {
 
 #[test]
 fn non_triangle_primitives_are_skipped_with_a_warning() {
-    let dir = temp_dir("lines");
+    let dir = temp_dir("gltf", "lines");
     let path = dir.join("lines.gltf");
     minimal(|d| {
         let pos = d.positions(&[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]);
@@ -573,7 +560,7 @@ fn non_triangle_primitives_are_skipped_with_a_warning() {
         d.root(json!({"mesh": d.meshes.len() - 1}));
     })
     .write_gltf(&path);
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     assert_eq!(scene.triangles.positions.len(), 1);
     assert!(scene.warnings.iter().any(|w| w.contains("wire") && w.contains("TRIANGLES")), "{:?}", scene.warnings);
     let _ = std::fs::remove_dir_all(dir);
@@ -581,7 +568,7 @@ fn non_triangle_primitives_are_skipped_with_a_warning() {
 
 #[test]
 fn primitives_without_indices_use_sequential_ones_and_instances_share_a_mesh() {
-    let dir = temp_dir("instances");
+    let dir = temp_dir("gltf", "instances");
     let path = dir.join("instances.gltf");
     let mut d = Doc::default();
     let m = d.material(json!({"emissiveFactor": [2.0, 2.0, 2.0], "pbrMetallicRoughness": {"metallicFactor": 0.0}}));
@@ -591,7 +578,7 @@ fn primitives_without_indices_use_sequential_ones_and_instances_share_a_mesh() {
     // A mirroring instance: the winding is flipped so the front stays in front.
     d.root(json!({"mesh": 0, "scale": [-1.0, 1.0, 1.0]}));
     d.write_gltf(&path);
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     assert_eq!(scene.triangles.positions.len(), 2);
     assert_eq!(scene.lights.lights.len(), 2);
     for t in &scene.triangles.positions {
@@ -603,7 +590,7 @@ fn primitives_without_indices_use_sequential_ones_and_instances_share_a_mesh() {
 
 #[test]
 fn an_orthographic_camera_falls_back_to_the_framing_camera() {
-    let dir = temp_dir("ortho");
+    let dir = temp_dir("gltf", "ortho");
     let path = dir.join("ortho.gltf");
     minimal(|d| {
         d.cameras.push(
@@ -612,7 +599,7 @@ fn an_orthographic_camera_falls_back_to_the_framing_camera() {
         d.root(json!({"camera": 0, "translation": [0.0, 0.0, 3.0]}));
     })
     .write_gltf(&path);
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     assert!(scene.warnings.iter().any(|w| w.contains("orthographic")), "{:?}", scene.warnings);
     // The framing camera looks at the scene from +z.
     assert!(close(scene.camera.forward, Vec3::NEG_Z));
@@ -622,7 +609,7 @@ fn an_orthographic_camera_falls_back_to_the_framing_camera() {
 
 #[test]
 fn the_first_camera_in_depth_first_order_is_used_and_has_a_square_image_without_aspect() {
-    let dir = temp_dir("camera_order");
+    let dir = temp_dir("gltf", "camera_order");
     let path = dir.join("cameras.gltf");
     minimal(|d| {
         d.cameras.push(json!({"type": "perspective", "perspective": {"yfov": 0.5, "znear": 0.1}}));
@@ -633,7 +620,7 @@ fn the_first_camera_in_depth_first_order_is_used_and_has_a_square_image_without_
         d.root(json!({"camera": 1, "translation": [0.0, 0.0, 9.0]}));
     })
     .write_gltf(&path);
-    let scene = load_safely(&path, &PHOTOMETRIC).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     assert!(close(scene.camera.position, Vec3::new(1.0, 0.0, 4.0)));
     assert!((scene.camera.fov_y - 0.5).abs() < 1e-6);
     assert_eq!((scene.camera.width, scene.camera.height), (512, 512));
@@ -645,7 +632,7 @@ fn the_first_camera_in_depth_first_order_is_used_and_has_a_square_image_without_
 
 #[test]
 fn not_json_is_an_error() {
-    let dir = temp_dir("not_json");
+    let dir = temp_dir("gltf", "not_json");
     let path = dir.join("garbage.gltf");
     std::fs::write(&path, "this is not JSON {").unwrap();
     let msg = load_err(&path);
@@ -655,7 +642,7 @@ fn not_json_is_an_error() {
 
 #[test]
 fn json_that_is_not_gltf_is_an_error() {
-    let dir = temp_dir("not_gltf");
+    let dir = temp_dir("gltf", "not_gltf");
     let path = dir.join("other.gltf");
     std::fs::write(&path, r#"{"name": "a package manifest", "version": "1.0.0"}"#).unwrap();
     let msg = load_err(&path);
@@ -665,7 +652,7 @@ fn json_that_is_not_gltf_is_an_error() {
 
 #[test]
 fn a_buffer_pointing_at_a_missing_file_is_an_error() {
-    let dir = temp_dir("missing_buffer");
+    let dir = temp_dir("gltf", "missing_buffer");
     let path = dir.join("missing.gltf");
     let doc = minimal(|_| {});
     std::fs::write(&path, serde_json::to_vec(&doc.json(Some("nowhere.bin".into()))).unwrap()).unwrap();
@@ -676,7 +663,7 @@ fn a_buffer_pointing_at_a_missing_file_is_an_error() {
 
 #[test]
 fn an_accessor_out_of_range_is_an_error() {
-    let dir = temp_dir("accessor_range");
+    let dir = temp_dir("gltf", "accessor_range");
     let path = dir.join("range.gltf");
     let doc = minimal(|_| {});
     let mut json = doc.json(Some(doc.data_uri()));
@@ -689,7 +676,7 @@ fn an_accessor_out_of_range_is_an_error() {
 
 #[test]
 fn a_nan_position_is_an_error() {
-    let dir = temp_dir("nan");
+    let dir = temp_dir("gltf", "nan");
     let path = dir.join("nan.gltf");
     let mut d = Doc::default();
     let m = d.material(json!({"emissiveFactor": [1.0, 1.0, 1.0]}));
@@ -703,7 +690,7 @@ fn a_nan_position_is_an_error() {
 
 #[test]
 fn a_zero_area_emissive_primitive_is_an_error() {
-    let dir = temp_dir("zero_area");
+    let dir = temp_dir("gltf", "zero_area");
     let path = dir.join("flat.gltf");
     let mut d = Doc::default();
     let m = d.material(json!({"emissiveFactor": [1.0, 1.0, 1.0]}));
@@ -717,7 +704,7 @@ fn a_zero_area_emissive_primitive_is_an_error() {
 
 #[test]
 fn a_node_cycle_is_an_error() {
-    let dir = temp_dir("cycle");
+    let dir = temp_dir("gltf", "cycle");
     let path = dir.join("cycle.gltf");
     let doc = minimal(|d| {
         d.root(json!({"name": "a", "children": [2]}));
@@ -731,7 +718,7 @@ fn a_node_cycle_is_an_error() {
 
 #[test]
 fn a_scene_with_no_light_is_an_error() {
-    let dir = temp_dir("no_light");
+    let dir = temp_dir("gltf", "no_light");
     let path = dir.join("dark.gltf");
     let mut d = Doc::default();
     let mesh = d.mesh(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[0, 1, 2], None);
@@ -744,7 +731,7 @@ fn a_scene_with_no_light_is_an_error() {
 
 #[test]
 fn truncated_and_corrupted_glb_files_never_panic() {
-    let dir = temp_dir("glb_corrupt");
+    let dir = temp_dir("gltf", "glb_corrupt");
     let good = {
         let d = test_scene();
         glb(&serde_json::to_vec(&d.json(None)).unwrap(), &d.bin)
@@ -773,7 +760,7 @@ fn truncated_and_corrupted_glb_files_never_panic() {
             bytes[at] ^= (state >> 32) as u8 | 1;
         }
         std::fs::write(&path, &bytes).unwrap();
-        let _ = load_safely(&path, &PHOTOMETRIC);
+        let _ = load_safely_with(&path, &PHOTOMETRIC);
     }
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -783,7 +770,7 @@ type Mutation = Box<dyn Fn(&mut Value)>;
 
 #[test]
 fn inconsistent_accessors_and_nodes_never_panic() {
-    let dir = temp_dir("mutations");
+    let dir = temp_dir("gltf", "mutations");
     let path = dir.join("mutated.gltf");
     let doc = test_scene();
     let base = doc.json(Some(doc.data_uri()));

@@ -2,24 +2,13 @@
 //! files (which must fail with the file and line named, never panic), and
 //! the merged geometry that native `type = "mesh"` shapes read.
 
+mod common;
+use common::{load_safely, temp_dir};
+
 use caustic_materials::{Material, MaterialKind};
 use caustic_math::{Rgb, Vec3};
-use caustic_scene::{load, Light, LoadOptions, Scene, SceneError};
-use std::path::{Path, PathBuf};
-
-fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("caustic-obj-tests-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn load_safely(path: &Path) -> Result<Scene, SceneError> {
-    match std::panic::catch_unwind(|| load(path, &LoadOptions::default())) {
-        Ok(r) => r,
-        Err(_) => panic!("loading {} panicked", path.display()),
-    }
-}
+use caustic_scene::{Light, Scene};
+use std::path::Path;
 
 /// The error of a load that must fail, checked to name `file`.
 fn load_err(path: &Path, file: &str) -> String {
@@ -117,7 +106,7 @@ f 19 21 20
 
 #[test]
 fn obj_with_mtl_maps_every_material_kind() {
-    let dir = temp_dir("materials");
+    let dir = temp_dir("obj", "materials");
     std::fs::write(dir.join("scene.mtl"), MTL).unwrap();
     let path = dir.join("scene.obj");
     std::fs::write(&path, OBJ).unwrap();
@@ -175,7 +164,7 @@ fn obj_with_mtl_maps_every_material_kind() {
 fn obj_without_mtl_is_white_diffuse_and_has_no_light() {
     // An OBJ without materials has no emitter and no punctual lights, so the
     // builder refuses it: this is the expected outcome, not a loader bug.
-    let dir = temp_dir("no_mtl");
+    let dir = temp_dir("obj", "no_mtl");
     let path = dir.join("plain.obj");
     std::fs::write(&path, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
     let msg = load_err(&path, "plain.obj");
@@ -185,7 +174,7 @@ fn obj_without_mtl_is_white_diffuse_and_has_no_light() {
 
 #[test]
 fn a_missing_mtl_warns_and_uses_white_diffuse() {
-    let dir = temp_dir("missing_mtl");
+    let dir = temp_dir("obj", "missing_mtl");
     std::fs::write(dir.join("lights.mtl"), "newmtl lamp\nKe 1 1 1\n").unwrap();
     let path = dir.join("scene.obj");
     std::fs::write(
@@ -210,7 +199,7 @@ fn a_missing_mtl_warns_and_uses_white_diffuse() {
 
 #[test]
 fn bad_face_indices_are_errors_with_the_line() {
-    let dir = temp_dir("bad_faces");
+    let dir = temp_dir("obj", "bad_faces");
     let head = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n";
     std::fs::write(dir.join("m.mtl"), "newmtl lamp\nKe 1 1 1\n").unwrap();
     let cases = [
@@ -240,7 +229,7 @@ fn bad_face_indices_are_errors_with_the_line() {
 
 #[test]
 fn malformed_mtl_is_an_error_naming_the_library() {
-    let dir = temp_dir("bad_mtl");
+    let dir = temp_dir("obj", "bad_mtl");
     let obj = "mtllib bad.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\n";
     let cases = [
         ("newmtl a\nKd 0.5 0.5\n", "line 2"),
@@ -264,7 +253,7 @@ fn malformed_mtl_is_an_error_naming_the_library() {
 
 #[test]
 fn invalid_material_values_are_errors() {
-    let dir = temp_dir("bad_values");
+    let dir = temp_dir("obj", "bad_values");
     let obj = "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\n";
     let cases = [
         ("newmtl a\nKd 1.5 0 0\nKe 1 1 1\n", "exceeds 1"),
@@ -284,7 +273,7 @@ fn invalid_material_values_are_errors() {
 
 #[test]
 fn nan_vertices_and_degenerate_lights_are_errors() {
-    let dir = temp_dir("nan");
+    let dir = temp_dir("obj", "nan");
     std::fs::write(dir.join("m.mtl"), "newmtl lamp\nKe 1 1 1\n").unwrap();
     let path = dir.join("nan.obj");
     std::fs::write(&path, "mtllib m.mtl\nusemtl lamp\nv 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
@@ -299,7 +288,7 @@ fn nan_vertices_and_degenerate_lights_are_errors() {
 
 #[test]
 fn polylines_and_short_faces_are_skipped_with_a_warning() {
-    let dir = temp_dir("lines");
+    let dir = temp_dir("obj", "lines");
     std::fs::write(dir.join("m.mtl"), "newmtl lamp\nKe 1 1 1\n").unwrap();
     let path = dir.join("lines.obj");
     std::fs::write(&path, "mtllib m.mtl\nusemtl lamp\nv 0 0 0\nv 1 0 0\nv 0 1 0\nl 1 2 3\nf 1 2\nf 1 2 3\n").unwrap();
@@ -312,7 +301,7 @@ fn polylines_and_short_faces_are_skipped_with_a_warning() {
 
 #[test]
 fn corrupted_obj_and_mtl_files_never_panic() {
-    let dir = temp_dir("corrupt");
+    let dir = temp_dir("obj", "corrupt");
     let mut state = 0x9e37_79b9_7f4a_7c15u64;
     let mut next = move || {
         state ^= state << 13;
@@ -346,7 +335,7 @@ fn corrupted_obj_and_mtl_files_never_panic() {
 
 #[test]
 fn non_utf8_text_is_repaired_with_a_warning() {
-    let dir = temp_dir("latin1");
+    let dir = temp_dir("obj", "latin1");
     std::fs::write(dir.join("m.mtl"), b"newmtl l\xe4mp\nKe 1 1 1\n").unwrap();
     let path = dir.join("latin1.obj");
     std::fs::write(&path, b"# caf\xe9\nmtllib m.mtl\nusemtl l\xe4mp\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
@@ -358,7 +347,7 @@ fn non_utf8_text_is_repaired_with_a_warning() {
 
 #[test]
 fn a_missing_obj_file_is_an_error() {
-    let dir = temp_dir("missing");
+    let dir = temp_dir("obj", "missing");
     let path = dir.join("absent.obj");
     load_err(&path, "absent.obj");
     let _ = std::fs::remove_dir_all(dir);

@@ -2,24 +2,12 @@
 //! transform and light type loads with the expected contents, and each kind
 //! of malformed file is an error naming the file and the problem.
 
+mod common;
+use common::{load_safely, temp_dir};
+
 use caustic_materials::MaterialKind;
 use caustic_math::{Rgb, Vec3};
-use caustic_scene::{load, Light, LoadOptions, Scene, SceneError};
-use std::path::{Path, PathBuf};
-
-fn temp_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("caustic-toml-tests-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn load_safely(path: &Path) -> Result<Scene, SceneError> {
-    match std::panic::catch_unwind(|| load(path, &LoadOptions::default())) {
-        Ok(r) => r,
-        Err(_) => panic!("loading {} panicked", path.display()),
-    }
-}
+use caustic_scene::Light;
 
 /// Two objects in one OBJ file, merged into one mesh by `type = "mesh"`:
 /// a triangle and a quad, 3 triangles in all.
@@ -154,7 +142,7 @@ radiance = [10.0, 10.0, 10.0]
 
 #[test]
 fn a_scene_with_every_feature_loads() {
-    let dir = temp_dir("full");
+    let dir = temp_dir("toml", "full");
     std::fs::write(dir.join("two_objects.obj"), TWO_OBJECTS).unwrap();
     let path = dir.join("full.toml");
     std::fs::write(&path, FULL).unwrap();
@@ -242,7 +230,7 @@ translate = [0.0, 0.0, 1.0]
 
 #[test]
 fn the_base_scene_loads() {
-    let dir = temp_dir("base");
+    let dir = temp_dir("toml", "base");
     let path = dir.join("base.toml");
     std::fs::write(&path, BASE).unwrap();
     let scene = load_safely(&path).unwrap();
@@ -252,7 +240,7 @@ fn the_base_scene_loads() {
 
 #[test]
 fn malformed_scenes_are_errors_naming_the_file_and_the_problem() {
-    let dir = temp_dir("malformed");
+    let dir = temp_dir("toml", "malformed");
     let cases: [(&str, String, &[&str]); 13] = [
         ("syntax", format!("{BASE}\n[camera\nposition = [0, 0, 1]\n"), &["line"]),
         (
@@ -326,7 +314,7 @@ fn malformed_scenes_are_errors_naming_the_file_and_the_problem() {
 
 #[test]
 fn a_mesh_file_without_triangles_is_an_error() {
-    let dir = temp_dir("empty_mesh");
+    let dir = temp_dir("toml", "empty_mesh");
     std::fs::write(dir.join("points.obj"), "v 0 0 0\nv 1 0 0\n").unwrap();
     let path = dir.join("scene.toml");
     std::fs::write(
