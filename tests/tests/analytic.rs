@@ -342,3 +342,37 @@ fn pppm_point_light_over_plane_matches_the_formula() {
     eprintln!("pppm/exact = {ratio}, tolerance {tol}");
     assert!((ratio - 1.0).abs() < tol, "pppm/exact = {ratio}, tolerance {tol}");
 }
+
+#[test]
+fn non_finite_samples_are_dropped_and_counted_never_written() {
+    // Loading rejects NaN, so the scene is corrupted after loading: the
+    // furnace walls emit NaN in one channel, which reaches the camera
+    // directly, and the area light's photons carry it.
+    let mut s = scene(&furnace(FURNACE_SPHERES));
+    for m in &mut s.materials {
+        if m.is_emissive() {
+            m.emission.g = f32::NAN;
+        }
+    }
+    for l in &mut s.lights.lights {
+        if let caustic_scene::Light::Area { radiance, .. } = l {
+            radiance.g = f32::NAN;
+        }
+    }
+    for integrator in [Integrator::Pt, Integrator::Ppm] {
+        let out = render_with(
+            &s,
+            integrator,
+            2,
+            PhotonMappingSettings { spp: 1, photons_per_pass: 10_000, ..Default::default() },
+            2,
+        );
+        assert!(all_valid(&out.image), "{integrator:?} wrote a non-finite pixel");
+        assert!(out.stats.nonfinite_samples > 0, "{integrator:?} did not count the dropped samples");
+        if integrator == Integrator::Ppm {
+            // Every photon comes from the corrupted light: all 2 x 10^4 are
+            // dropped and counted, besides the 32 x 32 camera samples.
+            assert!(out.stats.nonfinite_samples >= 20_000, "{} dropped", out.stats.nonfinite_samples);
+        }
+    }
+}

@@ -216,7 +216,8 @@ impl LightSet {
         }
     }
 
-    /// Emits a photon from `light` with four uniform numbers.
+    /// Emits a photon from `light` with four uniform numbers; `None` when it
+    /// would carry no flux.
     #[inline]
     pub fn sample_le(&self, light: &Light, u_pick: f32, u_pos: Vec2, u_dir: Vec2) -> Option<EmittedPhoton> {
         let photon = match *light {
@@ -258,7 +259,9 @@ impl LightSet {
                 EmittedPhoton { origin: center + n * radius, direction: dir, normal: n, flux: radiance * (PI * area) }
             }
         };
-        (photon.flux.is_valid() && !photon.flux.is_black()).then_some(photon)
+        // A non-finite flux is returned as it is, so that the photon tracer
+        // can count it; a black one carries nothing and is not a photon.
+        (!photon.flux.is_black()).then_some(photon)
     }
 }
 

@@ -90,7 +90,12 @@ fn trace_row(scene: &Scene, s: &EyeSettings, y: u32, out: &mut MeasurementPoints
                 trace_branch(scene, s, b, pixel, &mut rng, &mut stack, out, &mut direct, stats);
             }
         }
-        out.direct.push(if direct.is_valid() { direct } else { Rgb::BLACK });
+        if direct.is_valid() {
+            out.direct.push(direct);
+        } else {
+            stats.nonfinite += 1;
+            out.direct.push(Rgb::BLACK);
+        }
     }
 }
 

@@ -117,6 +117,10 @@ fn trace_photon(
     let (u_pick, u_pos, u_dir) = (rng.next_1d(), rng.next_2d(), rng.next_2d());
     let Some(e) = scene.lights.sample_le(light, u_pick, u_pos, u_dir) else { return };
     let mut flux = e.flux / pmf;
+    if !(flux.is_valid() && e.origin.is_finite() && e.direction.is_finite()) {
+        st.nonfinite += 1;
+        return;
+    }
     let mut ray = if e.normal == Vec3::ZERO {
         Ray::new(e.origin, e.direction)
     } else {
