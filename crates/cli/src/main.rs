@@ -69,17 +69,25 @@ fn run_info(a: InfoArgs) -> Result<()> {
     let options = LoadOptions { light_units: a.light_units.into(), ..Default::default() };
     let scene = load_scene(a.scene.as_deref(), &options)?;
     let c = &scene.camera;
-    println!("scene:           {}", scene.source);
-    println!("{}", scene.features());
-    println!(
-        "camera:          {}x{}, vertical fov {:.1} deg, aperture radius {}",
+    let (lo, hi) = scene.bounds;
+    let text = format!(
+        "scene:           {}\n{}\ncamera:          {}x{}, vertical fov {:.1} deg, aperture radius {}\nbounds:          [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}]\n",
+        scene.source,
+        scene.features(),
         c.width,
         c.height,
         c.fov_y.to_degrees(),
-        c.aperture_radius
+        c.aperture_radius,
+        lo.x,
+        lo.y,
+        lo.z,
+        hi.x,
+        hi.y,
+        hi.z
     );
-    let (lo, hi) = scene.bounds;
-    println!("bounds:          [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}]", lo.x, lo.y, lo.z, hi.x, hi.y, hi.z);
+    // A closed pipe (`caustic info | head`) is not an error worth a panic.
+    use std::io::Write;
+    let _ = std::io::stdout().write_all(text.as_bytes());
     Ok(())
 }
 
