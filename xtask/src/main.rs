@@ -3,19 +3,44 @@
 //! | task | what it does |
 //! |---|---|
 //! | `ci` | formatting check, clippy with warnings as errors, and the whole test suite, as `.ci/run` does |
+//! | `refs [SCENE...]` | renders the reference image of each reference scene (long runs) |
+//! | `regress [--quick] [SCENE...]` | renders each scene with a small fixed budget and compares it with its reference |
+//! | `converge SCENE... \| --all` | error against time and photons for every method, plots and tables |
+
+mod common;
+mod converge;
+mod refs;
+mod regress;
 
 use anyhow::{bail, Context, Result};
 use std::process::Command;
 
-fn main() -> Result<()> {
+const USAGE: &str = "usage: cargo xtask <task>
+
+tasks:
+  ci                              formatting, lints and tests, as CI runs them
+  refs [SCENE...] [--seconds S]   render the reference images (long runs)
+  regress [--quick] [SCENE...]    compare small renders with the references
+          [--calibrate] [--seeds N] [--markdown FILE]
+  converge SCENE... | --all       error against time for each method
+          [--methods ppm,pppm,pm,pt] [--seconds T] [--out DIR]";
+
+fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    match args.first().map(String::as_str) {
+    let result = match args.first().map(String::as_str) {
         Some("ci") => ci(),
-        Some(other) => bail!("unknown task `{other}`; tasks: ci"),
-        None => {
-            eprintln!("usage: cargo xtask <task>\n\ntasks:\n  ci    formatting, lints and tests, as CI runs them");
+        Some("refs") => refs::run(&args[1..]),
+        Some("regress") => regress::run(&args[1..]),
+        Some("converge") => converge::run(&args[1..]),
+        Some("-h" | "--help") | None => {
+            eprintln!("{USAGE}");
             Ok(())
         }
+        Some(other) => Err(anyhow::anyhow!("unknown task `{other}`\n\n{USAGE}")),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
     }
 }
 

@@ -130,6 +130,9 @@ pub struct PassReport {
     /// Paths (pt) or photons (photon mapping) per second so far.
     pub rate: f64,
     pub rate_unit: &'static str,
+    /// Photons emitted and camera paths traced so far.
+    pub photons: u64,
+    pub paths: u64,
 }
 
 /// Receives progress; the command line draws a bar with it.
@@ -137,6 +140,15 @@ pub trait Observer {
     fn pass_done(&mut self, report: &PassReport);
     /// A message worth showing (snapshots written, samples dropped).
     fn note(&mut self, _message: &str) {}
+    /// Asked after every pass: true to receive the image so far through
+    /// [`Observer::image`]. The time spent making that image is left out of
+    /// `elapsed` and of the time budget, so an observer can sample the
+    /// render's progress without changing what it measures.
+    fn wants_image(&mut self, _report: &PassReport) -> bool {
+        false
+    }
+    /// The image after the pass `report` describes, when `wants_image` asked for it.
+    fn image(&mut self, _report: &PassReport, _image: &Image) {}
 }
 
 /// An observer that ignores everything.
@@ -220,11 +232,14 @@ fn run_passes(
         ..Default::default()
     };
     let mut pass = 0u64;
+    // Time spent making images for the observer, which is not render time.
+    let mut excluded = std::time::Duration::ZERO;
+    let render_time = |excluded: std::time::Duration| start.elapsed().saturating_sub(excluded).as_secs_f64();
     loop {
         if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() {
             break;
         }
-        if options.time.is_some_and(|t| start.elapsed().as_secs_f64() >= t) && pass > 0 {
+        if options.time.is_some_and(|t| render_time(excluded) >= t) && pass > 0 {
             break;
         }
         let t0 = Instant::now();
@@ -234,16 +249,25 @@ fn run_passes(
         stats.pass_seconds.push(t0.elapsed().as_secs_f64());
         pass += 1;
         stats.passes = pass;
-        let elapsed = start.elapsed().as_secs_f64();
+        let elapsed = render_time(excluded);
         let traced = if integrator.rate_unit() == "photons/s" { stats.photons_emitted } else { stats.paths_traced };
-        observer.pass_done(&PassReport {
+        let report = PassReport {
             pass,
             total_passes: total,
             elapsed,
             time_limit: options.time,
             rate: traced as f64 / elapsed.max(1e-9),
             rate_unit: integrator.rate_unit(),
-        });
+            photons: stats.photons_emitted,
+            paths: stats.paths_traced,
+        };
+        observer.pass_done(&report);
+        if observer.wants_image(&report) {
+            let t0 = Instant::now();
+            let image = integrator.image();
+            observer.image(&report, &image);
+            excluded += t0.elapsed();
+        }
         if let Some(every) = options.snapshot_every {
             if every > 0 && pass % every == 0 {
                 let path = PathBuf::from(format!("{}-{pass:06}.exr", options.snapshot_prefix.display()));
@@ -253,7 +277,7 @@ fn run_passes(
         }
     }
     integrator.finish();
-    stats.seconds = start.elapsed().as_secs_f64();
+    stats.seconds = render_time(excluded);
     integrator.finish_stats(&mut stats);
     stats.peak_rss_bytes = peak_rss_bytes();
     Ok(RenderOutput { image: integrator.image(), stats })

@@ -1,0 +1,113 @@
+//! `cargo xtask refs [SCENE...] [--seconds S]`: renders the reference image
+//! of each scene with the long budget its `suite.json` names, writes it as a
+//! half-float EXR beside the scene, and records how it was made in
+//! `reference.json`.
+
+use crate::common::{self, take_value, Budget, SuiteScene};
+use anyhow::{anyhow, Result};
+use caustic_render::{Image, Observer, PassReport, RenderStats};
+use serde_json::json;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+pub fn run(args: &[String]) -> Result<()> {
+    let mut args = args.to_vec();
+    let seconds: Option<f64> = take_value(&mut args, "--seconds")?.map(|s| s.parse()).transpose()?;
+    common::reject_options(&args)?;
+    for scene in common::suite_scenes(&args)? {
+        make_reference(&scene, seconds)?;
+    }
+    Ok(())
+}
+
+/// Prints a line of progress at most every 20 seconds.
+pub struct Progress {
+    pub label: String,
+    last: Instant,
+}
+
+impl Progress {
+    pub fn new(label: impl Into<String>) -> Self {
+        Self { label: label.into(), last: Instant::now() }
+    }
+}
+
+impl Observer for Progress {
+    fn pass_done(&mut self, r: &PassReport) {
+        if self.last.elapsed().as_secs_f64() >= 20.0 {
+            self.last = Instant::now();
+            eprintln!(
+                "  {}: pass {}, {:.0} s, {} photons, {} paths",
+                self.label, r.pass, r.elapsed, r.photons, r.paths
+            );
+        }
+    }
+}
+
+fn render_budget(scene: &SuiteScene, budget: &Budget, seconds: Option<f64>) -> Result<(Image, RenderStats)> {
+    let loaded = scene.load()?;
+    let mut options = budget.options(1)?;
+    if let Some(s) = seconds {
+        options.time = Some(s);
+        options.passes = None;
+    }
+    let mut progress = Progress::new(format!("{} {}", scene.name, budget.method));
+    let out =
+        caustic_render::render(&loaded, &options, &mut progress, &AtomicBool::new(false)).map_err(|e| anyhow!(e))?;
+    Ok((out.image, out.stats))
+}
+
+fn make_reference(scene: &SuiteScene, seconds: Option<f64>) -> Result<()> {
+    let recipe = &scene.suite.reference;
+    eprintln!("{}: reference by {} ...", scene.name, recipe.budget.describe());
+    let (image, stats) = render_budget(scene, &recipe.budget, seconds)?;
+    let path = scene.reference_file();
+    caustic_render::output::write_exr_half(&path, &image).map_err(|e| anyhow!(e))?;
+    let mut record = json!({
+        "image": recipe.image,
+        "method": stats.integrator,
+        "passes": stats.passes,
+        "photons": stats.photons_emitted,
+        "paths": stats.paths_traced,
+        "seconds": (stats.seconds * 10.0).round() / 10.0,
+        "threads": stats.threads,
+        "seed": stats.seed,
+        "resolution": [stats.width, stats.height],
+        "nonfinite_samples": stats.nonfinite_samples,
+        "commit": common::commit(),
+        "date": common::now(),
+        "budget": recipe.budget,
+    });
+    eprintln!("{}: wrote {} ({:.0} s, {} passes)", scene.name, path.display(), stats.seconds, stats.passes);
+    if let Some(cross) = &scene.suite.cross_check {
+        eprintln!("{}: cross-check by {} ...", scene.name, cross.budget.describe());
+        let (other, other_stats) = render_budget(scene, &cross.budget, seconds)?;
+        let other_path = scene.dir.join(&cross.image);
+        caustic_render::output::write_exr_half(&other_path, &other).map_err(|e| anyhow!(e))?;
+        let err = common::relmse(&other, &image)?;
+        let (m0, m1) = (image.mean(), other.mean());
+        eprintln!(
+            "{}: {} against {}: relMSE {err:.5}, mean {:.4} against {:.4}",
+            scene.name,
+            other_stats.integrator,
+            stats.integrator,
+            m1.luminance(),
+            m0.luminance()
+        );
+        record["cross_check"] = json!({
+            "image": cross.image,
+            "method": other_stats.integrator,
+            "passes": other_stats.passes,
+            "photons": other_stats.photons_emitted,
+            "paths": other_stats.paths_traced,
+            "seconds": (other_stats.seconds * 10.0).round() / 10.0,
+            "relmse_to_reference": err,
+            "mean_luminance": m1.luminance(),
+            "reference_mean_luminance": m0.luminance(),
+            "budget": cross.budget,
+        });
+    }
+    let json_path = scene.dir.join("reference.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&record)? + "\n")?;
+    Ok(())
+}
