@@ -6,9 +6,11 @@
 //! | `refs [SCENE...]` | renders the reference image of each reference scene (long runs) |
 //! | `regress [--quick] [SCENE...]` | renders each scene with a small fixed budget and compares it with its reference |
 //! | `converge SCENE... \| --all` | error against time and photons for every method, plots and tables |
+//! | `export [SCENE...]` | writes each reference scene as binary glTF beside it |
 
 mod common;
 mod converge;
+mod export;
 mod refs;
 mod regress;
 
@@ -23,7 +25,8 @@ tasks:
   regress [--quick] [SCENE...]    compare small renders with the references
           [--calibrate] [--seeds N] [--markdown FILE]
   converge SCENE... | --all       error against time for each method
-          [--methods ppm,pppm,pm,pt] [--seconds T] [--out DIR]";
+          [--methods ppm,pppm,pm,pt] [--seconds T] [--out DIR]
+  export [SCENE...]               write the reference scenes as glTF (scene.glb)";
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -32,6 +35,7 @@ fn main() {
         Some("refs") => refs::run(&args[1..]),
         Some("regress") => regress::run(&args[1..]),
         Some("converge") => converge::run(&args[1..]),
+        Some("export") => export::run(&args[1..]),
         Some("-h" | "--help") | None => {
             eprintln!("{USAGE}");
             Ok(())

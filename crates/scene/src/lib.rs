@@ -10,6 +10,7 @@ mod camera;
 mod error;
 mod features;
 mod gltf_format;
+mod gltf_write;
 mod light;
 mod obj_format;
 mod scene;
@@ -19,6 +20,7 @@ pub use builder::{SceneBuilder, DEFAULT_RESOLUTION};
 pub use camera::Camera;
 pub use error::SceneError;
 pub use features::SceneFeatures;
+pub use gltf_write::{to_glb, write_glb, SPHERE_LIGHT_SEGMENTS};
 pub use light::{spot_falloff, EmittedPhoton, EmitterTriangle, Light, LightId, LightSample, LightSet};
 pub use scene::{Scene, SphereShape, SurfaceHit, Triangles, NO_LIGHT};
 
