@@ -211,6 +211,31 @@ pub fn relmse(image: &Image, reference: &Image) -> Result<f64> {
     Ok(sum / (3 * image.pixels.len()) as f64)
 }
 
+/// The image averaged over `k` x `k` blocks (partial blocks at the edges
+/// are dropped), for comparing two noisy images where noise would hide a
+/// difference in the mean.
+pub fn downsample(image: &Image, k: u32) -> Image {
+    let (w, h) = (image.width / k, image.height / k);
+    let mut out = Image::new(w, h);
+    for by in 0..h {
+        for bx in 0..w {
+            let mut sum = [0.0f64; 3];
+            for y in 0..k {
+                for x in 0..k {
+                    let p = image.get(bx * k + x, by * k + y);
+                    sum[0] += p.r as f64;
+                    sum[1] += p.g as f64;
+                    sum[2] += p.b as f64;
+                }
+            }
+            let n = (k * k) as f64;
+            out.pixels[(by * w + bx) as usize] =
+                caustic_math::Rgb::new((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
+        }
+    }
+    out
+}
+
 /// CPU seconds this process has used (user and system), from `/proc/self/stat`.
 pub fn cpu_seconds() -> f64 {
     let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };

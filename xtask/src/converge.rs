@@ -167,8 +167,8 @@ fn measure_scene(
             let result =
                 caustic_render::render(&loaded, &options, &mut obs, &AtomicBool::new(false)).map_err(|e| anyhow!(e))?;
             // The pass that crossed T also counts, at the time it ended.
-            let end = obs.samples.last().map_or(0.0, |s| s.seconds);
-            if result.stats.seconds > end + 1e-9 {
+            let done = obs.samples.last().map_or(0, |s| s.passes);
+            if result.stats.passes > done {
                 obs.samples.push(Sample {
                     seconds: result.stats.seconds,
                     cpu_seconds: common::cpu_seconds() - obs.cpu_start - obs.cpu_excluded,
@@ -206,6 +206,8 @@ fn measure_pm(scene: &caustic_scene::Scene, reference: &Image, seconds: f64) -> 
     loop {
         let mut options = RenderOptions { integrator: Integrator::Pm, seed: 1, ..Default::default() };
         options.photon_mapping.pm_photons = photons;
+        // Batches that divide every photon count tried, so none overshoots.
+        options.photon_mapping.photons_per_pass = photons.min(1 << 20);
         let cpu0 = common::cpu_seconds();
         let result =
             caustic_render::render(scene, &options, &mut Silent, &AtomicBool::new(false)).map_err(|e| anyhow!(e))?;
@@ -302,6 +304,8 @@ fn plot_errors(path: &Path, name: &str, runs: &[MethodRun], seconds: f64) -> Res
     chart
         .configure_mesh()
         .x_desc("seconds (2 threads)")
+        .x_labels(8)
+        .y_labels(8)
         .y_desc("relMSE")
         .label_style(("sans-serif", 15))
         .y_label_formatter(&|v| format!("{v:.0e}"))

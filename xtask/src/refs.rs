@@ -17,6 +17,53 @@ pub fn run(args: &[String]) -> Result<()> {
     for scene in common::suite_scenes(&args)? {
         make_reference(&scene, seconds)?;
     }
+    write_index()
+}
+
+/// `docs/references.md`: how every reference was made, from each scene's
+/// `reference.json`.
+pub fn write_index() -> Result<()> {
+    use std::fmt::Write as _;
+    let mut s = String::from(
+        "# Reference images\n\nEach reference scene keeps a long render beside it, `scenes/<name>/reference.exr` (half-float, PIZ-compressed), \
+made by `cargo xtask refs [SCENE]` with the budget in the scene's `suite.json`; `reference.json` records how. \
+The regression suite (`cargo xtask regress`) and the convergence report (`cargo xtask converge`) measure every image against it. \
+This table is written by `cargo xtask refs`.\n\n\
+| scene | method | passes | photons | camera paths | seconds | threads | commit | cross-check |\n|---|---|---:|---:|---:|---:|---:|---|---|\n",
+    );
+    for scene in common::suite_scenes(&[])? {
+        let path = scene.dir.join("reference.json");
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            writeln!(s, "| {} | (not made yet) | | | | | | | |", scene.name)?;
+            continue;
+        };
+        let v: serde_json::Value = serde_json::from_str(&text)?;
+        let cross = v.get("cross_check").map_or("-".to_string(), |c| {
+            format!(
+                "{} for {} s ({} paths, {} photons): relMSE {:.4} to the reference",
+                c["method"].as_str().unwrap_or("?"),
+                c["seconds"],
+                c["paths"],
+                c["photons"],
+                c["relmse_to_reference"].as_f64().unwrap_or(f64::NAN)
+            )
+        });
+        writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {cross} |",
+            scene.name,
+            v["method"].as_str().unwrap_or("?"),
+            v["passes"],
+            v["photons"],
+            v["paths"],
+            v["seconds"],
+            v["threads"],
+            v["commit"].as_str().unwrap_or("?"),
+        )?;
+    }
+    let out = common::root().join("docs").join("references.md");
+    std::fs::write(&out, s)?;
+    eprintln!("wrote {}", out.display());
     Ok(())
 }
 
@@ -85,9 +132,10 @@ fn make_reference(scene: &SuiteScene, seconds: Option<f64>) -> Result<()> {
         let other_path = scene.dir.join(&cross.image);
         caustic_render::output::write_exr_half(&other_path, &other).map_err(|e| anyhow!(e))?;
         let err = common::relmse(&other, &image)?;
+        let block_err = common::relmse(&common::downsample(&other, 8), &common::downsample(&image, 8))?;
         let (m0, m1) = (image.mean(), other.mean());
         eprintln!(
-            "{}: {} against {}: relMSE {err:.5}, mean {:.4} against {:.4}",
+            "{}: {} against {}: relMSE {err:.5}, over 8x8 blocks {block_err:.5}, mean {:.4} against {:.4}",
             scene.name,
             other_stats.integrator,
             stats.integrator,
@@ -102,6 +150,7 @@ fn make_reference(scene: &SuiteScene, seconds: Option<f64>) -> Result<()> {
             "paths": other_stats.paths_traced,
             "seconds": (other_stats.seconds * 10.0).round() / 10.0,
             "relmse_to_reference": err,
+            "relmse_8x8_blocks_to_reference": block_err,
             "mean_luminance": m1.luminance(),
             "reference_mean_luminance": m0.luminance(),
             "budget": cross.budget,
