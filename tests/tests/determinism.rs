@@ -1,0 +1,64 @@
+//! The same seed and options give a bit-identical EXR at one and two threads,
+//! on every reference scene in `scenes/*/scene.toml` (found at run time, so
+//! scenes added there are covered without touching this file), for ppm and
+//! pppm. The comparison is on the bytes `caustic_render::output` writes.
+
+use caustic_render::{output, render, Integrator, PhotonMappingSettings, RenderOptions, Silent};
+use caustic_scene::LoadOptions;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// Every `scenes/<name>/scene.toml`, sorted.
+fn reference_scenes() -> Vec<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes");
+    let mut out: Vec<PathBuf> = std::fs::read_dir(&root)
+        .unwrap()
+        .map(|e| e.unwrap().path().join("scene.toml"))
+        .filter(|p| p.is_file())
+        .collect();
+    out.sort();
+    out
+}
+
+/// The EXR bytes of a small render of `scene` on `threads` threads.
+fn exr_bytes(scene: &caustic_scene::Scene, integrator: Integrator, threads: usize, path: &Path) -> Vec<u8> {
+    let options = RenderOptions {
+        integrator,
+        passes: Some(2),
+        seed: 11,
+        threads,
+        photon_mapping: PhotonMappingSettings { spp: 1, photons_per_pass: 6_000, ..Default::default() },
+        ..Default::default()
+    };
+    let out = render(scene, &options, &mut Silent, &AtomicBool::new(false)).expect("render");
+    output::write_exr(path, &out.image).expect("write");
+    std::fs::read(path).expect("read back")
+}
+
+#[test]
+fn every_reference_scene_renders_bit_identically_at_one_and_two_threads() {
+    // Budget per scene and integrator: 2 passes of 6000 photons at about
+    // 24 x 18 pixels, twice.
+    let scenes = reference_scenes();
+    assert!(scenes.len() >= 4, "found only {scenes:?}");
+    let dir = std::env::temp_dir().join(format!("caustic-determinism-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for path in &scenes {
+        let mut scene = caustic_scene::load(path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        let c = &mut scene.camera;
+        let width = 24u32;
+        c.height = ((width as f32 * c.height as f32 / c.width as f32).round() as u32).max(1);
+        c.width = width;
+        for integrator in [Integrator::Ppm, Integrator::Pppm] {
+            let one = exr_bytes(&scene, integrator, 1, &dir.join("one.exr"));
+            let two = exr_bytes(&scene, integrator, 2, &dir.join("two.exr"));
+            assert!(!one.is_empty());
+            assert!(one == two, "{}: {integrator:?} differs between 1 and 2 threads", path.display());
+            // The image is not trivially black: something was rendered.
+            let img = output::read_exr(&dir.join("one.exr")).unwrap();
+            assert!(img.pixels.iter().any(|p| p.average() > 0.0), "{}: {integrator:?} black", path.display());
+            assert!(img.pixels.iter().all(|p| p.is_valid()), "{}: {integrator:?} non-finite", path.display());
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
