@@ -1,4 +1,6 @@
-use crate::{Camera, EmitterTriangle, Light, LightSet, Scene, SceneError, SphereShape, Triangles, NO_LIGHT};
+use crate::{
+    Camera, Coincident, EmitterTriangle, Light, LightSet, Scene, SceneError, SphereShape, Triangles, NO_LIGHT,
+};
 use caustic_geometry::{Accel, AccelBackend, Mesh, Sphere};
 use caustic_materials::{Material, MaterialId, MaterialKind};
 use caustic_math::{Rgb, Vec2, Vec3};
@@ -303,6 +305,7 @@ impl SceneBuilder {
                 "the scene has no light with positive power: add a light, or an emissive material on a surface",
             ));
         };
+        let coincident = Coincident::find(&tris.positions, &tris.material, &mut self.materials, &mut self.names);
         let accel = Accel::build(&tris.positions, &spheres.iter().map(|s| s.sphere).collect::<Vec<_>>(), backend);
         Ok(Scene {
             accel,
@@ -314,6 +317,7 @@ impl SceneBuilder {
             light_distribution,
             camera,
             bounds,
+            coincident,
             warnings: self.warnings,
             source: self.path.display().to_string(),
         })

@@ -7,6 +7,7 @@
 
 mod builder;
 mod camera;
+mod coincident;
 mod error;
 mod features;
 mod gltf_format;
@@ -17,6 +18,7 @@ mod toml_format;
 
 pub use builder::{SceneBuilder, DEFAULT_RESOLUTION};
 pub use camera::Camera;
+pub use coincident::Coincident;
 pub use error::SceneError;
 pub use features::SceneFeatures;
 pub use light::{spot_falloff, EmittedPhoton, EmitterTriangle, Light, LightId, LightSample, LightSet};

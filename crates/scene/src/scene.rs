@@ -1,4 +1,4 @@
-use crate::{Camera, LightId, LightSet, SceneFeatures};
+use crate::{Camera, Coincident, LightId, LightSet, SceneFeatures};
 use caustic_geometry::{Accel, Hit, Sphere};
 use caustic_materials::{Material, MaterialId};
 use caustic_math::{gamma, Ray, Vec2, Vec3};
@@ -57,6 +57,8 @@ pub struct Scene {
     pub light_distribution: caustic_sampling::Distribution1D,
     pub camera: Camera,
     pub bounds: (Vec3, Vec3),
+    /// Faces coinciding with dielectric triangles (see `coincident.rs`).
+    pub coincident: Coincident,
     /// Messages about input that was repaired or skipped while loading.
     pub warnings: Vec<String>,
     /// Where the scene came from (a path or "built-in default scene").
@@ -109,9 +111,21 @@ impl Scene {
                 prim: hit.prim,
             };
         }
-        let i = hit.prim as usize;
+        let mut sh = self.triangle_hit(ray, hit.prim, hit.b1, hit.b2, hit.t);
+        if let Some((j, b1, b2, interface)) = self.coincident.at(hit.prim, sh.p, &self.triangles.positions) {
+            match interface {
+                Some(m) => sh.material = m,
+                None => sh = self.triangle_hit(ray, j, b1, b2, hit.t),
+            }
+        }
+        sh
+    }
+
+    /// The shading record of a hit on triangle `prim` at barycentrics `(b1, b2)`.
+    #[inline]
+    fn triangle_hit(&self, ray: &Ray, prim: u32, b1: f32, b2: f32, t: f32) -> SurfaceHit {
+        let i = prim as usize;
         let [p0, p1, p2] = self.triangles.positions[i];
-        let (b1, b2) = (hit.b1, hit.b2);
         let b0 = 1.0 - b1 - b2;
         // The point from barycentrics, with pbrt-v4's error bound for it plus
         // a floor relative to the coordinates' magnitude.
@@ -131,14 +145,14 @@ impl Scene {
         SurfaceHit {
             p,
             p_err,
-            t: hit.t,
+            t,
             ng,
             ns,
             uv: t0 * b0 + t1 * b1 + t2 * b2,
             front: ray.d.dot(ng) < 0.0,
             material: self.triangles.material[i],
             light: (light != NO_LIGHT).then_some(LightId(light)),
-            prim: hit.prim,
+            prim,
         }
     }
 
