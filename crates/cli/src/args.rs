@@ -113,7 +113,8 @@ pub struct RenderArgs {
     /// How glTF punctual light intensities are read.
     #[arg(long, value_enum, default_value_t = LightUnitsArg::Photometric)]
     pub light_units: LightUnitsArg,
-    /// Ray-tracing backend: obvhs (or embree in builds with the `embree` feature).
+    /// Ray-tracing backend: obvhs (the compressed wide BVH), obvhs-bvh2 (its binary tree), or embree
+    /// (builds with the `embree` feature).
     #[arg(long, default_value = "obvhs")]
     pub accel: String,
     /// No progress bar or summary.

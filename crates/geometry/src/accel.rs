@@ -1,16 +1,44 @@
 use crate::{intersect_triangle, Sphere};
 use caustic_math::{Ray, Vec3, Vec3A};
+use obvhs::bvh2::Bvh2;
 use obvhs::cwbvh::CwBvh;
 use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use std::time::Duration;
 
-/// Which ray-tracing kernel answers queries. Chosen once per render.
+/// Which ray-tracing kernel answers triangle queries. Chosen once per
+/// render; every backend gives the same hits (see [`Accel`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum AccelBackend {
     /// obvhs' compressed wide BVH (CWBVH), the native backend.
     #[default]
     Obvhs,
+    /// obvhs' binary BVH, the tree the CWBVH is collapsed from; kept to
+    /// measure what the wide nodes buy.
+    ObvhsBvh2,
+    /// Intel Embree 4, in builds with the `embree` feature.
+    #[cfg(feature = "embree")]
+    Embree,
+}
+
+impl AccelBackend {
+    /// The backends this build has, the native one first.
+    pub const AVAILABLE: &'static [AccelBackend] = &[
+        AccelBackend::Obvhs,
+        AccelBackend::ObvhsBvh2,
+        #[cfg(feature = "embree")]
+        AccelBackend::Embree,
+    ];
+
+    /// The name `--accel` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            AccelBackend::Obvhs => "obvhs",
+            AccelBackend::ObvhsBvh2 => "obvhs-bvh2",
+            #[cfg(feature = "embree")]
+            AccelBackend::Embree => "embree",
+        }
+    }
 }
 
 impl std::str::FromStr for AccelBackend {
@@ -18,8 +46,17 @@ impl std::str::FromStr for AccelBackend {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "obvhs" => Ok(AccelBackend::Obvhs),
-            "embree" => Err("the Embree backend is not available in this build of Caustic".into()),
-            other => Err(format!("unknown acceleration backend `{other}` (expected `obvhs` or `embree`)")),
+            "obvhs-bvh2" => Ok(AccelBackend::ObvhsBvh2),
+            #[cfg(feature = "embree")]
+            "embree" => Ok(AccelBackend::Embree),
+            #[cfg(not(feature = "embree"))]
+            "embree" => Err("this build of Caustic has no Embree backend: install Embree with \
+                 `scripts/install-embree.sh`, export the EMBREE_DIR it prints, and rebuild with \
+                 `cargo build --release --features embree`"
+                .into()),
+            other => {
+                Err(format!("unknown acceleration backend `{other}` (expected `obvhs`, `obvhs-bvh2` or `embree`)"))
+            }
         }
     }
 }
@@ -37,20 +74,35 @@ pub struct Hit {
 
 /// Closest-hit and occlusion queries over triangles and analytic spheres.
 ///
-/// Triangles live in an obvhs CWBVH and are stored in the BVH's leaf order so
-/// that a leaf's triangles are adjacent in memory; `leaf_to_prim` maps back to
-/// the caller's ids. Spheres are few (they are spherical lights) and are
-/// tested by brute force after the BVH.
+/// Triangles live in the structure of the chosen backend. Spheres are few
+/// (they are spherical lights) and are tested by brute force after the
+/// triangles in [`Accel::intersect`] and before them in [`Accel::occluded`].
 pub struct Accel {
-    bvh: Option<CwBvh>,
+    triangles: Triangles,
+    spheres: Vec<Sphere>,
+    triangle_count: u32,
+}
+
+/// The triangle structure of each backend.
+enum Triangles {
+    None,
+    Cwbvh(ObvhsTriangles<CwBvh>),
+    Bvh2(ObvhsTriangles<Bvh2>),
+    #[cfg(feature = "embree")]
+    Embree(crate::embree::EmbreeBvh),
+}
+
+/// An obvhs tree with its triangles stored in the tree's leaf order, so that
+/// a leaf's triangles are adjacent in memory; `leaf_to_prim` maps back to the
+/// caller's ids.
+struct ObvhsTriangles<B> {
+    bvh: B,
     /// Power of two by which the BVH's space is scaled from world space;
     /// see [`traversal_scale`]. Distances along rays in BVH space are
     /// `1 / dir_scale` times those in world space.
     dir_scale: f32,
     leaf_tris: Vec<[Vec3A; 3]>,
     leaf_to_prim: Vec<u32>,
-    spheres: Vec<Sphere>,
-    triangle_count: u32,
 }
 
 impl std::fmt::Debug for Accel {
@@ -62,31 +114,22 @@ impl std::fmt::Debug for Accel {
 impl Accel {
     /// Builds the structure over `triangles` (ids `0..n`) and `spheres`
     /// (ids `n..n + m`).
-    pub fn build(triangles: &[[Vec3; 3]], spheres: &[Sphere], _backend: AccelBackend) -> Self {
-        let dir_scale = traversal_scale(triangles);
-        let space = 1.0 / dir_scale;
-        let tris: Vec<Triangle> = triangles
-            .iter()
-            .map(|t| Triangle { v0: (t[0] * space).into(), v1: (t[1] * space).into(), v2: (t[2] * space).into() })
-            .collect();
-        let (bvh, leaf_tris, leaf_to_prim) = if tris.is_empty() {
-            (None, Vec::new(), Vec::new())
+    pub fn build(triangles: &[[Vec3; 3]], spheres: &[Sphere], backend: AccelBackend) -> Self {
+        let structure = if triangles.is_empty() {
+            Triangles::None
         } else {
-            let mut build_time = Duration::ZERO;
-            let bvh =
-                obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut build_time);
-            let leaf_to_prim = bvh.primitive_indices.clone();
-            let leaf_tris = leaf_to_prim.iter().map(|&i| triangles[i as usize].map(Vec3A::from));
-            (Some(bvh), leaf_tris.collect(), leaf_to_prim)
+            match backend {
+                AccelBackend::Obvhs => Triangles::Cwbvh(ObvhsTriangles::build(triangles, |tris, time| {
+                    obvhs::cwbvh::builder::build_cwbvh_from_tris(tris, BvhBuildParams::medium_build(), time)
+                })),
+                AccelBackend::ObvhsBvh2 => Triangles::Bvh2(ObvhsTriangles::build(triangles, |tris, time| {
+                    obvhs::bvh2::builder::build_bvh2_from_tris(tris, BvhBuildParams::medium_build(), time)
+                })),
+                #[cfg(feature = "embree")]
+                AccelBackend::Embree => Triangles::Embree(crate::embree::EmbreeBvh::build(triangles)),
+            }
         };
-        Self {
-            bvh,
-            dir_scale,
-            leaf_tris,
-            leaf_to_prim,
-            spheres: spheres.to_vec(),
-            triangle_count: triangles.len() as u32,
-        }
+        Self { triangles: structure, spheres: spheres.to_vec(), triangle_count: triangles.len() as u32 }
     }
 
     /// Number of triangles.
@@ -97,38 +140,18 @@ impl Accel {
     /// The closest hit along `ray` with `0 < t < ray.t_max`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut t_max = ray.t_max;
-        if let Some(bvh) = &self.bvh {
-            let k = self.dir_scale;
-            let bray = self.traversal_ray(ray);
-            let mut rh = obvhs::ray::RayHit::none();
-            let mut bary = (0.0f32, 0.0f32);
-            let tris = &self.leaf_tris;
-            // Triangles are intersected with the caller's unit-direction ray;
-            // distances cross to and from the traversal's units by the exact
-            // power-of-two factor k.
-            bvh.ray_traverse(bray, &mut rh, |r, id| {
-                let [p0, p1, p2] = tris[id];
-                match intersect_triangle(ray.o, ray.d, r.tmax * k, p0.into(), p1.into(), p2.into()) {
-                    Some(h) => {
-                        bary = (h.b1, h.b2);
-                        h.t / k
-                    }
-                    None => f32::INFINITY,
-                }
-            });
-            let t_hit = rh.t * k;
-            if rh.t.is_finite() && t_hit < ray.t_max {
-                rh.t = t_hit;
-                t_max = rh.t;
-                let prim = self.leaf_to_prim[rh.primitive_id as usize];
-                best = Some(Hit { prim, t: rh.t, b1: bary.0, b2: bary.1 });
+        let mut best = match &self.triangles {
+            Triangles::None => None,
+            Triangles::Cwbvh(t) => t.intersect(ray),
+            Triangles::Bvh2(t) => t.intersect(ray),
+            #[cfg(feature = "embree")]
+            Triangles::Embree(e) => {
+                e.intersect(ray.o, ray.d, ray.t_max).map(|(prim, t, b1, b2)| Hit { prim, t, b1, b2 })
             }
-        }
-        let r = Ray::with_max(ray.o, ray.d, t_max);
+        };
+        let mut t_max = best.map_or(ray.t_max, |h| h.t);
         for (i, s) in self.spheres.iter().enumerate() {
-            if let Some(t) = s.intersect(&Ray { t_max, ..r }) {
+            if let Some(t) = s.intersect(&Ray::with_max(ray.o, ray.d, t_max)) {
                 t_max = t;
                 best = Some(Hit { prim: self.triangle_count + i as u32, t, b1: 0.0, b2: 0.0 });
             }
@@ -142,10 +165,114 @@ impl Accel {
         if self.spheres.iter().any(|s| s.intersect(ray).is_some()) {
             return true;
         }
-        let Some(bvh) = &self.bvh else { return false };
+        match &self.triangles {
+            Triangles::None => false,
+            Triangles::Cwbvh(t) => t.occluded(ray),
+            Triangles::Bvh2(t) => t.occluded(ray),
+            #[cfg(feature = "embree")]
+            Triangles::Embree(e) => e.occluded(ray.o, ray.d, ray.t_max),
+        }
+    }
+}
+
+/// The two traversals obvhs' trees share, which differ only in the tree.
+trait ObvhsTree {
+    fn ray_traverse<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(
+        &self,
+        ray: obvhs::ray::Ray,
+        hit: &mut obvhs::ray::RayHit,
+        f: F,
+    ) -> bool;
+    fn ray_traverse_miss<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(&self, ray: obvhs::ray::Ray, f: F) -> bool;
+    fn primitive_indices(&self) -> &[u32];
+}
+
+impl ObvhsTree for CwBvh {
+    #[inline(always)]
+    fn ray_traverse<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(
+        &self,
+        ray: obvhs::ray::Ray,
+        hit: &mut obvhs::ray::RayHit,
+        f: F,
+    ) -> bool {
+        CwBvh::ray_traverse(self, ray, hit, f)
+    }
+    #[inline(always)]
+    fn ray_traverse_miss<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(&self, ray: obvhs::ray::Ray, f: F) -> bool {
+        CwBvh::ray_traverse_miss(self, ray, f)
+    }
+    fn primitive_indices(&self) -> &[u32] {
+        &self.primitive_indices
+    }
+}
+
+impl ObvhsTree for Bvh2 {
+    #[inline(always)]
+    fn ray_traverse<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(
+        &self,
+        ray: obvhs::ray::Ray,
+        hit: &mut obvhs::ray::RayHit,
+        f: F,
+    ) -> bool {
+        Bvh2::ray_traverse(self, ray, hit, f)
+    }
+    #[inline(always)]
+    fn ray_traverse_miss<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(&self, ray: obvhs::ray::Ray, f: F) -> bool {
+        Bvh2::ray_traverse_miss(self, ray, f)
+    }
+    fn primitive_indices(&self) -> &[u32] {
+        &self.primitive_indices
+    }
+}
+
+impl<B: ObvhsTree> ObvhsTriangles<B> {
+    fn build(triangles: &[[Vec3; 3]], build: impl FnOnce(&[Triangle], &mut Duration) -> B) -> Self {
+        let dir_scale = traversal_scale(triangles);
+        let space = 1.0 / dir_scale;
+        let tris: Vec<Triangle> = triangles
+            .iter()
+            .map(|t| Triangle { v0: (t[0] * space).into(), v1: (t[1] * space).into(), v2: (t[2] * space).into() })
+            .collect();
+        let mut build_time = Duration::ZERO;
+        let bvh = build(&tris, &mut build_time);
+        let leaf_to_prim = bvh.primitive_indices().to_vec();
+        let leaf_tris = leaf_to_prim.iter().map(|&i| triangles[i as usize].map(Vec3A::from)).collect();
+        Self { bvh, dir_scale, leaf_tris, leaf_to_prim }
+    }
+
+    #[inline]
+    fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        let k = self.dir_scale;
+        let mut rh = obvhs::ray::RayHit::none();
+        let mut bary = (0.0f32, 0.0f32);
+        let tris = &self.leaf_tris;
+        // Triangles are intersected with the caller's unit-direction ray;
+        // distances cross to and from the traversal's units by the exact
+        // power-of-two factor k.
+        self.bvh.ray_traverse(self.traversal_ray(ray), &mut rh, |r, id| {
+            let [p0, p1, p2] = tris[id];
+            match intersect_triangle(ray.o, ray.d, r.tmax * k, p0.into(), p1.into(), p2.into()) {
+                Some(h) => {
+                    bary = (h.b1, h.b2);
+                    h.t / k
+                }
+                None => f32::INFINITY,
+            }
+        });
+        let t = rh.t * k;
+        (rh.t.is_finite() && t < ray.t_max).then(|| Hit {
+            prim: self.leaf_to_prim[rh.primitive_id as usize],
+            t,
+            b1: bary.0,
+            b2: bary.1,
+        })
+    }
+
+    #[inline]
+    fn occluded(&self, ray: &Ray) -> bool {
         let k = self.dir_scale;
         let tris = &self.leaf_tris;
-        !bvh.ray_traverse_miss(self.traversal_ray(ray), |r, id| {
+        !self.bvh.ray_traverse_miss(self.traversal_ray(ray), |r, id| {
             let [p0, p1, p2] = tris[id];
             intersect_triangle(ray.o, ray.d, r.tmax * k, p0.into(), p1.into(), p2.into())
                 .map_or(f32::INFINITY, |h| h.t / k)
@@ -203,32 +330,49 @@ mod tests {
     use crate::procedural;
     use caustic_math::Mat4;
 
-    #[test]
-    fn bvh_agrees_with_brute_force() {
-        for scale in [1.0f32, 1e-3, 1e3] {
-            agrees_with_brute_force_at(scale);
-        }
-    }
-
-    fn agrees_with_brute_force_at(scale: f32) {
+    /// A torus, a tessellated sphere and an analytic sphere, scaled by
+    /// `scale`, with its triangles.
+    fn test_scene(scale: f32) -> (Vec<[Vec3; 3]>, [Sphere; 1]) {
         let mut mesh = procedural::torus(1.0, 0.3, 24);
         let mut s = procedural::sphere(12);
         s.transform(&Mat4::from_translation(Vec3::new(0.0, 0.0, 1.5)));
         mesh.append(&s);
         mesh.transform(&Mat4::from_scale(Vec3::splat(scale)));
         let tris: Vec<[Vec3; 3]> = (0..mesh.triangle_count()).map(|i| mesh.triangle(i)).collect();
-        let spheres = [Sphere { center: Vec3::new(0.5, 0.5, -1.0) * scale, radius: 0.4 * scale }];
-        let accel = Accel::build(&tris, &spheres, AccelBackend::Obvhs);
+        (tris, [Sphere { center: Vec3::new(0.5, 0.5, -1.0) * scale, radius: 0.4 * scale }])
+    }
+
+    /// `n` rays with origins in a cube of half-width `3 scale` and uniform
+    /// random directions, from a fixed LCG.
+    fn random_rays(n: usize, scale: f32) -> Vec<Ray> {
         let mut state = 12345u64;
         let mut next = || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
         };
+        (0..n)
+            .map(|_| {
+                let o = Vec3::new(next(), next(), next()) * 3.0 * scale;
+                let d = Vec3::new(next(), next(), next()).normalize();
+                Ray::new(o, d)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn bvh_agrees_with_brute_force() {
+        for &backend in AccelBackend::AVAILABLE {
+            for scale in [1.0f32, 1e-3, 1e3] {
+                agrees_with_brute_force_at(backend, scale);
+            }
+        }
+    }
+
+    fn agrees_with_brute_force_at(backend: AccelBackend, scale: f32) {
+        let (tris, spheres) = test_scene(scale);
+        let accel = Accel::build(&tris, &spheres, backend);
         let mut hits = 0;
-        for _ in 0..2000 {
-            let o = Vec3::new(next(), next(), next()) * 3.0 * scale;
-            let d = Vec3::new(next(), next(), next()).normalize();
-            let ray = Ray::new(o, d);
+        for ray in random_rays(2000, scale) {
             let mut brute: Option<(u32, f32)> = None;
             for (i, t) in tris.iter().enumerate() {
                 if let Some(h) = crate::triangle::intersect_triangle_ray(&ray, *t) {
@@ -243,11 +387,52 @@ mod tests {
                 }
             }
             let got = accel.intersect(&ray);
-            assert_eq!(got.map(|h| h.prim), brute.map(|b| b.0), "scale {scale}");
-            assert_eq!(accel.occluded(&ray), brute.is_some(), "scale {scale}");
+            assert_eq!(got.map(|h| h.prim), brute.map(|b| b.0), "{backend:?} at scale {scale}");
+            assert_eq!(accel.occluded(&ray), brute.is_some(), "{backend:?} at scale {scale}");
             hits += brute.is_some() as u32;
         }
         assert!(hits > 200);
+    }
+
+    /// Every backend reports the same distance and barycentrics as the
+    /// native one, and the same answer for rays cut short just before and
+    /// just after the hit.
+    #[test]
+    fn backends_agree_on_distances_and_barycentrics() {
+        for scale in [1.0f32, 1e-3, 1e3] {
+            let (tris, spheres) = test_scene(scale);
+            let native = Accel::build(&tris, &spheres, AccelBackend::Obvhs);
+            for &backend in &AccelBackend::AVAILABLE[1..] {
+                let other = Accel::build(&tris, &spheres, backend);
+                let mut hits = 0;
+                for ray in random_rays(4000, scale) {
+                    let (a, b) = (native.intersect(&ray), other.intersect(&ray));
+                    assert_eq!(a.map(|h| h.prim), b.map(|h| h.prim), "{backend:?} at scale {scale}");
+                    let (Some(a), Some(b)) = (a, b) else { continue };
+                    hits += 1;
+                    // Both compute t from the same vertices in f32 by
+                    // different formulas: a few ulps of the distance, plus
+                    // the rounding of the origin's coordinates.
+                    let tol = 1e-5 * (a.t + 3.0 * scale);
+                    assert!((a.t - b.t).abs() < tol, "{backend:?}: t {} vs {}", a.t, b.t);
+                    assert!((a.b1 - b.b1).abs() < 1e-4 && (a.b2 - b.b2).abs() < 1e-4, "{backend:?}: {a:?} vs {b:?}");
+                    let before = Ray::with_max(ray.o, ray.d, a.t * (1.0 - 1e-4));
+                    let after = Ray::with_max(ray.o, ray.d, a.t * (1.0 + 1e-4));
+                    assert_eq!(native.occluded(&before), other.occluded(&before), "{backend:?}");
+                    assert!(native.occluded(&after) && other.occluded(&after), "{backend:?}");
+                }
+                assert!(hits > 400, "{backend:?}: {hits} hits");
+            }
+        }
+    }
+
+    #[test]
+    fn names_parse_back() {
+        for &backend in AccelBackend::AVAILABLE {
+            assert_eq!(backend.name().parse::<AccelBackend>(), Ok(backend));
+        }
+        let embree = "embree".parse::<AccelBackend>();
+        assert_eq!(embree.is_ok(), cfg!(feature = "embree"), "{embree:?}");
     }
 
     #[test]
@@ -261,20 +446,24 @@ mod tests {
             q
         });
         let tris: Vec<[Vec3; 3]> = (0..floor.triangle_count()).map(|i| floor.triangle(i)).collect();
-        let accel = Accel::build(&tris, &[], AccelBackend::Obvhs);
-        for h in [0.5f32, 1e-3, 1e-5, 1e-6] {
-            // -Vec3::Z has negative zeros in x and y, the case obvhs inverts wrongly.
-            let ray = Ray::new(Vec3::new(0.3, 0.2, h), -Vec3::Z);
-            let hit = accel.intersect(&ray).unwrap_or_else(|| panic!("missed the floor {h} below"));
-            assert!((hit.t - h).abs() < 1e-3 * h);
-            assert!(accel.occluded(&ray));
+        for &backend in AccelBackend::AVAILABLE {
+            let accel = Accel::build(&tris, &[], backend);
+            for h in [0.5f32, 1e-3, 1e-5, 1e-6] {
+                // -Vec3::Z has negative zeros in x and y, the case obvhs inverts wrongly.
+                let ray = Ray::new(Vec3::new(0.3, 0.2, h), -Vec3::Z);
+                let hit = accel.intersect(&ray).unwrap_or_else(|| panic!("{backend:?} missed the floor {h} below"));
+                assert!((hit.t - h).abs() < 1e-3 * h);
+                assert!(accel.occluded(&ray));
+            }
         }
     }
 
     #[test]
     fn empty_scene_never_hits() {
-        let accel = Accel::build(&[], &[], AccelBackend::Obvhs);
-        assert!(accel.intersect(&Ray::new(Vec3::ZERO, Vec3::Z)).is_none());
-        assert!(!accel.occluded(&Ray::new(Vec3::ZERO, Vec3::Z)));
+        for &backend in AccelBackend::AVAILABLE {
+            let accel = Accel::build(&[], &[], backend);
+            assert!(accel.intersect(&Ray::new(Vec3::ZERO, Vec3::Z)).is_none());
+            assert!(!accel.occluded(&Ray::new(Vec3::ZERO, Vec3::Z)));
+        }
     }
 }

@@ -5,6 +5,8 @@
 //! of materials or lights. The scene maps a primitive id to what is there.
 
 mod accel;
+#[cfg(feature = "embree")]
+mod embree;
 mod mesh;
 pub mod procedural;
 mod sphere;
