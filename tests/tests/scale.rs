@@ -1,9 +1,12 @@
 //! The same scene scaled by 10^-3 and 10^3, with lights scaled to give the
 //! same irradiance, renders the same image: ray offsets, radii and the grid
-//! adapt to the scene's scale.
+//! adapt to the scene's scale, with every acceleration backend.
 
+use caustic_geometry::AccelBackend;
 use caustic_render::{Integrator, PhotonMappingSettings};
-use caustic_tests::{all_valid, render_with, scene};
+use caustic_scene::LoadOptions;
+use caustic_tests::{all_valid, render_with};
+use std::path::Path;
 
 /// A floor, a wall, a glass sphere and a mirror cube lit by a point light,
 /// all lengths multiplied by `s`. A point light's irradiance I / d^2 stays
@@ -68,12 +71,21 @@ intensity = {i:e}
 
 #[test]
 fn scaled_scenes_render_the_same_image() {
+    for &accel in AccelBackend::AVAILABLE {
+        scaled_scenes_render_the_same_image_with(accel);
+    }
+}
+
+fn scaled_scenes_render_the_same_image_with(accel: AccelBackend) {
     let settings = PhotonMappingSettings { spp: 1, photons_per_pass: 50_000, ..Default::default() };
     let images: Vec<_> = [1.0, 1e-3, 1e3]
         .iter()
         .map(|&s| {
-            let out = render_with(&scene(&scaled(s)), Integrator::Ppm, 10, settings, 2);
-            assert!(all_valid(&out.image), "scale {s}");
+            let options = LoadOptions { accel, ..Default::default() };
+            let scene = caustic_scene::load_toml_str(&scaled(s), Path::new("<scaled>"), Path::new("."), &options)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let out = render_with(&scene, Integrator::Ppm, 10, settings, 2);
+            assert!(all_valid(&out.image), "{accel:?} at scale {s}");
             out.image
         })
         .collect();
@@ -86,8 +98,8 @@ fn scaled_scenes_render_the_same_image() {
     assert!(m0 > 0.0);
     for (k, img) in images.iter().enumerate().skip(1) {
         let m = mean(img);
-        eprintln!("image {k}: mean {m} vs {m0}");
-        assert!((m / m0 - 1.0).abs() < 1e-3, "image {k}: mean {m} vs {m0}");
+        eprintln!("{accel:?} image {k}: mean {m} vs {m0}");
+        assert!((m / m0 - 1.0).abs() < 1e-3, "{accel:?} image {k}: mean {m} vs {m0}");
         let mut rel: Vec<f64> = img
             .pixels
             .iter()
@@ -96,7 +108,7 @@ fn scaled_scenes_render_the_same_image() {
             .collect();
         rel.sort_by(f64::total_cmp);
         let p90 = rel[rel.len() * 9 / 10];
-        eprintln!("image {k}: 90th percentile of the relative difference {p90}");
-        assert!(p90 < 1e-3, "image {k}: 90th percentile of the relative difference {p90}");
+        eprintln!("{accel:?} image {k}: 90th percentile of the relative difference {p90}");
+        assert!(p90 < 1e-3, "{accel:?} image {k}: 90th percentile of the relative difference {p90}");
     }
 }
