@@ -1,10 +1,15 @@
-//! Throughput of the passes on the default scene: photon tracing with
-//! deposits, the eye pass, and one path-traced sample per pixel.
+//! Throughput of the passes: photon tracing with deposits on the default
+//! scene and on cornell-area at one and two threads, the point grid's build
+//! and the gather, a whole ppm pass at one and two threads, the eye pass,
+//! and one path-traced sample per pixel.
+//!
+//! Keep runs short on a shared machine, e.g.
+//! `cargo bench -p caustic-benches --bench passes -- --warm-up-time 1 --measurement-time 3`.
 
-use caustic_benches::default_scene;
+use caustic_benches::{default_scene, PassBench};
 use caustic_render::{render, Integrator, RenderOptions, Silent};
 use caustic_tracer::{trace_measurement_points, EyeSettings, PhotonHit, PhotonSettings, PhotonTracer};
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::sync::atomic::AtomicBool;
 
 fn photons(c: &mut Criterion) {
@@ -22,6 +27,45 @@ fn photons(c: &mut Criterion) {
             tracer.trace(&scene, &settings, pass, &mut out, |h| *h)
         })
     });
+    // Emitted photons per second on cornell-area, per thread count: the
+    // ratio of the two is the thread scaling of the photon pass.
+    let mut bench = PassBench::new("cornell-area", 100_000, 64);
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
+        let mut pass = 0;
+        g.bench_function(BenchmarkId::new("cornell_area_100k", format!("{threads}_threads")), |b| {
+            b.iter(|| {
+                pass += 1;
+                pool.install(|| bench.trace_photons(pass))
+            })
+        });
+    }
+    g.finish();
+}
+
+fn grid_and_gather(c: &mut Criterion) {
+    let mut bench = PassBench::new("cornell-area", 100_000, 128);
+    let mut g = c.benchmark_group("estimator");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(bench.points() as u64));
+    g.bench_function("grid_build_cornell_area_128x128_spp4", |b| b.iter(|| bench.build_grid()));
+    g.throughput(Throughput::Elements(bench.photons.len() as u64));
+    g.bench_function("gather_cornell_area_100k", |b| b.iter(|| bench.gather()));
+    g.finish();
+}
+
+fn ppm_pass(c: &mut Criterion) {
+    let bench = PassBench::new("cornell-area", 100_000, 128);
+    let mut g = c.benchmark_group("ppm_pass");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(100_000));
+    // One render of one pass, so the eye pass is included; the thread
+    // scaling is the ratio of the two figures.
+    for threads in [1, 2] {
+        g.bench_function(BenchmarkId::new("cornell_area_128x128_100k", format!("{threads}_threads")), |b| {
+            b.iter(|| bench.ppm_passes(1, threads))
+        });
+    }
     g.finish();
 }
 
@@ -48,5 +92,5 @@ fn pt(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, photons, eye, pt);
+criterion_group!(benches, photons, grid_and_gather, ppm_pass, eye, pt);
 criterion_main!(benches);

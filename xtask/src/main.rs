@@ -4,6 +4,8 @@
 //! |---|---|
 //! | `ci` | formatting check, clippy with warnings as errors, and the whole test suite, as `.ci/run` does |
 
+mod bench;
+
 use anyhow::{bail, Context, Result};
 use std::process::Command;
 
@@ -11,9 +13,10 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("ci") => ci(),
+        Some("bench") => bench::bench(&args[1..]),
         Some(other) => bail!("unknown task `{other}`; tasks: ci"),
         None => {
-            eprintln!("usage: cargo xtask <task>\n\ntasks:\n  ci    formatting, lints and tests, as CI runs them");
+            eprintln!("usage: cargo xtask <task>\n\ntasks:\n  ci    formatting, lints and tests, as CI runs them\n  bench [--quick]  every benchmark, short, into docs/performance.md");
             Ok(())
         }
     }
