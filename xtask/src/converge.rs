@@ -292,53 +292,58 @@ fn plot_errors(path: &Path, name: &str, runs: &[MethodRun], seconds: f64) -> Res
     }
     let (x0, x1) = (x0 / 1.3, x1 * 1.3);
     let (y0, y1) = (y0.min(0.01) / 1.5, y1 * 1.5);
-    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{name}: relative MSE against render time"), ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
-        .map_err(plot_err)?;
-    chart
-        .configure_mesh()
-        .x_desc("seconds (2 threads)")
-        .x_labels(8)
-        .y_labels(8)
-        .y_desc("relMSE")
-        .label_style(("sans-serif", 15))
-        .y_label_formatter(&|v| format!("{v:.0e}"))
-        .draw()
-        .map_err(plot_err)?;
-    for level in LEVELS {
-        if level > y0 && level < y1 {
-            chart
-                .draw_series(LineSeries::new([(x0, level), (x1, level)], RGBColor(190, 190, 190).stroke_width(1)))
-                .map_err(plot_err)?;
-        }
-    }
-    for r in runs {
-        let c = colour(&r.method);
-        let pts: Vec<(f64, f64)> =
-            r.samples.iter().filter(|s| s.relmse > 0.0 && s.seconds > 0.0).map(|s| (s.seconds, s.relmse)).collect();
+    let (w, h) = (900u32, 560u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{name}: relative MSE against render time"), ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+            .map_err(plot_err)?;
         chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-            .map_err(plot_err)?
-            .label(r.method.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
-        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))).map_err(plot_err)?;
+            .configure_mesh()
+            .x_desc("seconds (2 threads)")
+            .x_labels(8)
+            .y_labels(8)
+            .y_desc("relMSE")
+            .label_style(("sans-serif", 15))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(plot_err)?;
+        for level in LEVELS {
+            if level > y0 && level < y1 {
+                chart
+                    .draw_series(LineSeries::new([(x0, level), (x1, level)], RGBColor(190, 190, 190).stroke_width(1)))
+                    .map_err(plot_err)?;
+            }
+        }
+        for r in runs {
+            let c = colour(&r.method);
+            let pts: Vec<(f64, f64)> =
+                r.samples.iter().filter(|s| s.relmse > 0.0 && s.seconds > 0.0).map(|s| (s.seconds, s.relmse)).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                .map_err(plot_err)?
+                .label(r.method.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))).map_err(plot_err)?;
+        }
+        chart
+            .configure_series_labels()
+            .label_font(("sans-serif", 16))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(plot_err)?;
+        root.present().map_err(plot_err)?;
     }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(plot_err)?;
-    root.present().map_err(plot_err)?;
-    Ok(())
+    image::save_buffer(path, &buf, w, h, image::ExtendedColorType::Rgb8)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 fn srgb8(v: f32) -> u8 {

@@ -7,7 +7,9 @@
 //! | `regress [--quick] [SCENE...]` | renders each scene with a small fixed budget and compares it with its reference |
 //! | `converge SCENE... \| --all` | error against time and photons for every method, plots and tables |
 //! | `export [SCENE...]` | writes each reference scene as binary glTF beside it |
+//! | `bench [--quick]` | every benchmark, short, in one process, into `docs/performance.md` |
 
+mod bench;
 mod common;
 mod converge;
 mod export;
@@ -26,7 +28,8 @@ tasks:
           [--calibrate] [--seeds N] [--markdown FILE]
   converge SCENE... | --all       error against time for each method
           [--methods ppm,pppm,pm,pt] [--seconds T] [--out DIR]
-  export [SCENE...]               write the reference scenes as glTF (scene.glb)";
+  export [SCENE...]               write the reference scenes as glTF (scene.glb)
+  bench [--quick]                 every benchmark, short, into docs/performance.md";
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -36,6 +39,7 @@ fn main() {
         Some("regress") => regress::run(&args[1..]),
         Some("converge") => converge::run(&args[1..]),
         Some("export") => export::run(&args[1..]),
+        Some("bench") => bench::bench(&args[1..]),
         Some("-h" | "--help") | None => {
             eprintln!("{USAGE}");
             Ok(())
