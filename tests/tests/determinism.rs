@@ -1,7 +1,7 @@
 //! The same seed and options give a bit-identical EXR at one and two threads,
 //! on every reference scene in `scenes/*/scene.toml` (found at run time, so
-//! scenes added there are covered without touching this file), for ppm and
-//! pppm. The comparison is on the bytes `caustic_render::output` writes.
+//! scenes added there are covered without touching this file), for ppm,
+//! pppm, pm and pt. The comparison is on the bytes `caustic_render::output` writes.
 
 use caustic_render::{output, render, Integrator, PhotonMappingSettings, RenderOptions, Silent};
 use caustic_scene::LoadOptions;
@@ -27,7 +27,12 @@ fn exr_bytes(scene: &caustic_scene::Scene, integrator: Integrator, threads: usiz
         passes: Some(2),
         seed: 11,
         threads,
-        photon_mapping: PhotonMappingSettings { spp: 1, photons_per_pass: 6_000, ..Default::default() },
+        photon_mapping: PhotonMappingSettings {
+            spp: 1,
+            photons_per_pass: 6_000,
+            pm_photons: 12_000,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let out = render(scene, &options, &mut Silent, &AtomicBool::new(false)).expect("render");
@@ -37,8 +42,8 @@ fn exr_bytes(scene: &caustic_scene::Scene, integrator: Integrator, threads: usiz
 
 #[test]
 fn every_reference_scene_renders_bit_identically_at_one_and_two_threads() {
-    // Budget per scene and integrator: 2 passes of 6000 photons at about
-    // 24 x 18 pixels, twice.
+    // Budget per scene and integrator: 2 passes of 6000 photons (pt: 2
+    // samples per pixel) at about 24 x 18 pixels, twice.
     let scenes = reference_scenes();
     assert!(scenes.len() >= 4, "found only {scenes:?}");
     let dir = std::env::temp_dir().join(format!("caustic-determinism-{}", std::process::id()));
@@ -49,7 +54,7 @@ fn every_reference_scene_renders_bit_identically_at_one_and_two_threads() {
         let width = 24u32;
         c.height = ((width as f32 * c.height as f32 / c.width as f32).round() as u32).max(1);
         c.width = width;
-        for integrator in [Integrator::Ppm, Integrator::Pppm] {
+        for integrator in [Integrator::Ppm, Integrator::Pppm, Integrator::Pm, Integrator::Pt] {
             let one = exr_bytes(&scene, integrator, 1, &dir.join("one.exr"));
             let two = exr_bytes(&scene, integrator, 2, &dir.join("two.exr"));
             assert!(!one.is_empty());

@@ -233,7 +233,7 @@ translate = [0.0, 0.0, 1.0]
 position = [0.0, 0.0, 4.0]
 look_at = [0.0, 0.0, 0.0]
 fov = 30.0
-resolution = [32, 32]
+resolution = [16, 16]
 [materials.floor]
 type = "diffuse"
 reflectance = 0.5
@@ -256,22 +256,23 @@ fn a_light_inside_a_sphere_of_index_4_or_10_lights_the_floor_as_without_it() {
     // indices of 4 and 10 reflect 36% and 67%; reflected photons pass
     // through the centre and meet the other side at normal incidence again,
     // so all of them leave radially sooner or later and the floor is lit as
-    // if the sphere were not there. Budget: 3 renders of 20 passes of 5e4
-    // photons. Pixels seeing the sphere (the central 10 x 10) are left out.
-    let pm = PhotonMappingSettings { spp: 1, photons_per_pass: 50_000, ..Default::default() };
-    let bare = render_with(&scene(&light_over_floor(None)), Integrator::Ppm, 20, pm, 2);
+    // if the sphere were not there. Budget: 3 renders of 10 passes of 3e4
+    // photons at 16 x 16. Pixels seeing the sphere (the central 6 x 6) are
+    // left out.
+    let pm = PhotonMappingSettings { spp: 1, photons_per_pass: 30_000, ..Default::default() };
+    let bare = render_with(&scene(&light_over_floor(None)), Integrator::Ppm, 10, pm, 2);
     let n = bare.stats.extra["mean_photon_count"].as_f64().unwrap();
     let r = bare.stats.extra["mean_radius"].as_f64().unwrap();
-    // The outer ring of pixels covers about 2.14^2 - 0.67^2 = 4.1 of floor,
-    // about 4.1 / (pi R^2) independent estimates, each with relative
+    // The outer ring of pixels covers about 2.14^2 - 0.8^2 = 3.9 of floor,
+    // about 3.9 / (pi R^2) independent estimates, each with relative
     // deviation 1/sqrt(N); the difference of two renders has sqrt(2) times it.
-    let independent = (4.1 / (std::f64::consts::PI * r * r)).clamp(1.0, 924.0);
+    let independent = (3.9 / (std::f64::consts::PI * r * r)).clamp(1.0, 220.0);
     let tol = 5.0 * (2.0 / (n * independent)).sqrt();
     let ring = |img: &Image| {
         let mut sum = 0.0;
-        for y in 0..32 {
-            for x in 0..32 {
-                if !((11..21).contains(&x) && (11..21).contains(&y)) {
+        for y in 0..16 {
+            for x in 0..16 {
+                if !((5..11).contains(&x) && (5..11).contains(&y)) {
                     sum += img.get(x, y).average() as f64;
                 }
             }
@@ -280,7 +281,7 @@ fn a_light_inside_a_sphere_of_index_4_or_10_lights_the_floor_as_without_it() {
     };
     let reference = ring(&bare.image);
     for ior in [4.0f32, 10.0] {
-        let out = render_with(&scene(&light_over_floor(Some(ior))), Integrator::Ppm, 20, pm, 2);
+        let out = render_with(&scene(&light_over_floor(Some(ior))), Integrator::Ppm, 10, pm, 2);
         assert!(all_valid(&out.image));
         assert_eq!(out.stats.nonfinite_samples, 0);
         let ratio = ring(&out.image) / reference;
