@@ -498,8 +498,10 @@ fn glass_resting_on_a_floor_passes_its_light_to_the_floor() {
     // The block's bottom face and the floor coincide at z = 0. Whichever the
     // intersector reports, a ray leaving the glass downwards must land on
     // the floor, never pass under it.
+    assert!(glass_block(None, 0.3).coincident.is_empty(), "a block in the air touches nothing");
     for split in [None, Some((1.5, 1.5))] {
         let s = glass_block(split, 0.0);
+        assert!(!s.coincident.is_empty());
         for r in crossing_rays() {
             let (p, _, m, _) = follow(&s, r);
             if p.z.abs() < 1e-4 {
