@@ -70,6 +70,9 @@ impl Coincident {
         let mut order: Vec<u32> = (0..positions.len() as u32).collect();
         order.sort_by(|&i, &j| planes[i as usize].1.abs().total_cmp(&planes[j as usize].1.abs()));
         let keys: Vec<f64> = order.iter().map(|&i| planes[i as usize].1.abs()).collect();
+        // One window for all: a pair's tolerance depends on the larger of its
+        // two scales, so the scan must reach as far as the largest.
+        let window = 4.0 * PLANE_TOLERANCE * planes.iter().map(|p| p.2).fold(0.0, f64::max);
         let mut interface_ids: Vec<((MaterialId, MaterialId), MaterialId)> = Vec::new();
         let mut lists: Vec<Vec<(u32, Option<MaterialId>)>> = vec![Vec::new(); positions.len()];
         let mut any = false;
@@ -80,12 +83,12 @@ impl Coincident {
             if n == DVec3::ZERO {
                 continue;
             }
-            let lo = keys.partition_point(|&k| k < d.abs() - 4.0 * PLANE_TOLERANCE * scale);
+            let lo = keys.partition_point(|&k| k < d.abs() - window);
             let (bmin, bmax) = bounds(tri);
             for &j in &order[lo..] {
                 let (nj, dj, sj) = planes[j as usize];
                 let eps = PLANE_TOLERANCE * scale.max(sj);
-                if dj.abs() > d.abs() + 4.0 * PLANE_TOLERANCE * scale.max(sj) {
+                if dj.abs() > d.abs() + window {
                     break;
                 }
                 if j as usize == i || n.dot(nj) > -(1.0 - 1e-6) || (d + dj).abs() > eps {
