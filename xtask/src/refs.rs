@@ -93,7 +93,9 @@ impl Observer for Progress {
 
 fn render_budget(scene: &SuiteScene, budget: &Budget, seconds: Option<f64>) -> Result<(Image, RenderStats)> {
     let loaded = scene.load()?;
-    let mut options = budget.options(1)?;
+    // A seed no regression check or convergence run uses, so that no image
+    // shares its camera samples with the reference.
+    let mut options = budget.options(0x5eed_0f_2ef)?;
     if let Some(s) = seconds {
         options.time = Some(s);
         options.passes = None;
