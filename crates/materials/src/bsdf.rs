@@ -1,4 +1,4 @@
-use crate::{Dielectric, Diffuse, Mirror};
+use crate::{Conductor, Dielectric, Diffuse, Mirror, RoughDielectric};
 use caustic_math::{Rgb, Vec2, Vec3};
 
 /// Which quantity a path carries. Camera paths carry radiance, photons carry
@@ -28,17 +28,23 @@ pub enum Bsdf {
     Diffuse(Diffuse),
     Mirror(Mirror),
     Dielectric(Dielectric),
+    Conductor(Conductor),
+    RoughDielectric(RoughDielectric),
 }
 
 const _: () = assert!(std::mem::size_of::<Bsdf>() <= 64);
 
 impl Bsdf {
     /// The BSDF value `f(wo, wi)`; zero for delta lobes, whose values are
-    /// only reachable through [`Bsdf::sample`].
+    /// only reachable through [`Bsdf::sample`]. Refraction is evaluated in
+    /// the radiance transport mode (with `1 / eta'^2`), the mode of the
+    /// camera paths that evaluate BSDFs; photons only sample them.
     #[inline]
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> Rgb {
         match self {
             Bsdf::Diffuse(b) => b.eval(wo, wi),
+            Bsdf::Conductor(b) => b.eval(wo, wi),
+            Bsdf::RoughDielectric(b) => b.eval(wo, wi),
             Bsdf::Mirror(_) | Bsdf::Dielectric(_) => Rgb::BLACK,
         }
     }
@@ -48,6 +54,8 @@ impl Bsdf {
     pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
         match self {
             Bsdf::Diffuse(b) => b.pdf(wo, wi),
+            Bsdf::Conductor(b) => b.pdf(wo, wi),
+            Bsdf::RoughDielectric(b) => b.pdf(wo, wi),
             Bsdf::Mirror(_) | Bsdf::Dielectric(_) => 0.0,
         }
     }
@@ -60,6 +68,8 @@ impl Bsdf {
             Bsdf::Diffuse(b) => b.sample(wo, u),
             Bsdf::Mirror(b) => b.sample(wo),
             Bsdf::Dielectric(b) => b.sample(wo, u_lobe, mode),
+            Bsdf::Conductor(b) => b.sample(wo, u),
+            Bsdf::RoughDielectric(b) => b.sample(wo, u_lobe, u, mode),
         }
     }
 
@@ -67,6 +77,14 @@ impl Bsdf {
     /// such surfaces never hold a measurement point or a photon.
     #[inline]
     pub fn is_delta(&self) -> bool {
-        !matches!(self, Bsdf::Diffuse(_))
+        matches!(self, Bsdf::Mirror(_) | Bsdf::Dielectric(_))
+    }
+
+    /// True for the non-delta lobes that are not Lambertian (rough metal,
+    /// frosted glass): camera paths continue through them by sampling, and
+    /// photons bounce off them without being stored.
+    #[inline]
+    pub fn is_glossy(&self) -> bool {
+        matches!(self, Bsdf::Conductor(_) | Bsdf::RoughDielectric(_))
     }
 }

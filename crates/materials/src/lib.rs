@@ -7,19 +7,25 @@
 //! through a vtable.
 
 mod bsdf;
+mod conductor;
 mod dielectric;
 mod diffuse;
 pub mod fresnel;
 mod material;
+pub mod microfacet;
 mod mirror;
+mod rough_dielectric;
 #[doc(hidden)]
 pub mod testing;
 
 pub use bsdf::{Bsdf, BsdfSample, TransportMode};
+pub use conductor::Conductor;
 pub use dielectric::Dielectric;
 pub use diffuse::Diffuse;
 pub use material::{Material, MaterialId, MaterialKind};
+pub use microfacet::{roughness_to_alpha, Ggx, MIN_ALPHA};
 pub use mirror::Mirror;
+pub use rough_dielectric::RoughDielectric;
 
 /// `cos theta` of a local direction.
 #[inline]

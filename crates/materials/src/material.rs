@@ -1,4 +1,5 @@
-use crate::{Bsdf, Dielectric, Diffuse, Mirror};
+use crate::microfacet::roughness_to_alpha;
+use crate::{Bsdf, Conductor, Dielectric, Diffuse, Ggx, Mirror, RoughDielectric};
 use caustic_math::Rgb;
 
 /// Index of a material in the scene's material table.
@@ -8,9 +9,29 @@ pub struct MaterialId(pub u32);
 /// The scattering model of a material and its parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum MaterialKind {
-    Diffuse { reflectance: Rgb },
-    Mirror { reflectance: Rgb },
-    Dielectric { ior: f32, tint: Rgb },
+    Diffuse {
+        reflectance: Rgb,
+    },
+    Mirror {
+        reflectance: Rgb,
+    },
+    Dielectric {
+        ior: f32,
+        tint: Rgb,
+    },
+    /// A rough metal with complex index `eta + i k` per channel and a
+    /// perceptual roughness in `[0, 1]`.
+    Conductor {
+        eta: Rgb,
+        k: Rgb,
+        roughness: f32,
+    },
+    /// Frosted glass: a dielectric with a perceptual roughness in `(0, 1]`.
+    RoughDielectric {
+        ior: f32,
+        tint: Rgb,
+        roughness: f32,
+    },
 }
 
 /// What a surface is made of: how it scatters, what it emits from its front
@@ -40,6 +61,14 @@ impl Material {
             }
             MaterialKind::Mirror { reflectance } => Bsdf::Mirror(Mirror { reflectance }),
             MaterialKind::Dielectric { ior, tint } => Bsdf::Dielectric(Dielectric { ior, tint }),
+            MaterialKind::Conductor { eta, k, roughness } => {
+                Bsdf::Conductor(Conductor { eta, k, distribution: Ggx::isotropic(roughness_to_alpha(roughness)) })
+            }
+            MaterialKind::RoughDielectric { ior, tint, roughness } => Bsdf::RoughDielectric(RoughDielectric {
+                ior,
+                tint,
+                distribution: Ggx::isotropic(roughness_to_alpha(roughness)),
+            }),
         }
     }
 
@@ -60,7 +89,13 @@ impl Material {
 
     /// True when every lobe is a delta (mirror, smooth dielectric).
     pub fn is_delta(&self) -> bool {
-        !matches!(self.kind, MaterialKind::Diffuse { .. })
+        matches!(self.kind, MaterialKind::Mirror { .. } | MaterialKind::Dielectric { .. })
+    }
+
+    /// True for glossy lobes: neither Lambertian nor delta (rough metal,
+    /// frosted glass).
+    pub fn is_glossy(&self) -> bool {
+        matches!(self.kind, MaterialKind::Conductor { .. } | MaterialKind::RoughDielectric { .. })
     }
 
     /// The kind as a short name, for reports.
@@ -69,6 +104,8 @@ impl Material {
             MaterialKind::Diffuse { .. } => "diffuse",
             MaterialKind::Mirror { .. } => "mirror",
             MaterialKind::Dielectric { .. } => "dielectric",
+            MaterialKind::Conductor { .. } => "conductor",
+            MaterialKind::RoughDielectric { .. } => "rough dielectric",
         }
     }
 }

@@ -18,7 +18,8 @@ pub fn test_directions() -> Vec<Vec3> {
 
 /// Chi-square test of the sampled directions' histogram over a
 /// (cos theta, phi) grid on the whole sphere against the integral of `pdf`
-/// over each cell (see [`caustic_sampling::testing::assert_chi_square`] for
+/// over each cell, integrated adaptively so that narrow glossy lobes are
+/// found (see [`caustic_sampling::testing::assert_chi_square`] for
 /// the pooling and the threshold). Also checks that every sample's pdf
 /// matches [`Bsdf::pdf`] and that samples fail only where the pdf has no mass.
 pub fn chi_square(bsdf: &Bsdf, wo: Vec3, mode: TransportMode, seed: u64) {
@@ -38,11 +39,11 @@ pub fn chi_square(bsdf: &Bsdf, wo: Vec3, mode: TransportMode, seed: u64) {
             produced += 1;
         }
     }
-    let expected = grid.expected(|d| bsdf.pdf(wo, d), n, 8);
+    let expected = grid.expected_adaptive(|d| bsdf.pdf(wo, d), n);
     let total_expected: f64 = expected.iter().sum();
     assert!(
         (total_expected - produced as f64).abs() < 0.01 * n as f64 + 5.0 * (n as f64).sqrt(),
-        "pdf mass {total_expected} vs {produced} samples produced"
+        "wo {wo:?}: pdf mass {total_expected} vs {produced} samples produced"
     );
     assert_chi_square(&hist, &expected, &format!("wo {wo:?}"));
 }
@@ -89,4 +90,27 @@ pub fn check_reciprocity(bsdf: &Bsdf, seed: u64) {
         let (fab, fba) = (bsdf.eval(a, b), bsdf.eval(b, a));
         assert!((fab - fba).map(f32::abs).max_component() <= 1e-6 * (1.0 + fab.max_component()));
     }
+}
+
+/// The integral of `f` over the unit sphere by the midpoint rule in
+/// `t = sqrt(1 - |cos theta|)` and phi on each hemisphere, which places the
+/// nodes densely near the poles where narrow lobes peak (2000 x 400 nodes
+/// per hemisphere).
+pub fn integrate_sphere(f: impl Fn(Vec3) -> f64) -> f64 {
+    let (nt, np) = (2000, 400);
+    let mut sum = 0.0;
+    for hemi in [1.0f64, -1.0] {
+        for i in 0..nt {
+            let t = (i as f64 + 0.5) / nt as f64;
+            let z = 1.0 - t * t;
+            let dz = 2.0 * t / nt as f64;
+            for j in 0..np {
+                let phi = 2.0 * std::f64::consts::PI * (j as f64 + 0.5) / np as f64;
+                let s = (1.0 - z * z).max(0.0).sqrt();
+                let w = Vec3::new((s * phi.cos()) as f32, (s * phi.sin()) as f32, (hemi * z) as f32);
+                sum += f(w) * dz * 2.0 * std::f64::consts::PI / np as f64;
+            }
+        }
+    }
+    sum
 }

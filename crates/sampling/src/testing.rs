@@ -44,6 +44,71 @@ impl SphereGrid {
         }
         out
     }
+
+    /// Expected counts like [`SphereGrid::expected`], but every cell is
+    /// integrated by adaptive midpoint refinement in `(s, phi)` with
+    /// `s = sqrt(1 - |cos theta|)`, which spreads the nodes evenly in angle
+    /// near the poles: a piece is split in four until its four midpoints
+    /// agree with its own to within a relative 1e-3 or an absolute 1e-8 of
+    /// probability, down to 2^-8 of a cell (16 x 16 pieces refined 4 times). Narrow lobes (glossy BSDFs near
+    /// the poles) fall between the fixed midpoints of
+    /// [`SphereGrid::expected`]; this finds them.
+    pub fn expected_adaptive(&self, pdf: impl Fn(Vec3) -> f32, n: usize) -> Vec<f64> {
+        let (nt, np) = (self.n_theta, self.n_phi);
+        let dz = 2.0 / nt as f64;
+        let dphi = 2.0 * std::f64::consts::PI / np as f64;
+        let mut out = vec![0.0f64; nt * np];
+        for t in 0..nt {
+            let (z0, z1) = (-1.0 + t as f64 * dz, -1.0 + (t + 1) as f64 * dz);
+            // Above the equator z = 1 - s^2, below z = s^2 - 1; either way
+            // |dz/ds| = 2 s. A cell straddling the equator is split there.
+            let mut pieces = Vec::new();
+            if z1 > 0.0 {
+                pieces.push((1.0f64, (1.0 - z1).max(0.0).sqrt(), (1.0 - z0.max(0.0)).sqrt()));
+            }
+            if z0 < 0.0 {
+                pieces.push((-1.0f64, (1.0 + z0).max(0.0).sqrt(), (1.0 + z1.min(0.0)).sqrt()));
+            }
+            for p in 0..np {
+                let phi0 = p as f64 * dphi;
+                let mut e = 0.0;
+                for &(side, s0, s1) in &pieces {
+                    let f = |s: f64, phi: f64| {
+                        let z = side * (1.0 - s * s);
+                        let r = (1.0 - z * z).max(0.0).sqrt();
+                        pdf(Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32)) as f64 * 2.0 * s
+                    };
+                    const START: usize = 16;
+                    let ds = (s1 - s0) / START as f64;
+                    // Start from 16 x 16 pieces so that a lobe, or the edge
+                    // of a support (a refraction cone), narrower than a cell
+                    // is seen by at least one midpoint.
+                    for i in 0..START {
+                        for j in 0..START {
+                            let (a, b) = (s0 + i as f64 * ds, phi0 + j as f64 * dphi / START as f64);
+                            e += refine(&f, a, b, ds, dphi / START as f64, 4);
+                        }
+                    }
+                }
+                out[t * np + p] = e * n as f64;
+            }
+        }
+        out
+    }
+}
+
+/// The integral of `f` over the rectangle `[s, s + ds] x [phi, phi + dphi]`
+/// by adaptive midpoint refinement (see [`SphereGrid::expected_adaptive`]).
+fn refine(f: &impl Fn(f64, f64) -> f64, s: f64, phi: f64, ds: f64, dphi: f64, depth: u32) -> f64 {
+    let area = ds * dphi;
+    let coarse = f(s + 0.5 * ds, phi + 0.5 * dphi) * area;
+    let (hs, hp) = (0.5 * ds, 0.5 * dphi);
+    let quads = [(s, phi), (s + hs, phi), (s, phi + hp), (s + hs, phi + hp)];
+    let fine: f64 = quads.iter().map(|&(a, b)| f(a + 0.5 * hs, b + 0.5 * hp) * area * 0.25).sum();
+    if depth == 0 || (fine - coarse).abs() <= (1e-3 * fine.abs()).max(1e-8) {
+        return fine;
+    }
+    quads.iter().map(|&(a, b)| refine(f, a, b, hs, hp, depth - 1)).sum()
 }
 
 /// Pearson's chi-square test of observed against expected counts. Cells

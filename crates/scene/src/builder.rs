@@ -49,8 +49,34 @@ fn check_material(m: &Material) -> Result<(), String> {
             }
             check_rgb(tint, "tint", Some(1.0))?;
         }
+        MaterialKind::RoughDielectric { ior, tint, roughness } => {
+            if !ior.is_finite() || ior <= 0.0 {
+                return Err(format!("ior {ior} must be a positive finite number"));
+            }
+            check_rgb(tint, "tint", Some(1.0))?;
+            check_roughness(roughness)?;
+        }
+        MaterialKind::Conductor { eta, k, roughness } => {
+            check_rgb(eta, "eta", None)?;
+            check_rgb(k, "k", None)?;
+            if (eta + k).min_component() <= 0.0 {
+                return Err(format!(
+                    "eta {:?} and k {:?} are both zero in a channel: the index of refraction must not vanish",
+                    eta.to_array(),
+                    k.to_array()
+                ));
+            }
+            check_roughness(roughness)?;
+        }
     }
     check_rgb(m.emission, "emission", None)
+}
+
+fn check_roughness(roughness: f32) -> Result<(), String> {
+    if !(0.0..=1.0).contains(&roughness) {
+        return Err(format!("roughness {roughness} must be a number in [0, 1]"));
+    }
+    Ok(())
 }
 
 impl SceneBuilder {

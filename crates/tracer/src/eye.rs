@@ -9,7 +9,7 @@
 //! Branches whose throughput falls below [`BRANCH_CUTOFF`] play Russian
 //! roulette, which keeps the estimate unbiased and the branch count bounded.
 
-use caustic_materials::{fresnel, Bsdf};
+use caustic_materials::{fresnel, Bsdf, TransportMode};
 use caustic_math::{reflect, spawn_ray, Frame, Ray, Rgb, Vec2, Vec3};
 use caustic_sampling::{PathRng, Sampler};
 use caustic_scene::Scene;
@@ -181,6 +181,21 @@ fn trace_branch(
                 let t = frame.to_world(t_l);
                 if t.dot(side) < 0.0 {
                     push(t, b.beta * d.tint * ((1.0 - f) / (etap * etap)), rng);
+                }
+            }
+        }
+        Bsdf::Conductor(_) | Bsdf::RoughDielectric(_) => {
+            // A glossy lobe cannot hold a measurement point whose BSDF value
+            // is fixed before the photons arrive, so the branch continues in
+            // one direction sampled from the BSDF, weighted by f |cos| / pdf.
+            // The sample is frozen into the image (the eye pass runs once);
+            // sppm draws a new one every pass.
+            let frame = Frame::from_normal(hit.ns);
+            let wo_l = frame.to_local(wo);
+            if let Some(smp) = bsdf.sample(wo_l, rng.next_1d(), rng.next_2d(), TransportMode::Radiance) {
+                let dir = frame.to_world(smp.wi);
+                if (smp.wi.z * wo_l.z > 0.0) == (dir.dot(side) > 0.0) {
+                    push(dir, b.beta * smp.weight, rng);
                 }
             }
         }
