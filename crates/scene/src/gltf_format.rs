@@ -7,11 +7,13 @@
 //!   node transforms; every mesh instance is transformed into world space.
 //!   Only `TRIANGLES` primitives are read; `POSITION` is required, `NORMAL`
 //!   and `TEXCOORD_0` are optional, and missing indices mean sequential ones.
-//! - Materials: `KHR_materials_transmission` > 0 is a smooth dielectric with
-//!   the `KHR_materials_ior` IOR (default 1.5) tinted by `baseColorFactor`;
-//!   otherwise `metallicFactor >= 0.5` with `roughnessFactor == 0` is a
-//!   perfect mirror of reflectance `baseColorFactor`; everything else is
-//!   Lambertian with albedo `baseColorFactor`. `emissiveFactor` times
+//! - Materials: `KHR_materials_transmission` > 0 is a dielectric with the
+//!   `KHR_materials_ior` IOR (default 1.5) tinted by `baseColorFactor`,
+//!   smooth at `roughnessFactor == 0` and rough (GGX) otherwise;
+//!   otherwise `metallicFactor >= 0.5` is a metal of reflectance
+//!   `baseColorFactor`: a perfect mirror at `roughnessFactor == 0`, a rough
+//!   conductor otherwise; everything else is Lambertian with albedo
+//!   `baseColorFactor`. `emissiveFactor` times
 //!   `KHR_materials_emissive_strength` is the radiance emitted by the front
 //!   (counter-clockwise) face. `doubleSided` decides whether the back of a
 //!   diffuse surface scatters. Textures are ignored.
@@ -622,16 +624,23 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Mat
                 "{what}: transmissionFactor {transmission} is rendered as a fully transmissive smooth dielectric"
             ));
         }
-        MaterialKind::Dielectric { ior: m.ior().unwrap_or(1.5), tint: base }
-    } else if metallic >= 0.5 && roughness == 0.0 {
-        MaterialKind::Mirror { reflectance: base }
-    } else {
-        if metallic >= 0.5 {
-            b.warn(format!(
-                "{what}: rough metals are not supported yet (metallicFactor {metallic}, roughnessFactor {roughness}); \
-                 rendered as Lambertian with albedo baseColorFactor. Set roughnessFactor to 0 for a mirror, or metallicFactor to 0"
-            ));
+        let ior = m.ior().unwrap_or(1.5);
+        if roughness == 0.0 {
+            MaterialKind::Dielectric { ior, tint: base }
+        } else {
+            MaterialKind::RoughDielectric { ior, tint: base, roughness }
         }
+    } else if metallic >= 0.5 {
+        if roughness == 0.0 {
+            MaterialKind::Mirror { reflectance: base }
+        } else {
+            // glTF gives a metal's colour at normal incidence; the conductor
+            // Fresnel of the index fitted to it (edge tint = base colour)
+            // reflects exactly that and whitens towards grazing angles.
+            let (eta, k) = caustic_materials::fresnel::conductor_from_tint(base, base);
+            MaterialKind::Conductor { eta, k, roughness }
+        }
+    } else {
         MaterialKind::Diffuse { reflectance: base }
     };
     let mut ignored = Vec::new();

@@ -95,6 +95,16 @@ enum MaterialDesc {
         #[serde(default = "default_ior")]
         ior: f32,
         tint: Option<Color>,
+        /// 0 is the smooth dielectric; anything else the rough one.
+        #[serde(default)]
+        roughness: f32,
+    },
+    Conductor {
+        roughness: f32,
+        eta: Option<Color>,
+        k: Option<Color>,
+        reflectance: Option<Color>,
+        edge_tint: Option<Color>,
     },
 }
 
@@ -163,7 +173,8 @@ pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> R
     let file: File = toml::from_str(text).map_err(|e| SceneError::new(path, describe_toml_error(text, &e)))?;
     let mut b = SceneBuilder::new(path);
     for (name, m) in &file.materials {
-        b.add_material(name, material(m))?;
+        let m = material(m).map_err(|e| SceneError::new(path, format!("material `{name}`: {e}")))?;
+        b.add_material(name, m)?;
     }
     for (i, s) in file.shapes.iter().enumerate() {
         let what = match &s.name {
@@ -215,8 +226,8 @@ fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
-fn material(m: &MaterialDesc) -> Material {
-    match m {
+fn material(m: &MaterialDesc) -> Result<Material, String> {
+    Ok(match m {
         MaterialDesc::Diffuse { reflectance, emission, two_sided } => Material {
             kind: MaterialKind::Diffuse { reflectance: reflectance.rgb() },
             emission: emission.map_or(Rgb::BLACK, Color::rgb),
@@ -227,10 +238,41 @@ fn material(m: &MaterialDesc) -> Material {
             emission: emission.map_or(Rgb::BLACK, Color::rgb),
             two_sided: true,
         },
-        MaterialDesc::Dielectric { ior, tint } => {
-            Material::new(MaterialKind::Dielectric { ior: *ior, tint: tint.map_or(Rgb::WHITE, Color::rgb) })
+        MaterialDesc::Dielectric { ior, tint, roughness } => {
+            let tint = tint.map_or(Rgb::WHITE, Color::rgb);
+            // Any roughness but exactly 0 (NaN and negative values too) makes
+            // the rough dielectric, whose validation rejects what is invalid.
+            if *roughness == 0.0 {
+                Material::new(MaterialKind::Dielectric { ior: *ior, tint })
+            } else {
+                Material::new(MaterialKind::RoughDielectric { ior: *ior, tint, roughness: *roughness })
+            }
         }
-    }
+        MaterialDesc::Conductor { roughness, eta, k, reflectance, edge_tint } => {
+            let (eta, k) = match (eta, k, reflectance) {
+                (Some(eta), Some(k), None) if edge_tint.is_none() => (eta.rgb(), k.rgb()),
+                (None, None, Some(r)) => {
+                    let r = r.rgb();
+                    // The inversion needs reflectances in [0, 1]; report them
+                    // as the builder would report any other colour.
+                    if !(r.is_finite() && r.min_component() >= 0.0 && r.max_component() <= 1.0) {
+                        return Err(format!("reflectance {:?} must lie in [0, 1]", r.to_array()));
+                    }
+                    let g = edge_tint.map_or(r, Color::rgb);
+                    if !(g.is_finite() && g.min_component() >= 0.0 && g.max_component() <= 1.0) {
+                        return Err(format!("edge_tint {:?} must lie in [0, 1]", g.to_array()));
+                    }
+                    caustic_materials::fresnel::conductor_from_tint(r, g)
+                }
+                _ => {
+                    return Err(
+                        "a conductor takes either `eta` and `k`, or `reflectance` (and optionally `edge_tint`)".into()
+                    )
+                }
+            };
+            Material::new(MaterialKind::Conductor { eta, k, roughness: *roughness })
+        }
+    })
 }
 
 fn shape_mesh(s: &ShapeDesc, dir: &Path) -> Result<Mesh, String> {

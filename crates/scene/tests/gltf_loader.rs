@@ -481,6 +481,38 @@ fn gltf_with_an_external_buffer_file_loads() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+#[test]
+fn rough_metal_and_rough_transmission_map_to_the_glossy_materials() {
+    let dir = temp_dir("gltf", "glossy");
+    let path = dir.join("glossy.gltf");
+    minimal(|d| {
+        let metal = d.material(json!({
+            "name": "brushed",
+            "pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.6, 0.3, 1.0], "metallicFactor": 1.0, "roughnessFactor": 0.5}
+        }));
+        let frosted = d.material(json!({
+            "name": "frosted",
+            "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.25},
+            "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1.0}, "KHR_materials_ior": {"ior": 1.33}}
+        }));
+        let a = d.mesh(&[[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]], &[0, 1, 2], Some(metal));
+        d.root(json!({"mesh": a}));
+        let b = d.mesh(&[[0.0, 0.0, -2.0], [1.0, 0.0, -2.0], [0.0, 1.0, -2.0]], &[0, 1, 2], Some(frosted));
+        d.root(json!({"mesh": b}));
+    })
+    .write_gltf(&path);
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
+    let (metal, _, _) = material_where(&scene, |c| (c.z + 1.0).abs() < 1e-6);
+    let MaterialKind::Conductor { eta, k, roughness } = metal.kind else { panic!("{:?}", metal.kind) };
+    assert_eq!(roughness, 0.5);
+    // The fitted index reflects the base colour at normal incidence.
+    let f0 = caustic_materials::fresnel::conductor_rgb(1.0, eta, k);
+    assert!((f0 - Rgb::new(0.9, 0.6, 0.3)).map(f32::abs).max_component() < 1e-3, "{f0:?}");
+    let (glass, _, _) = material_where(&scene, |c| (c.z + 2.0).abs() < 1e-6);
+    assert_eq!(glass.kind, MaterialKind::RoughDielectric { ior: 1.33, tint: Rgb::WHITE, roughness: 0.25 });
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// A minimal scene: one emissive triangle, plus whatever `extra` adds.
 fn minimal(extra: impl FnOnce(&mut Doc)) -> Doc {
     let mut d = Doc::default();
@@ -506,11 +538,10 @@ fn a_primitive_without_material_gets_the_gltf_default_material() {
     assert_eq!(m.kind, MaterialKind::Diffuse { reflectance: Rgb::WHITE });
     assert!(!m.two_sided);
     assert!(m.emission.is_black());
-    // The lamp material names no metallicFactor either (default 1), so it is
-    // a rough metal rendered as Lambertian, with a warning.
+    // The lamp material names no metallicFactor or roughnessFactor either
+    // (defaults 1 and 1), so it is a white rough conductor.
     let (lamp, _, _) = material_where(&scene, |c| c.z.abs() < 1e-6);
-    assert_eq!(lamp.kind, MaterialKind::Diffuse { reflectance: Rgb::WHITE });
-    assert!(scene.warnings.iter().any(|w| w.contains("lamp") && w.contains("rough")), "{:?}", scene.warnings);
+    assert!(matches!(lamp.kind, MaterialKind::Conductor { roughness, .. } if roughness == 1.0), "{:?}", lamp.kind);
     // No camera: the builder frames the scene, and says so.
     assert!(scene.warnings.iter().any(|w| w.contains("no camera")), "{:?}", scene.warnings);
     assert_eq!((scene.camera.width, scene.camera.height), (512, 512));
@@ -518,7 +549,7 @@ fn a_primitive_without_material_gets_the_gltf_default_material() {
 }
 
 #[test]
-fn rough_metal_warns_once_and_textures_are_ignored_with_a_warning() {
+fn a_rough_metal_is_a_conductor_and_textures_are_ignored_with_a_warning() {
     let dir = temp_dir("gltf", "rough_metal");
     let path = dir.join("metal.gltf");
     minimal(|d| {
@@ -543,10 +574,10 @@ fn rough_metal_warns_once_and_textures_are_ignored_with_a_warning() {
     std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
     let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     let (m, _, _) = material_where(&scene, |c| (c.z + 1.0).abs() < 1e-6);
-    assert_eq!(m.kind, MaterialKind::Diffuse { reflectance: Rgb::splat(0.6) });
-    let rough = scene.warnings.iter().filter(|w| w.contains("brushed") && w.contains("rough")).count();
+    assert!(matches!(m.kind, MaterialKind::Conductor { roughness, .. } if roughness == 0.4), "{:?}", m.kind);
     let texture = scene.warnings.iter().filter(|w| w.contains("brushed") && w.contains("baseColorTexture")).count();
-    assert_eq!((rough, texture), (1, 1), "{:?}", scene.warnings);
+    assert_eq!(texture, 1, "{:?}", scene.warnings);
+    assert_eq!(scene.warnings.len(), 2, "only the texture and the missing camera: {:?}", scene.warnings);
     let _ = std::fs::remove_dir_all(dir);
 }
 

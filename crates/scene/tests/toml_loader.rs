@@ -229,6 +229,55 @@ translate = [0.0, 0.0, 1.0]
 "#;
 
 #[test]
+fn glossy_materials_load() {
+    let dir = temp_dir("toml", "glossy");
+    let path = dir.join("glossy.toml");
+    let text = format!(
+        "{BASE}
+[materials.frosted]
+type = \"dielectric\"
+ior = 1.4
+roughness = 0.3
+
+[materials.clear]
+type = \"dielectric\"
+
+[materials.gold]
+type = \"conductor\"
+roughness = 0.2
+eta = [0.143, 0.374, 1.442]
+k = [3.983, 2.385, 1.603]
+
+[materials.steel]
+type = \"conductor\"
+roughness = 0.5
+reflectance = 0.6
+"
+    );
+    std::fs::write(&path, text).unwrap();
+    let scene = load_safely(&path).unwrap();
+    let kind = |name: &str| {
+        let i = scene.material_names.iter().position(|n| n == name).unwrap();
+        scene.materials[i].kind
+    };
+    assert_eq!(kind("frosted"), MaterialKind::RoughDielectric { ior: 1.4, tint: Rgb::WHITE, roughness: 0.3 });
+    assert_eq!(kind("clear"), MaterialKind::Dielectric { ior: 1.5, tint: Rgb::WHITE });
+    assert_eq!(
+        kind("gold"),
+        MaterialKind::Conductor {
+            eta: Rgb::new(0.143, 0.374, 1.442),
+            k: Rgb::new(3.983, 2.385, 1.603),
+            roughness: 0.2
+        }
+    );
+    let MaterialKind::Conductor { eta, k, roughness } = kind("steel") else { panic!() };
+    assert_eq!(roughness, 0.5);
+    let f0 = caustic_materials::fresnel::conductor_rgb(1.0, eta, k);
+    assert!((f0 - Rgb::splat(0.6)).map(f32::abs).max_component() < 1e-3, "{f0:?}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
 fn the_base_scene_loads() {
     let dir = temp_dir("toml", "base");
     let path = dir.join("base.toml");
@@ -241,7 +290,32 @@ fn the_base_scene_loads() {
 #[test]
 fn malformed_scenes_are_errors_naming_the_file_and_the_problem() {
     let dir = temp_dir("toml", "malformed");
-    let cases: [(&str, String, &[&str]); 13] = [
+    let cases: [(&str, String, &[&str]); 18] = [
+        (
+            "nan_roughness",
+            format!("{BASE}\n[materials.frosted]\ntype = \"dielectric\"\nroughness = nan\n"),
+            &["frosted", "roughness NaN"],
+        ),
+        (
+            "negative_roughness",
+            format!("{BASE}\n[materials.brushed]\ntype = \"conductor\"\nroughness = -0.1\nreflectance = 0.9\n"),
+            &["brushed", "roughness -0.1"],
+        ),
+        (
+            "conductor_both_forms",
+            format!("{BASE}\n[materials.gold]\ntype = \"conductor\"\nroughness = 0.2\nreflectance = 0.9\neta = 0.2\nk = 3.0\n"),
+            &["gold", "either `eta` and `k`"],
+        ),
+        (
+            "conductor_zero_index",
+            format!("{BASE}\n[materials.gold]\ntype = \"conductor\"\nroughness = 0.2\neta = 0.0\nk = 0.0\n"),
+            &["gold", "must not vanish"],
+        ),
+        (
+            "conductor_reflectance_above_one",
+            format!("{BASE}\n[materials.gold]\ntype = \"conductor\"\nroughness = 0.2\nreflectance = 1.5\n"),
+            &["gold", "[0, 1]"],
+        ),
         ("syntax", format!("{BASE}\n[camera\nposition = [0, 0, 1]\n"), &["line"]),
         (
             "unknown_key",
