@@ -1,5 +1,6 @@
-//! ppm and pppm against the unbiased path tracer on a Cornell box with an
-//! area light and a glass sphere, a scene path tracing renders well.
+//! ppm, sppm and pppm against the unbiased path tracer on a Cornell box
+//! with an area light and a glass sphere, a scene path tracing renders
+//! well, and sppm against ppm.
 
 use caustic_render::{Image, Integrator, PhotonMappingSettings, RenderOptions, Silent};
 use caustic_scene::LoadOptions;
@@ -36,7 +37,7 @@ fn block_mean(img: &Image, bx: u32, by: u32, b: u32) -> f64 {
 }
 
 #[test]
-fn ppm_and_pppm_agree_with_the_path_tracer() {
+fn ppm_sppm_and_pppm_agree_with_the_path_tracer_and_sppm_with_ppm() {
     const RES: u32 = 48;
     const B: u32 = 8;
     let scene = cornell(RES);
@@ -48,7 +49,9 @@ fn ppm_and_pppm_agree_with_the_path_tracer() {
     let b = run(&scene, Integrator::Pt, 256, 2).image;
     let ppm = run(&scene, Integrator::Ppm, 60, 3);
     let pppm = run(&scene, Integrator::Pppm, 60, 4);
+    let sppm = run(&scene, Integrator::Sppm, 60, 5);
     let n_ppm = ppm.stats.extra["mean_photon_count"].as_f64().unwrap();
+    let n_sppm = sppm.stats.extra["mean_photon_count"].as_f64().unwrap();
     let blocks = RES / B;
     let mut worst = (0.0f64, 0, 0);
     for by in 0..blocks {
@@ -67,13 +70,24 @@ fn ppm_and_pppm_agree_with_the_path_tracer() {
             // points, so their block mean is bounded by the per-point
             // relative deviation 1/sqrt(N) taken as fully correlated.
             let sigma_pm = pt_mean / n_ppm.sqrt();
-            for (name, img) in [("ppm", &ppm.image), ("pppm", &pppm.image)] {
+            let sigma_sppm = pt_mean / n_sppm.sqrt();
+            for (name, img, sigma) in
+                [("ppm", &ppm.image, sigma_pm), ("pppm", &pppm.image, sigma_pm), ("sppm", &sppm.image, sigma_sppm)]
+            {
                 let m = block_mean(img, bx, by, B);
-                let z = (m - pt_mean).abs() / (sigma_pt * sigma_pt + sigma_pm * sigma_pm).sqrt();
+                let z = (m - pt_mean).abs() / (sigma_pt * sigma_pt + sigma * sigma).sqrt();
                 eprintln!("{name} block ({bx}, {by}): {m:.4} vs pt {pt_mean:.4} (sigma pt {sigma_pt:.4}, pm {sigma_pm:.4}) z {z:.2}");
                 if z > worst.0 {
                     worst = (z, bx, by);
                 }
+            }
+            // sppm against ppm directly: independent renders, each with its
+            // own bound.
+            let (m_sppm, m_ppm) = (block_mean(&sppm.image, bx, by, B), block_mean(&ppm.image, bx, by, B));
+            let z = (m_sppm - m_ppm).abs() / (sigma_pm * sigma_pm + sigma_sppm * sigma_sppm).sqrt();
+            eprintln!("sppm vs ppm block ({bx}, {by}): {m_sppm:.4} vs {m_ppm:.4} z {z:.2}");
+            if z > worst.0 {
+                worst = (z, bx, by);
             }
         }
     }

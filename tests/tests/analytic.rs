@@ -186,6 +186,18 @@ fn ppm_point_light_over_plane_matches_the_formula() {
     check_ppm_region(&s, &out, 0.0);
 }
 
+#[test]
+fn sppm_point_light_over_plane_matches_the_formula() {
+    // Budget: 30 passes of 1e5 photons, one new camera sample per pixel and
+    // pass. Each pixel's estimate converges to the mean of the exact
+    // radiance over the pixel, which `exact_pixel` gives; the tolerance is
+    // the same as ppm's, from the pixels' photon counts and radii.
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let out = render_with(&s, Integrator::Sppm, 30, ppm_settings(), 2);
+    assert!(all_valid(&out.image));
+    check_ppm_region(&s, &out, 0.0);
+}
+
 const GLASS_AROUND_LIGHT: &str = r#"
 [[shapes]]
 type = "sphere"
@@ -304,6 +316,38 @@ fn ppm_white_furnace_with_glass_and_mirror_inside() {
             assert!((mean - FURNACE_L).abs() < tol, "columns {x0}..{x1}: {mean}, tolerance {tol}");
         }
     }
+}
+
+#[test]
+fn sppm_white_furnace_with_glass_and_mirror_inside() {
+    // As for ppm, but every pass chooses reflection or refraction at the
+    // glass at random and averages the emission seen over the passes. The
+    // direct half (L_e = 1) is exact for every path, so only the indirect
+    // half (1, relative deviation 1/sqrt(N)) is noisy; the tolerance is the
+    // one derived for ppm. Budget: 20 passes of 1e5 photons.
+    for extra in ["", FURNACE_SPHERES] {
+        let s = scene(&furnace(extra));
+        let out = render_with(&s, Integrator::Sppm, 20, ppm_settings(), 2);
+        assert!(all_valid(&out.image));
+        let n = out.stats.extra["mean_photon_count"].as_f64().unwrap();
+        let r = out.stats.extra["mean_radius"].as_f64().unwrap();
+        let footprint = 2.0 * (35f64).to_radians().tan() * 1.9 / 32.0;
+        let independent = ((8.0 * footprint).powi(2) / (std::f64::consts::PI * r * r)).clamp(1.0, 64.0);
+        let tol = 4.0 / (n * independent).sqrt() + 0.002;
+        for (x0, x1) in [(12, 20), (3, 11), (21, 29)] {
+            let (mean, _) = region_stats(&out.image, x0, 12, x1, 20, |_, _, p| p.average() as f64);
+            eprintln!("sppm furnace columns {x0}..{x1}: {mean}, tolerance {tol}");
+            assert!((mean - FURNACE_L).abs() < tol, "columns {x0}..{x1}: {mean}, tolerance {tol}");
+        }
+    }
+}
+
+#[test]
+fn sppm_is_bit_identical_at_one_and_two_threads() {
+    let s = scene(&furnace(FURNACE_SPHERES));
+    let a = render_with(&s, Integrator::Sppm, 3, ppm_settings(), 1);
+    let b = render_with(&s, Integrator::Sppm, 3, ppm_settings(), 2);
+    assert!(a.image.pixels == b.image.pixels, "sppm images differ between 1 and 2 threads");
 }
 
 #[test]

@@ -55,11 +55,15 @@ pub struct RenderArgs {
     /// Default: caustic.exr and caustic.png.
     #[arg(short, long)]
     pub output: Vec<PathBuf>,
-    /// Light transport algorithm: ppm (progressive photon mapping), pppm
-    /// (probabilistic PPM), pm (photon mapping, memory-capped), pt (path tracing).
-    #[arg(long, default_value = "ppm")]
+    /// Light transport algorithm: auto (ppm, or sppm when the scene has a
+    /// glossy material or the camera an aperture; `caustic info` says which
+    /// and why), ppm (progressive photon mapping), sppm (stochastic PPM: a
+    /// new camera sample per pixel every pass, for glossy surfaces, depth of
+    /// field and anti-aliasing), pppm (probabilistic PPM), pm (photon
+    /// mapping, memory-capped), pt (path tracing).
+    #[arg(long, default_value = "auto")]
     pub integrator: String,
-    /// Number of passes (pt: samples per pixel; ppm, pppm: photon passes).
+    /// Number of passes (pt: samples per pixel; ppm, sppm, pppm: photon passes).
     /// Accepts 1e3, 4k, 1M. Default: 32 photon passes, or 256 samples for pt.
     #[arg(long, value_parser = parse_count)]
     pub passes: Option<u64>,
@@ -73,16 +77,23 @@ pub struct RenderArgs {
     /// Image size, overriding the scene's.
     #[arg(long, value_parser = parse_resolution, value_name = "WxH")]
     pub resolution: Option<(u32, u32)>,
+    /// Lens radius in scene units, overriding the scene's (0: pinhole).
+    #[arg(long)]
+    pub aperture: Option<f32>,
+    /// Distance of the plane in focus along the view direction, overriding the scene's.
+    #[arg(long, value_name = "DISTANCE")]
+    pub focus: Option<f32>,
     /// Random seed; the same seed and options give the same image at any thread count.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Worker threads (0: every core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Measurement points (camera samples) per pixel for ppm, pppm and pm.
+    /// Measurement points (camera samples) per pixel for ppm, pppm and pm
+    /// (sppm takes one new camera sample per pixel every pass).
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub spp: u32,
-    /// Photons per pass (ppm, pppm), or in all (pm). Accepts 1e6, 200k.
+    /// Photons per pass (ppm, sppm, pppm), or in all (pm). Accepts 1e6, 200k.
     #[arg(long, value_parser = parse_count)]
     pub photons: Option<u64>,
     /// Fraction of new photons kept per pass (PPM's alpha), in (0, 1).

@@ -99,6 +99,18 @@ fn run_render(a: Box<RenderArgs>) -> Result<()> {
         scene.camera.width = w;
         scene.camera.height = h;
     }
+    if let Some(r) = a.aperture {
+        if !(r >= 0.0 && r.is_finite()) {
+            return Err(input_error("--aperture must be a non-negative number of scene units"));
+        }
+        scene.camera.aperture_radius = r;
+    }
+    if let Some(d) = a.focus {
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(input_error("--focus must be a positive distance in scene units"));
+        }
+        scene.camera.focus_distance = d;
+    }
     let outputs: Vec<PathBuf> =
         if a.output.is_empty() { vec!["caustic.exr".into(), "caustic.png".into()] } else { a.output.clone() };
     for o in &outputs {

@@ -107,6 +107,41 @@ fn unknown_options_and_values_are_input_errors() {
     assert_input_error(&o, "--alpha");
     let o = caustic().args(["-o", "out.jpg"]).output().unwrap();
     assert_input_error(&o, "out.jpg");
+    let o = caustic().args(["--aperture=-0.1"]).output().unwrap();
+    assert_input_error(&o, "--aperture");
+    let o = caustic().args(["--focus", "0"]).output().unwrap();
+    assert_input_error(&o, "--focus");
+}
+
+#[test]
+fn auto_chooses_ppm_for_a_pinhole_and_sppm_with_an_aperture() {
+    for (extra, expect) in [(&[][..], "ppm"), (&["--aperture", "0.05", "--focus", "3"][..], "sppm")] {
+        let stats = tmp(&format!("auto-{expect}.json"));
+        let o = caustic()
+            .args(["--passes", "1", "--photons", "10k", "--resolution", "16x12", "-q", "-o"])
+            .arg(tmp(&format!("auto-{expect}.exr")))
+            .args(extra)
+            .arg("--stats")
+            .arg(&stats)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        assert_eq!(json["integrator"], expect);
+    }
+}
+
+#[test]
+fn info_names_the_effects_that_choose_sppm() {
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/rough-glass/scene.toml");
+    let o = caustic().arg("info").arg(scene).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("glossy material `frosted` -> sppm"), "{out}");
+    assert!(out.contains("camera aperture > 0 -> sppm"), "{out}");
+    let o = caustic().arg("info").output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("auto integrator: ppm"), "{out}");
 }
 
 #[test]

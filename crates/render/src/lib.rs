@@ -7,9 +7,11 @@ mod film;
 pub mod output;
 mod photon_mapping;
 mod pt;
+mod sppm;
 mod stats;
 
 pub use film::{Film, Image};
+use photon_mapping::initial_radius2;
 pub use photon_mapping::{
     initial_radii, PhotonMappingSettings, RADIUS_FOOTPRINTS, RADIUS_MAX_FRACTION, RADIUS_MIN_FRACTION,
 };
@@ -34,6 +36,11 @@ pub enum Integrator {
     Pm,
     /// Unidirectional path tracing with next-event estimation and MIS.
     Pt,
+    /// Stochastic progressive photon mapping (Hachisuka and Jensen 2009).
+    Sppm,
+    /// ppm when its measurement points would all be exact (no glossy
+    /// material, pinhole camera), sppm otherwise; see [`Integrator::resolve`].
+    Auto,
 }
 
 impl Integrator {
@@ -43,6 +50,19 @@ impl Integrator {
             Integrator::Pppm => "pppm",
             Integrator::Pm => "pm",
             Integrator::Pt => "pt",
+            Integrator::Sppm => "sppm",
+            Integrator::Auto => "auto",
+        }
+    }
+
+    /// The integrator that renders `scene`: `Auto` becomes ppm or sppm by
+    /// the scene's needs ([`caustic_scene::SceneFeatures::sppm_reasons`]),
+    /// and every other choice stays as it is.
+    pub fn resolve(self, scene: &Scene) -> Integrator {
+        match self {
+            Integrator::Auto if caustic_scene::SceneFeatures::of(scene).sppm_reasons().is_empty() => Integrator::Ppm,
+            Integrator::Auto => Integrator::Sppm,
+            other => other,
         }
     }
 }
@@ -55,7 +75,9 @@ impl std::str::FromStr for Integrator {
             "pppm" => Ok(Integrator::Pppm),
             "pm" => Ok(Integrator::Pm),
             "pt" => Ok(Integrator::Pt),
-            other => Err(format!("unknown integrator `{other}` (expected ppm, pppm, pm or pt)")),
+            "sppm" => Ok(Integrator::Sppm),
+            "auto" => Ok(Integrator::Auto),
+            other => Err(format!("unknown integrator `{other}` (expected auto, ppm, sppm, pppm, pm or pt)")),
         }
     }
 }
@@ -87,7 +109,7 @@ pub struct RenderOptions {
 impl Default for RenderOptions {
     fn default() -> Self {
         Self {
-            integrator: Integrator::Ppm,
+            integrator: Integrator::Auto,
             photon_mapping: PhotonMappingSettings::default(),
             first_pass: 0,
             passes: None,
@@ -104,13 +126,13 @@ impl Default for RenderOptions {
 /// Default number of passes when neither `passes` nor `time` is given.
 pub fn default_passes(integrator: Integrator) -> u64 {
     match integrator {
-        Integrator::Ppm | Integrator::Pppm => DEFAULT_PHOTON_PASSES,
+        Integrator::Ppm | Integrator::Pppm | Integrator::Sppm | Integrator::Auto => DEFAULT_PHOTON_PASSES,
         Integrator::Pm => u64::MAX,
         Integrator::Pt => 256,
     }
 }
 
-/// Default number of photon passes of ppm and pppm.
+/// Default number of photon passes of ppm, sppm and pppm.
 pub const DEFAULT_PHOTON_PASSES: u64 = 32;
 
 /// Work done by one pass.
@@ -187,12 +209,18 @@ pub fn render(
         .num_threads(threads)
         .build()
         .map_err(|e| format!("cannot start threads: {e}"))?;
+    // `auto` is decided here, once per render, so that nothing downstream
+    // tests the scene's effects again.
+    let resolved = RenderOptions { integrator: options.integrator.resolve(scene), ..options.clone() };
+    let options = &resolved;
     pool.install(|| {
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
             Integrator::Ppm => Box::new(photon_mapping::Ppm::new(scene, options, &options.photon_mapping)),
             Integrator::Pppm => Box::new(photon_mapping::Pppm::new(scene, options, &options.photon_mapping)),
             Integrator::Pm => Box::new(photon_mapping::Pm::new(scene, options, &options.photon_mapping)),
+            Integrator::Sppm => Box::new(sppm::Sppm::new(scene, options, &options.photon_mapping)),
+            Integrator::Auto => unreachable!("resolved above"),
         };
         run_passes(scene, options, integrator.as_mut(), observer, cancel, threads)
     })

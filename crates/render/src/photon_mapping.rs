@@ -58,18 +58,21 @@ impl Default for PhotonMappingSettings {
 /// camera path, through mirrors and glass), clamped to
 /// `[RADIUS_MIN_FRACTION, RADIUS_MAX_FRACTION]` of the scene radius.
 pub fn initial_radii(scene: &Scene, points: &MeasurementPoints, radius: Option<f64>) -> Vec<f64> {
-    let sr = scene.radius().max(1e-30);
-    points
-        .footprint
-        .iter()
-        .map(|&fp| match radius {
-            Some(r) => r * r,
-            None => {
-                let r = (RADIUS_FOOTPRINTS * fp).clamp(RADIUS_MIN_FRACTION * sr, RADIUS_MAX_FRACTION * sr) as f64;
-                r * r
-            }
-        })
-        .collect()
+    let sr = scene.radius();
+    points.footprint.iter().map(|&fp| initial_radius2(sr, fp, radius)).collect()
+}
+
+/// The squared initial radius of one point with pixel footprint `fp` in a
+/// scene of bounding radius `scene_radius` (see [`initial_radii`]).
+pub(crate) fn initial_radius2(scene_radius: f32, fp: f32, radius: Option<f64>) -> f64 {
+    let sr = scene_radius.max(1e-30);
+    match radius {
+        Some(r) => r * r,
+        None => {
+            let r = (RADIUS_FOOTPRINTS * fp).clamp(RADIUS_MIN_FRACTION * sr, RADIUS_MAX_FRACTION * sr) as f64;
+            r * r
+        }
+    }
 }
 
 fn to_photon(h: &PhotonHit) -> Photon {

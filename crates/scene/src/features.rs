@@ -12,6 +12,8 @@ pub struct SceneFeatures {
     pub has_delta_light: bool,
     pub has_emissive_surfaces: bool,
     pub has_specular: bool,
+    /// Names of the glossy materials (rough metal, frosted glass) in use.
+    pub glossy_materials: Vec<String>,
     pub camera_aperture: bool,
     pub triangles: usize,
     pub spheres: usize,
@@ -27,6 +29,9 @@ impl SceneFeatures {
             let mat = &scene.materials[m as usize];
             f.material_kinds.insert(mat.kind_name());
             f.has_specular |= mat.is_delta();
+            if mat.is_glossy() {
+                f.glossy_materials.push(scene.material_names[m as usize].clone());
+            }
             f.has_emissive_surfaces |= mat.is_emissive();
         }
         for l in &scene.lights.lights {
@@ -48,6 +53,22 @@ impl SceneFeatures {
     }
 }
 
+impl SceneFeatures {
+    /// Why the scene needs stochastic progressive photon mapping rather
+    /// than ppm, one reason per effect; empty when ppm's measurement points,
+    /// traced once, are exact: all on diffuse surfaces (mirrors and smooth
+    /// glass are followed exactly by the eye pass) and seen through a
+    /// pinhole. A glossy lobe or a lens needs a new camera sample every pass.
+    pub fn sppm_reasons(&self) -> Vec<String> {
+        let mut r: Vec<String> =
+            self.glossy_materials.iter().map(|m| format!("glossy material `{m}` -> sppm")).collect();
+        if self.camera_aperture {
+            r.push("camera aperture > 0 -> sppm".into());
+        }
+        r
+    }
+}
+
 impl fmt::Display for SceneFeatures {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let join = |s: &BTreeSet<&str>| {
@@ -66,6 +87,17 @@ impl fmt::Display for SceneFeatures {
             if self.has_delta_light { "yes (only photon mapping renders their caustics)" } else { "no" }
         )?;
         writeln!(f, "specular:        {}", if self.has_specular { "yes (mirror or glass)" } else { "no" })?;
-        write!(f, "camera aperture: {}", if self.camera_aperture { "yes (depth of field)" } else { "no (pinhole)" })
+        if self.glossy_materials.is_empty() {
+            writeln!(f, "glossy:          no")?;
+        } else {
+            writeln!(f, "glossy:          yes ({})", self.glossy_materials.join(", "))?;
+        }
+        writeln!(f, "camera aperture: {}", if self.camera_aperture { "yes (depth of field)" } else { "no (pinhole)" })?;
+        let reasons = self.sppm_reasons();
+        if reasons.is_empty() {
+            write!(f, "auto integrator: ppm (measurement points only on diffuse surfaces, pinhole camera)")
+        } else {
+            write!(f, "auto integrator: sppm ({})", reasons.join("; "))
+        }
     }
 }

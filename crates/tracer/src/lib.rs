@@ -1,13 +1,16 @@
 //! Ray tracing against a scene: shading at a hit, scattering with the
 //! geometric side checks every integrator needs, Russian roulette, the eye
-//! pass that stores measurement points and the photon pass that deposits
+//! pass that stores measurement points, the camera pass of sppm that finds
+//! one visible point per pixel and pass, and the photon pass that deposits
 //! photons.
 
 mod eye;
 mod photon;
+mod visible;
 
 pub use eye::{trace_measurement_points, EyePassStats, EyeSettings, MeasurementPoints, BRANCH_CUTOFF};
 pub use photon::{PhotonHit, PhotonPassStats, PhotonSettings, PhotonTracer, PHOTON_CHUNK};
+pub use visible::{trace_visible_points, VisiblePassStats, VisiblePoints, VisibleSettings};
 
 use caustic_materials::{Bsdf, TransportMode};
 use caustic_math::{spawn_ray, Frame, Ray, Rgb, Vec3};

@@ -1,0 +1,179 @@
+//! Stochastic progressive photon mapping (Hachisuka and Jensen 2009).
+//!
+//! The statistics N, R and tau belong to pixels, not to measurement points:
+//! every pass traces a new camera path per pixel (new position in the
+//! pixel, new lens point, a new random choice at every mirror, glass or
+//! glossy surface) to a visible point on a diffuse surface, gathers that
+//! pass's photons there and folds them into the pixel's statistics:
+//!
+//! ```text
+//! N'   = N + alpha M
+//! R'^2 = R^2 (N + alpha M) / (N + M)
+//! tau' = (tau + Phi) R'^2 / R^2,    Phi = sum over the M photons of beta f flux
+//! ```
+//!
+//! where `beta` is this pass's camera throughput to the visible point. The
+//! pixel then converges to its average radiance over the pixel area, the
+//! lens and the glossy lobes, which a fixed set of measurement points (ppm)
+//! cannot. Emission seen by the camera paths is averaged over the passes:
+//! `L = L_direct / passes + tau / (pi R^2 N_emitted)`.
+
+use crate::{initial_radius2, Image, PassWork, PhotonMappingSettings, Progressive, RenderOptions, RenderStats};
+use caustic_estimator::{Gatherer, Photon, PointGrid, ProgressiveStats};
+use caustic_math::Rgb;
+use caustic_scene::Scene;
+use caustic_tracer::{trace_visible_points, PhotonHit, PhotonSettings, PhotonTracer, VisiblePoints, VisibleSettings};
+
+fn to_photon(h: &PhotonHit) -> Photon {
+    Photon { p: h.p, wi: h.wi, n: h.n, flux: h.flux.to_array() }
+}
+
+/// Stochastic progressive photon mapping.
+pub struct Sppm<'a> {
+    scene: &'a Scene,
+    visible_settings: VisibleSettings,
+    photon_settings: PhotonSettings,
+    visible: VisiblePoints,
+    tracer: PhotonTracer<Photon>,
+    photons: Vec<Photon>,
+    grid: PointGrid,
+    gatherer: Gatherer,
+    /// Per pixel N, R^2, tau, persisting across passes.
+    stats: ProgressiveStats,
+    /// Per pixel, this pass's gather radius: the pixel's R^2 when it has a
+    /// visible point, 0 (never gathers) otherwise.
+    pass_r2: ProgressiveStats,
+    m: Vec<u32>,
+    phi: Vec<[f64; 3]>,
+    /// Per pixel, the sum over passes of the emission its paths saw.
+    direct: Vec<[f64; 3]>,
+    alpha: f64,
+    radius: Option<f64>,
+    passes: u64,
+    n_emitted: u64,
+    camera_paths: u64,
+    deposited: u64,
+    nonfinite: u64,
+}
+
+impl<'a> Sppm<'a> {
+    pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
+        let n = (scene.camera.width * scene.camera.height) as usize;
+        Self {
+            scene,
+            visible_settings: VisibleSettings { max_depth: s.max_depth, rr_depth: 3, seed: options.seed },
+            photon_settings: PhotonSettings {
+                photons_per_pass: s.photons_per_pass,
+                max_depth: s.max_depth,
+                rr_depth: 0,
+                seed: options.seed,
+            },
+            visible: VisiblePoints::default(),
+            tracer: PhotonTracer::default(),
+            photons: Vec::new(),
+            grid: PointGrid::new(),
+            gatherer: Gatherer::new(),
+            stats: ProgressiveStats::new(0.0, n),
+            pass_r2: ProgressiveStats::new(0.0, n),
+            m: vec![0; n],
+            phi: vec![[0.0; 3]; n],
+            direct: vec![[0.0; 3]; n],
+            alpha: s.alpha,
+            radius: s.radius,
+            passes: 0,
+            n_emitted: 0,
+            camera_paths: 0,
+            deposited: 0,
+            nonfinite: 0,
+        }
+    }
+
+    /// Sets this pass's radius of every pixel. A pixel that has gathered no
+    /// photon yet (N = 0, so tau = 0 too) takes the initial radius at its
+    /// current visible point, since nothing depends on the old one.
+    fn set_pass_radii(&mut self) {
+        let sr = self.scene.radius();
+        let v = &self.visible;
+        for i in 0..v.has_point.len() {
+            if !v.has_point[i] {
+                self.pass_r2.r2[i] = 0.0;
+                continue;
+            }
+            if self.stats.n[i] == 0.0 {
+                self.stats.r2[i] = initial_radius2(sr, v.footprint[i], self.radius);
+            }
+            self.pass_r2.r2[i] = self.stats.r2[i];
+        }
+    }
+}
+
+impl Progressive for Sppm<'_> {
+    /// One pass: new visible points, new photons, the gather of the photons
+    /// at this pass's points, and the per-pixel update of N, R, tau.
+    fn run_pass(&mut self, pass: u64) -> PassWork {
+        let vs = trace_visible_points(self.scene, &self.visible_settings, pass, &mut self.visible);
+        self.camera_paths += vs.camera_paths;
+        self.nonfinite += vs.nonfinite;
+        for (d, l) in self.direct.iter_mut().zip(&self.visible.direct) {
+            d[0] += l.r as f64;
+            d[1] += l.g as f64;
+            d[2] += l.b as f64;
+        }
+        self.set_pass_radii();
+        let st = self.tracer.trace(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon);
+        self.n_emitted += st.emitted;
+        self.deposited += st.deposited;
+        self.nonfinite += st.nonfinite;
+        let v = &self.visible;
+        let wf = &v.weight_f;
+        self.grid.build(&v.position, &self.pass_r2.r2);
+        self.gatherer.gather(
+            &self.grid,
+            &v.position,
+            &v.normal,
+            &self.pass_r2,
+            &self.photons,
+            |i, ph| (wf[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+            &mut self.m,
+            &mut self.phi,
+        );
+        // Pixels without a visible point gathered M = 0, which leaves their
+        // statistics alone.
+        self.stats.update_all(&self.m, &self.phi, self.alpha);
+        self.passes += 1;
+        PassWork { paths: vs.camera_paths, photons: st.emitted }
+    }
+
+    /// L = L_direct / passes + tau / (pi R^2 N_emitted) per pixel.
+    fn image(&self) -> Image {
+        let (w, h) = (self.scene.camera.width, self.scene.camera.height);
+        let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
+        let pixels = (0..(w * h) as usize)
+            .map(|i| {
+                let l = if self.stats.n[i] > 0.0 { self.stats.radiance(i, self.n_emitted) } else { [0.0; 3] };
+                let d = self.direct[i];
+                Rgb::new((d[0] * inv + l[0]) as f32, (d[1] * inv + l[1]) as f32, (d[2] * inv + l[2]) as f32)
+            })
+            .collect();
+        Image { width: w, height: h, pixels }
+    }
+
+    fn finish_stats(&self, stats: &mut RenderStats) {
+        stats.photons_emitted = self.n_emitted;
+        stats.paths_traced = self.camera_paths;
+        stats.nonfinite_samples = self.nonfinite;
+        stats.extra.insert("photons_deposited".into(), self.deposited.into());
+        let gathered: Vec<usize> = (0..self.stats.len()).filter(|&i| self.stats.n[i] > 0.0).collect();
+        if !gathered.is_empty() {
+            let k = gathered.len() as f64;
+            let mean_r = gathered.iter().map(|&i| self.stats.r2[i].sqrt()).sum::<f64>() / k;
+            let mean_n = gathered.iter().map(|&i| self.stats.n[i]).sum::<f64>() / k;
+            stats.extra.insert("mean_radius".into(), mean_r.into());
+            stats.extra.insert("mean_photon_count".into(), mean_n.into());
+        }
+    }
+
+    fn rate_unit(&self) -> &'static str {
+        "photons/s"
+    }
+}
