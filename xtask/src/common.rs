@@ -187,9 +187,17 @@ pub fn suite_scenes(only: &[String]) -> Result<Vec<SuiteScene>> {
     Ok(out)
 }
 
-/// Relative mean squared error of `image` against `reference`: the mean over
-/// pixels and channels of (a - b)^2 / (b^2 + 0.01). The 0.01 keeps dark
-/// pixels from dominating; `docs/convergence.md` defines it for readers.
+/// Fraction of pixels, those with the largest errors, left out of [`relmse`].
+pub const OUTLIER_FRACTION: f64 = 0.001;
+
+/// Relative mean squared error of `image` against `reference`: the per-pixel
+/// error is the mean over the three channels of (a - b)^2 / (b^2 + 0.01), and
+/// relMSE is its mean over the pixels, leaving out the 0.1% of pixels with
+/// the largest errors. The 0.01 keeps dark pixels from dominating; leaving
+/// out the outliers keeps a handful of pixels (the edge of a light seen
+/// through glass, whose value depends on where the camera samples fell, or
+/// one firefly) from deciding the figure. `docs/regression.md` defines it
+/// for readers.
 pub fn relmse(image: &Image, reference: &Image) -> Result<f64> {
     if (image.width, image.height) != (reference.width, reference.height) {
         bail!(
@@ -200,15 +208,26 @@ pub fn relmse(image: &Image, reference: &Image) -> Result<f64> {
             reference.height
         );
     }
-    let mut sum = 0.0f64;
-    for (a, b) in image.pixels.iter().zip(&reference.pixels) {
-        for (x, y) in [(a.r, b.r), (a.g, b.g), (a.b, b.b)] {
-            let (x, y) = (x as f64, y as f64);
-            let d = if x.is_finite() { x - y } else { 1e3 };
-            sum += d * d / (y * y + 0.01);
-        }
+    let mut errors: Vec<f64> = image
+        .pixels
+        .iter()
+        .zip(&reference.pixels)
+        .map(|(a, b)| {
+            let mut e = 0.0;
+            for (x, y) in [(a.r, b.r), (a.g, b.g), (a.b, b.b)] {
+                let (x, y) = (x as f64, y as f64);
+                let d = if x.is_finite() { x - y } else { 1e3 };
+                e += d * d / (y * y + 0.01);
+            }
+            e / 3.0
+        })
+        .collect();
+    let keep = errors.len() - (errors.len() as f64 * OUTLIER_FRACTION).floor() as usize;
+    if keep < errors.len() {
+        errors.select_nth_unstable_by(keep, f64::total_cmp);
+        errors.truncate(keep);
     }
-    Ok(sum / (3 * image.pixels.len()) as f64)
+    Ok(errors.iter().sum::<f64>() / keep.max(1) as f64)
 }
 
 /// The image averaged over `k` x `k` blocks (partial blocks at the edges

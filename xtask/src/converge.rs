@@ -447,7 +447,8 @@ Each method renders each reference scene for {seconds} s; the error is measured 
     )?;
     writeln!(
         s,
-        "- **Error:** relMSE, the mean over pixels and channels of (a - b)^2 / (b^2 + 0.01), where b is the scene's reference \
+        "- **Error:** relMSE, the mean over pixels of the mean over channels of (a - b)^2 / (b^2 + 0.01), leaving out the 0.1% of pixels \
+with the largest errors (`docs/regression.md`), where b is the scene's reference \
 (`scenes/<name>/reference.exr`, made by `cargo xtask refs`; see its `reference.json`). The 0.01 keeps near-black pixels from dominating. \
 The reference has noise of its own, so a measured relMSE far below the reference's own error (listed in each scene's section) means little.\n\
 - **Methods:** `ppm` (progressive photon mapping, alpha 0.7), `pppm` (probabilistic PPM, one global radius per pass), `pm` (one photon map \

@@ -40,12 +40,13 @@ This table is written by `cargo xtask refs`.\n\n\
         let v: serde_json::Value = serde_json::from_str(&text)?;
         let cross = v.get("cross_check").map_or("-".to_string(), |c| {
             format!(
-                "{} for {} s ({} paths, {} photons): relMSE {:.4} to the reference",
+                "{} for {} s ({} paths, {} photons): relMSE {:.4} to the reference, {:.5} over 8x8-pixel blocks",
                 c["method"].as_str().unwrap_or("?"),
                 c["seconds"],
                 c["paths"],
                 c["photons"],
-                c["relmse_to_reference"].as_f64().unwrap_or(f64::NAN)
+                c["relmse_to_reference"].as_f64().unwrap_or(f64::NAN),
+                c["relmse_8x8_blocks_to_reference"].as_f64().unwrap_or(f64::NAN)
             )
         });
         writeln!(

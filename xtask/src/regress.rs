@@ -83,7 +83,7 @@ pub fn run(args: &[String]) -> Result<()> {
     }
     let title = if quick { "Regression suite (quick)" } else { "Regression suite" };
     let text = format!(
-        "# {title}\n\nCommit {}, {}. relMSE is the mean over pixels and channels of (a - b)^2 / (b^2 + 0.01) against the scene's reference.\n\n{table}",
+        "# {title}\n\nCommit {}, {}. relMSE is the mean over pixels of the per-pixel error, the mean over channels of (a - b)^2 / (b^2 + 0.01) against the scene's reference, leaving out the 0.1% of pixels with the largest errors (docs/regression.md).\n\n{table}",
         common::commit(),
         common::now()
     );

@@ -7,7 +7,9 @@
 //! - Diffuse materials get `metallicFactor` 0 and `roughnessFactor` 1, mirrors
 //!   `metallicFactor` 1 and `roughnessFactor` 0, and smooth dielectrics
 //!   `KHR_materials_transmission` 1 with `KHR_materials_ior`, tinted by
-//!   `baseColorFactor`. Emission is `emissiveFactor` scaled by
+//!   `baseColorFactor`; with roughness, rough metals get `metallicFactor` 1
+//!   and their colour at normal incidence, and frosted glass the
+//!   transmission with its `roughnessFactor`. Emission is `emissiveFactor` scaled by
 //!   `KHR_materials_emissive_strength`.
 //! - Point, spot and directional lights become `KHR_lights_punctual` lights
 //!   in photometric units (683 lm/W), as the specification requires.
@@ -273,6 +275,19 @@ fn material_json(scene: &Scene, id: usize) -> Value {
             "doubleSided": m.two_sided }),
         MaterialKind::Dielectric { ior, tint } => json!({ "pbrMetallicRoughness": {
             "baseColorFactor": rgba(tint), "metallicFactor": 0.0, "roughnessFactor": 0.0 },
+            "doubleSided": true,
+            "extensions": { "KHR_materials_transmission": { "transmissionFactor": 1.0 },
+                            "KHR_materials_ior": { "ior": ior } } }),
+        MaterialKind::Conductor { eta, k, roughness } => {
+            // glTF describes a metal by its colour at normal incidence.
+            let f0 = |e: f32, k: f32| ((e - 1.0).powi(2) + k * k) / ((e + 1.0).powi(2) + k * k);
+            let base = Rgb::new(f0(eta.r, k.r), f0(eta.g, k.g), f0(eta.b, k.b));
+            json!({ "pbrMetallicRoughness": {
+                "baseColorFactor": rgba(base), "metallicFactor": 1.0, "roughnessFactor": roughness },
+                "doubleSided": true })
+        }
+        MaterialKind::RoughDielectric { ior, tint, roughness } => json!({ "pbrMetallicRoughness": {
+            "baseColorFactor": rgba(tint), "metallicFactor": 0.0, "roughnessFactor": roughness },
             "doubleSided": true,
             "extensions": { "KHR_materials_transmission": { "transmissionFactor": 1.0 },
                             "KHR_materials_ior": { "ior": ior } } }),

@@ -23,6 +23,8 @@ fn kind_name(k: &MaterialKind) -> &'static str {
         MaterialKind::Diffuse { .. } => "diffuse",
         MaterialKind::Mirror { .. } => "mirror",
         MaterialKind::Dielectric { .. } => "dielectric",
+        MaterialKind::Conductor { .. } => "conductor",
+        MaterialKind::RoughDielectric { .. } => "rough dielectric",
     }
 }
 
