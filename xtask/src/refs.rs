@@ -96,7 +96,7 @@ fn render_budget(scene: &SuiteScene, budget: &Budget, seconds: Option<f64>) -> R
     let loaded = scene.load()?;
     // A seed no regression check or convergence run uses, so that no image
     // shares its camera samples with the reference.
-    let mut options = budget.options(0x5eed_0f_2ef)?;
+    let mut options = budget.options(0x0005_eed0_f2ef)?;
     if let Some(s) = seconds {
         options.time = Some(s);
         options.passes = None;
