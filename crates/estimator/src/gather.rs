@@ -20,7 +20,7 @@
 use caustic_math::Vec3;
 use rayon::prelude::*;
 
-use crate::grid::PointGrid;
+use crate::grid::{PointGrid, NO_BUCKET};
 use crate::stats::ProgressiveStats;
 
 /// Photons per work item of the photon-centric search that earlier versions of the gather ran.
@@ -28,6 +28,9 @@ use crate::stats::ProgressiveStats;
 /// The gather now works per point and its result depends on no chunking; the constant remains for callers that size
 /// photon batches by it.
 pub const PHOTON_CHUNK: usize = 4096;
+
+/// Photons per parallel work item of the bucket lookup of the filing; the result does not depend on it.
+const FILING_CHUNK: usize = 4096;
 
 /// Points per parallel work item of the per-point phase.
 ///
@@ -106,11 +109,19 @@ impl FiledPhotons {
         self.j.resize(len, 0);
     }
 
-    #[inline]
-    fn set(&mut self, slot: usize, photon: &Photon, j: u32) {
-        (self.x[slot], self.y[slot], self.z[slot]) = (photon.p.x, photon.p.y, photon.p.z);
-        (self.nx[slot], self.ny[slot], self.nz[slot]) = (photon.n.x, photon.n.y, photon.n.z);
-        self.j[slot] = j;
+    /// Disjoint mutable views of the slots in each of `ranges`, which must be ascending and non-overlapping.
+    fn split_by_ranges(&mut self, ranges: &[std::ops::Range<usize>]) -> Vec<FiledSlots<'_>> {
+        let [x, y, z, nx, ny, nz] = [&mut self.x, &mut self.y, &mut self.z, &mut self.nx, &mut self.ny, &mut self.nz]
+            .map(|v| split_by_ranges(v.as_mut_slice(), ranges).into_iter());
+        let j = split_by_ranges(&mut self.j, ranges).into_iter();
+        x.zip(y)
+            .zip(z)
+            .zip(nx)
+            .zip(ny)
+            .zip(nz)
+            .zip(j)
+            .map(|((((((x, y), z), nx), ny), nz), j)| FiledSlots { x, y, z, nx, ny, nz, j })
+            .collect()
     }
 
     /// The photons in `start..end`.
@@ -126,6 +137,47 @@ impl FiledPhotons {
             j: &self.j[start..end],
         }
     }
+}
+
+/// A contiguous range of the slots of [`FiledPhotons`], written by one thread of the filing.
+#[derive(Debug)]
+struct FiledSlots<'a> {
+    x: &'a mut [f32],
+    y: &'a mut [f32],
+    z: &'a mut [f32],
+    nx: &'a mut [f32],
+    ny: &'a mut [f32],
+    nz: &'a mut [f32],
+    j: &'a mut [u32],
+}
+
+impl FiledSlots<'_> {
+    #[inline]
+    fn set(&mut self, slot: usize, photon: &Photon, j: u32) {
+        (self.x[slot], self.y[slot], self.z[slot]) = (photon.p.x, photon.p.y, photon.p.z);
+        (self.nx[slot], self.ny[slot], self.nz[slot]) = (photon.n.x, photon.n.y, photon.n.z);
+        self.j[slot] = j;
+    }
+}
+
+/// `0..len` cut into `parts` contiguous ranges whose lengths differ by at most one.
+fn split_evenly(len: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
+    let parts = parts.clamp(1, len.max(1));
+    (0..parts).map(|k| len * k / parts..len * (k + 1) / parts).collect()
+}
+
+/// Disjoint mutable sub-slices of `v`, one per range of `ranges`, which must be ascending and non-overlapping.
+fn split_by_ranges<'a, T>(mut v: &'a mut [T], ranges: &[std::ops::Range<usize>]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(ranges.len());
+    let mut at = 0;
+    for r in ranges {
+        let (_, rest) = std::mem::take(&mut v).split_at_mut(r.start - at);
+        let (part, rest) = rest.split_at_mut(r.len());
+        out.push(part);
+        v = rest;
+        at = r.end;
+    }
+    out
 }
 
 /// The filed photons of one bucket; all slices have the same length.
@@ -306,6 +358,8 @@ pub struct Gatherer {
     filed: FiledPhotons,
     /// Scatter position of every bucket during the filing.
     cursor: Vec<u32>,
+    /// The bucket of every photon in each level that stores points, [`NO_BUCKET`] where it has none, photon-major.
+    photon_buckets: Vec<u32>,
     /// Photon counts of the last [`Gatherer::accumulate_pass`].
     pass_m: Vec<u32>,
     /// Flux sums of the last [`Gatherer::accumulate_pass`].
@@ -387,12 +441,37 @@ impl Gatherer {
     /// keeps each bucket's photons in photon-index order.
     ///
     /// Buckets without points are skipped, since no point would ever scan them.
+    /// The sort's result is unique (each bucket lists its photons in ascending index), so it may run in parallel in
+    /// any split without changing a bit: first every photon's buckets are looked up, in parallel over photons; then
+    /// the buckets are split into as many contiguous ranges as there are threads, and each range counts, and later
+    /// scatters, the photons of its own buckets into its own contiguous part of the filed arrays.
+    /// Every range reads the whole list of photon buckets, a sequential stream of a few bytes per photon, but writes
+    /// only its own slots, so no atomics or locks are needed.
     fn file_photons(&mut self, grid: &PointGrid, photons: &[Photon]) {
-        self.offsets.clear();
-        self.offsets.resize(grid.bucket_count() + 1, 0);
-        for photon in photons {
-            grid.for_each_occupied_bucket(photon.p, |b| self.offsets[b + 1] += 1);
+        let levels = grid.occupied_level_count();
+        let buckets = grid.bucket_count();
+        self.photon_buckets.clear();
+        self.photon_buckets.resize(photons.len() * levels, NO_BUCKET);
+        if levels > 0 {
+            self.photon_buckets.par_chunks_mut(FILING_CHUNK * levels).zip(photons.par_chunks(FILING_CHUNK)).for_each(
+                |(out, photons)| {
+                    for (out, photon) in out.chunks_exact_mut(levels).zip(photons) {
+                        grid.occupied_buckets(photon.p, out);
+                    }
+                },
+            );
         }
+        let photon_buckets = &self.photon_buckets;
+        let ranges = split_evenly(buckets, rayon::current_num_threads());
+        self.offsets.clear();
+        self.offsets.resize(buckets + 1, 0);
+        split_by_ranges(&mut self.offsets[1..], &ranges).into_par_iter().zip(&ranges).for_each(|(counts, range)| {
+            for &b in photon_buckets {
+                if let Some(k) = (b as usize).checked_sub(range.start).filter(|&k| k < counts.len()) {
+                    counts[k] += 1;
+                }
+            }
+        });
         for b in 1..self.offsets.len() {
             self.offsets[b] += self.offsets[b - 1];
         }
@@ -400,13 +479,26 @@ impl Gatherer {
         self.filed.reset(total);
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.offsets[..self.offsets.len() - 1]);
-        for (j, photon) in photons.iter().enumerate() {
-            grid.for_each_occupied_bucket(photon.p, |b| {
-                let slot = &mut self.cursor[b];
-                self.filed.set(*slot as usize, photon, j as u32);
-                *slot += 1;
-            });
-        }
+        let slot_ranges: Vec<std::ops::Range<usize>> =
+            ranges.iter().map(|r| self.offsets[r.start] as usize..self.offsets[r.end] as usize).collect();
+        let parts = self.filed.split_by_ranges(&slot_ranges);
+        let cursors = split_by_ranges(&mut self.cursor, &ranges);
+        parts.into_par_iter().zip(cursors).zip(&ranges).zip(&slot_ranges).for_each(
+            |(((mut part, cursor), range), slots)| {
+                if levels == 0 {
+                    return;
+                }
+                for (j, (photon, bs)) in photons.iter().zip(photon_buckets.chunks_exact(levels)).enumerate() {
+                    for &b in bs {
+                        if let Some(k) = (b as usize).checked_sub(range.start).filter(|&k| k < cursor.len()) {
+                            let slot = &mut cursor[k];
+                            part.set(*slot as usize - slots.start, photon, j as u32);
+                            *slot += 1;
+                        }
+                    }
+                }
+            },
+        );
     }
 
     /// Computes, in parallel over points, M_i = |A_i| and Phi_i = sum_{j in A_i} weight(i, photon_j) in ascending j,

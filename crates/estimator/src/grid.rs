@@ -26,6 +26,10 @@ const RELATIVE_PAD: f64 = 1e-9;
 /// It also bounds `|c| / R` by about 2^49, so cell coordinates of inserted points never come near the i64 range.
 const ABSOLUTE_PAD: f64 = 8.0 * f64::EPSILON;
 
+/// Marks "no bucket" in [`PointGrid::occupied_buckets`]; bucket indices are below `u32::MAX`, since the offsets are
+/// u32 and the table holds about two slots per point, at most [`MAX_POINTS`].
+pub(crate) const NO_BUCKET: u32 = u32::MAX;
+
 /// Level marker of a point that is not in the grid (zero, negative or non-finite radius, or non-finite centre).
 const NOT_INSERTED: u8 = u8::MAX;
 
@@ -284,23 +288,30 @@ impl PointGrid {
         }
     }
 
-    /// Calls `f` with the bucket that holds `p` in every level that stores points, skipping buckets that hold no
-    /// point; a non-finite `p` has no buckets.
+    /// Number of levels that store points: the length of the slice [`PointGrid::occupied_buckets`] fills.
+    pub(crate) fn occupied_level_count(&self) -> usize {
+        self.levels.iter().filter(|l| l.points > 0).count()
+    }
+
+    /// Writes to `out[l]` the bucket that holds `p` in the l-th level that stores points, or [`NO_BUCKET`] when that
+    /// bucket holds no point or `p` is not finite.
     ///
     /// These are the buckets whose points [`PointGrid::for_each_candidate`] would report, so a photon filed under
     /// them is seen by every point that may accept it.
+    ///
+    /// # Panics
+    ///
+    /// Panics when `out` is shorter than [`PointGrid::occupied_level_count`].
     #[inline]
-    pub(crate) fn for_each_occupied_bucket(&self, p: Vec3, mut f: impl FnMut(usize)) {
-        if !is_finite3(p) {
-            return;
-        }
-        for level in &self.levels {
-            if level.points == 0 {
-                continue;
-            }
-            let b = query_bucket(level, p);
-            if self.offsets[b] != self.offsets[b + 1] {
-                f(b);
+    pub(crate) fn occupied_buckets(&self, p: Vec3, out: &mut [u32]) {
+        let finite = is_finite3(p);
+        for (slot, level) in out.iter_mut().zip(self.levels.iter().filter(|l| l.points > 0)) {
+            *slot = NO_BUCKET;
+            if finite {
+                let b = query_bucket(level, p);
+                if self.offsets[b] != self.offsets[b + 1] {
+                    *slot = b as u32;
+                }
             }
         }
     }
