@@ -44,11 +44,13 @@ pub fn bench(args: &[String]) -> Result<()> {
         bail!("{cmd:?} failed with {}", out.status);
     }
     let report: Value = serde_json::from_slice(&out.stdout).context("the report is not JSON")?;
+    let memory = memory(&root, &cargo, quick, embree)?;
     let doc = json!({
         "date": shell(&root, "date", &["-u", "+%Y-%m-%d %H:%M UTC"]),
         "commit": commit(&root),
         "machine": machine(&root),
         "report": report,
+        "memory": memory,
     });
     let tables = tables(&doc);
     println!("{tables}");
@@ -63,6 +65,54 @@ pub fn bench(args: &[String]) -> Result<()> {
     std::fs::write(&md_path, md)?;
     eprintln!("bench: wrote docs/performance.md and docs/performance.json");
     Ok(())
+}
+
+/// Peak memory of a 512 x 512 ppm render of cornell-area at two photon totals that differ fourfold, each in a
+/// process of its own (`caustic --stats` reports the process's peak resident set), so that the figures show
+/// whether memory grows with the photons traced.
+fn memory(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<Value> {
+    // The same features as the benches, so that cargo reuses their build.
+    let features: &[&str] = if embree { &["--features", "embree"] } else { &[] };
+    let status = Command::new(cargo)
+        .current_dir(root)
+        .args(["build", "--release", "-q", "-p", "caustic-cli"])
+        .args(features)
+        .status()
+        .context("cannot build caustic")?;
+    if !status.success() {
+        bail!("building caustic failed with {status}");
+    }
+    let photons: u64 = if quick { 50_000 } else { 200_000 };
+    let scene = root.join("scenes/cornell-area/scene.toml");
+    let mut rows = Vec::new();
+    for passes in [4u64, 16] {
+        eprintln!("bench: memory: 512 x 512 ppm, {passes} passes of {photons} photons");
+        let stats = std::env::temp_dir().join(format!("caustic-bench-memory-{}-{passes}.json", std::process::id()));
+        let image = std::env::temp_dir().join(format!("caustic-bench-memory-{}-{passes}.exr", std::process::id()));
+        let out = Command::new(root.join("target/release/caustic"))
+            .arg(&scene)
+            .args(["--integrator", "ppm", "--resolution", "512x512", "--quiet"])
+            .args(["--passes", &passes.to_string(), "--photons", &photons.to_string()])
+            .arg("-o")
+            .arg(&image)
+            .arg("--stats")
+            .arg(&stats)
+            .output()
+            .context("cannot run caustic")?;
+        if !out.status.success() {
+            bail!("caustic failed: {}", String::from_utf8_lossy(&out.stderr));
+        }
+        let v: Value = serde_json::from_str(&std::fs::read_to_string(&stats)?).context("caustic's --stats")?;
+        let _ = std::fs::remove_file(&stats);
+        let _ = std::fs::remove_file(&image);
+        rows.push(json!({
+            "passes": passes,
+            "photons_emitted": v["photons_emitted"],
+            "peak_rss_bytes": v["peak_rss_bytes"],
+            "seconds": v["seconds"],
+        }));
+    }
+    Ok(Value::Array(rows))
 }
 
 /// The trimmed output of a command, or "unknown".
@@ -187,6 +237,24 @@ fn tables(doc: &Value) -> String {
             with_ratio(f(p, "grid_build_ms"), f(base, "grid_build_ms")),
             with_ratio(f(p, "gather_ms"), f(base, "gather_ms")),
             with_ratio(f(p, "ppm_pass_ms"), f(base, "ppm_pass_ms")),
+        );
+    }
+    s.push_str(
+        "\nPeak memory (resident set) of a 512 x 512 ppm render of cornell-area, each in a process of its own, at two \
+         photon totals. In brackets: the ratio to the smaller total.\n\n",
+    );
+    s.push_str("| passes | photons emitted | peak MiB | seconds |\n|---|---|---|---|\n");
+    let rows = doc["memory"].as_array().unwrap_or(&empty);
+    for row in rows {
+        let base = rows.first().unwrap_or(row);
+        let mib = |v: &Value| f(v, "peak_rss_bytes") / (1024.0 * 1024.0);
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.1} |",
+            row["passes"],
+            row["photons_emitted"],
+            with_ratio(mib(row), mib(base)),
+            f(row, "seconds"),
         );
     }
     s
