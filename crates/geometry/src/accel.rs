@@ -1,4 +1,4 @@
-use crate::{intersect_triangle, Sphere};
+use crate::{intersect_triangle_edges, Sphere};
 use caustic_math::{Ray, Vec3, Vec3A};
 use obvhs::bvh2::Bvh2;
 use obvhs::cwbvh::CwBvh;
@@ -101,6 +101,7 @@ struct ObvhsTriangles<B> {
     /// see [`traversal_scale`]. Distances along rays in BVH space are
     /// `1 / dir_scale` times those in world space.
     dir_scale: f32,
+    /// Triangles in leaf order as `[p0, p1 - p0, p2 - p0]`.
     leaf_tris: Vec<[Vec3A; 3]>,
     leaf_to_prim: Vec<u32>,
 }
@@ -236,7 +237,13 @@ impl<B: ObvhsTree> ObvhsTriangles<B> {
         let mut build_time = Duration::ZERO;
         let bvh = build(&tris, &mut build_time);
         let leaf_to_prim = bvh.primitive_indices().to_vec();
-        let leaf_tris = leaf_to_prim.iter().map(|&i| triangles[i as usize].map(Vec3A::from)).collect();
+        let leaf_tris = leaf_to_prim
+            .iter()
+            .map(|&i| {
+                let [p0, p1, p2] = triangles[i as usize];
+                [p0, p1 - p0, p2 - p0].map(Vec3A::from)
+            })
+            .collect();
         Self { bvh, dir_scale, leaf_tris, leaf_to_prim }
     }
 
@@ -249,9 +256,10 @@ impl<B: ObvhsTree> ObvhsTriangles<B> {
         // Triangles are intersected with the caller's unit-direction ray;
         // distances cross to and from the traversal's units by the exact
         // power-of-two factor k.
+        let (o, d) = (Vec3A::from(ray.o), Vec3A::from(ray.d));
         self.bvh.ray_traverse(self.traversal_ray(ray), &mut rh, |r, id| {
-            let [p0, p1, p2] = tris[id];
-            match intersect_triangle(ray.o, ray.d, r.tmax * k, p0.into(), p1.into(), p2.into()) {
+            let [p0, e1, e2] = tris[id];
+            match intersect_triangle_edges(o, d, r.tmax * k, p0, e1, e2) {
                 Some(h) => {
                     bary = (h.b1, h.b2);
                     h.t / k
@@ -272,10 +280,10 @@ impl<B: ObvhsTree> ObvhsTriangles<B> {
     fn occluded(&self, ray: &Ray) -> bool {
         let k = self.dir_scale;
         let tris = &self.leaf_tris;
+        let (o, d) = (Vec3A::from(ray.o), Vec3A::from(ray.d));
         !self.bvh.ray_traverse_miss(self.traversal_ray(ray), |r, id| {
-            let [p0, p1, p2] = tris[id];
-            intersect_triangle(ray.o, ray.d, r.tmax * k, p0.into(), p1.into(), p2.into())
-                .map_or(f32::INFINITY, |h| h.t / k)
+            let [p0, e1, e2] = tris[id];
+            intersect_triangle_edges(o, d, r.tmax * k, p0, e1, e2).map_or(f32::INFINITY, |h| h.t / k)
         })
     }
 

@@ -15,4 +15,4 @@ mod triangle;
 pub use accel::{Accel, AccelBackend, Hit};
 pub use mesh::Mesh;
 pub use sphere::Sphere;
-pub use triangle::{intersect_triangle, intersect_triangle_ray, TriangleHit};
+pub use triangle::{intersect_triangle, intersect_triangle_edges, intersect_triangle_ray, TriangleHit};

@@ -1,4 +1,4 @@
-use caustic_math::{Ray, Vec3};
+use caustic_math::{Ray, Vec3, Vec3A};
 
 /// Distance and barycentrics `(b1, b2)` of a ray-triangle hit; the hit point
 /// is `(1 - b1 - b2) p0 + b1 p1 + b2 p2`.
@@ -17,6 +17,46 @@ pub struct TriangleHit {
 pub fn intersect_triangle(o: Vec3, d: Vec3, t_max: f32, p0: Vec3, p1: Vec3, p2: Vec3) -> Option<TriangleHit> {
     let e1 = p1 - p0;
     let e2 = p2 - p0;
+    let pv = d.cross(e2);
+    let det = e1.dot(pv);
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let tv = o - p0;
+    let b1 = tv.dot(pv) * inv_det;
+    if !(0.0..=1.0).contains(&b1) {
+        return None;
+    }
+    let qv = tv.cross(e1);
+    let b2 = d.dot(qv) * inv_det;
+    if b2 < 0.0 || b1 + b2 > 1.0 {
+        return None;
+    }
+    let t = e2.dot(qv) * inv_det;
+    if t > 0.0 && t < t_max {
+        Some(TriangleHit { t, b1, b2 })
+    } else {
+        None
+    }
+}
+
+/// The test of [`intersect_triangle`] for a triangle stored as its first
+/// vertex and the edges `e1 = p1 - p0`, `e2 = p2 - p0`, in SIMD vectors.
+///
+/// The edges are those [`intersect_triangle`] computes, and every product
+/// and sum is rounded in the same order (glam's `Vec3A` dot product adds x,
+/// y and z left to right, as `Vec3`'s does), so both give the same bits.
+/// Storing the edges saves their six subtractions on every test.
+#[inline(always)]
+pub fn intersect_triangle_edges(
+    o: Vec3A,
+    d: Vec3A,
+    t_max: f32,
+    p0: Vec3A,
+    e1: Vec3A,
+    e2: Vec3A,
+) -> Option<TriangleHit> {
     let pv = d.cross(e2);
     let det = e1.dot(pv);
     if det == 0.0 || !det.is_finite() {
