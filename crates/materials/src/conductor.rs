@@ -182,43 +182,14 @@ mod tests {
 
     #[test]
     fn white_furnace_loses_energy_and_never_gains() {
-        // Each sample weighs F G2 / G1 <= 1, so the albedo estimate over
-        // n = 50 000 samples has a standard deviation of at most
-        // 0.5 / sqrt(n) = 0.0022; 5 sigma is 0.011.
-        let tol = 5.0 * 0.5 / (50_000f32).sqrt();
-        for wo in testing::test_directions() {
-            let mut previous = 1.0f32 + tol;
-            for roughness in [0.1, 0.4, 0.7, 1.0] {
-                let a = testing::albedo(&white(roughness), wo, TransportMode::Radiance, 34).average();
-                assert!(a <= 1.0 + 1e-4, "gain: roughness {roughness}, wo {wo:?}, albedo {a}");
-                // At grazing angles the loss is not monotonic in roughness:
-                // a smooth lobe loses the reflections that go below the
-                // horizon, a rough one masks them.
-                if wo.z.abs() > 0.2 {
-                    assert!(a <= previous + tol, "albedo rose with roughness: {a} after {previous}");
-                }
-                previous = a;
-            }
-            // The single-scattering loss is known to be small for a smooth
-            // surface away from grazing: below 1% at alpha 0.01.
-            if wo.z.abs() > 0.2 {
-                let a = testing::albedo(&white(0.1), wo, TransportMode::Radiance, 35).average();
-                assert!(a > 0.99 - tol, "wo {wo:?}: albedo {a} at roughness 0.1");
-            }
-        }
-        // The albedo is the integral of f |cos wi| over the sphere, which a
-        // fine quadrature gives independently of the sampling: at alpha = 1
-        // half the microfacets seen from the normal (those tilted beyond
-        // 45 degrees) reflect below the horizon, so the loss is large.
-        for roughness in [0.5, 1.0] {
-            for wo in [Vec3::Z, Vec3::new(0.6, 0.0, 0.8)] {
-                let b = white(roughness);
-                let a = testing::albedo(&b, wo, TransportMode::Radiance, 36).average();
-                let exact = testing::integrate_sphere(|wi| (b.eval(wo, wi).average() * wi.z.abs()) as f64);
-                assert!((a as f64 - exact).abs() < tol as f64, "roughness {roughness}: albedo {a} vs {exact}");
-                assert!(exact < 1.0);
-            }
-        }
+        // Each sample weighs F G2 / G1 <= 1 in either mode.
+        testing::check_furnace_loss(
+            white,
+            TransportMode::Radiance,
+            [34, 35, 36],
+            [Vec3::Z, Vec3::new(0.6, 0.0, 0.8)],
+            1.0,
+        );
     }
 
     #[test]

@@ -216,38 +216,16 @@ mod tests {
 
     #[test]
     fn white_furnace_loses_energy_and_never_gains() {
-        // In the importance mode each sample weighs G2 / G1 <= 1, so the
-        // albedo over n = 50 000 samples has a standard deviation of at
-        // most 0.5 / sqrt(n) = 0.0022; 5 sigma is 0.011.
-        let tol = 5.0 * 0.5 / (50_000f32).sqrt();
-        for wo in testing::test_directions() {
-            let mut previous = 1.0f32 + tol;
-            for roughness in [0.1, 0.4, 0.7, 1.0] {
-                let a = testing::albedo(&glass(roughness), wo, TransportMode::Importance, 44).average();
-                assert!(a <= 1.0 + 1e-4, "gain: roughness {roughness}, wo {wo:?}, albedo {a}");
-                // At grazing angles the loss is not monotonic in roughness
-                // (see the conductor's furnace test).
-                if wo.z.abs() > 0.2 {
-                    assert!(a <= previous + tol, "albedo rose with roughness: {a} after {previous}");
-                }
-                previous = a;
-            }
-            if wo.z.abs() > 0.2 {
-                let a = testing::albedo(&glass(0.1), wo, TransportMode::Importance, 45).average();
-                assert!(a > 0.99 - tol, "wo {wo:?}: albedo {a} at roughness 0.1");
-            }
-        }
-        // In the radiance mode the albedo is the integral of f |cos wi|,
-        // which a fine quadrature gives independently of the sampling.
-        for roughness in [0.5, 1.0] {
-            for wo in [Vec3::Z, Vec3::new(0.6, 0.0, -0.8)] {
-                let b = glass(roughness);
-                let a = testing::albedo(&b, wo, TransportMode::Radiance, 48).average() as f64;
-                let exact = testing::integrate_sphere(|wi| (b.eval(wo, wi).average() * wi.z.abs()) as f64);
-                // Radiance-mode weights reach 2.25 from inside, so sigma <= 2.25 / 2 / sqrt(n).
-                assert!((a - exact).abs() < 5.0 * 1.125 / (50_000f64).sqrt(), "roughness {roughness}: {a} vs {exact}");
-            }
-        }
+        // In the importance mode each sample weighs G2 / G1 <= 1; in the
+        // radiance mode a refraction out of the glass weighs up to
+        // eta^2 = 2.25, so the quadrature is checked from inside as well.
+        testing::check_furnace_loss(
+            glass,
+            TransportMode::Importance,
+            [44, 45, 48],
+            [Vec3::Z, Vec3::new(0.6, 0.0, -0.8)],
+            2.25,
+        );
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The shared BSDF test harness: chi-square tests of sampling against
-//! `pdf`, consistency of the sample weight with `eval`/`pdf`, albedo and
-//! reciprocity. Every variant's tests call these with a fixed seed.
+//! `pdf`, consistency of the sample weight with `eval`/`pdf`, albedo, the
+//! white furnace of the microfacet models, and reciprocity. Every
+//! variant's tests call these with a fixed seed.
 
 use crate::{Bsdf, TransportMode};
 use caustic_math::{Rgb, Vec3};
@@ -65,9 +66,12 @@ pub fn check_weight_consistency(bsdf: &Bsdf, wo: Vec3, seed: u64) {
     }
 }
 
-/// Directional albedo `E[weight]` estimated with `n` samples.
+/// The number of samples behind every [`albedo`] estimate.
+pub const ALBEDO_SAMPLES: usize = 50_000;
+
+/// Directional albedo `E[weight]` estimated with [`ALBEDO_SAMPLES`] samples.
 pub fn albedo(bsdf: &Bsdf, wo: Vec3, mode: TransportMode, seed: u64) -> Rgb {
-    let n = 50_000;
+    let n = ALBEDO_SAMPLES;
     let mut rng = PathRng::new(seed, 2, 0);
     let mut sum = [0.0f64; 3];
     for _ in 0..n {
@@ -79,6 +83,67 @@ pub fn albedo(bsdf: &Bsdf, wo: Vec3, mode: TransportMode, seed: u64) -> Rgb {
         }
     }
     Rgb::new((sum[0] / n as f64) as f32, (sum[1] / n as f64) as f32, (sum[2] / n as f64) as f32)
+}
+
+/// The white furnace of a single-scattering microfacet model, `bsdf(roughness)`
+/// made lossless apart from its microfacets (white, or with a Fresnel term
+/// that sums to one).
+///
+/// In `mode` every sample must weigh at most one (`G2 / G1`, times a
+/// reflectance of at most one), so that the albedo estimate has a standard
+/// deviation of at most `0.5 / sqrt(n)` and never exceeds one: energy
+/// scattered twice between microfacets is lost, never gained. The loss must
+/// grow with roughness away from grazing angles and stay below 1% at
+/// roughness 0.1. In the radiance mode, whose samples weigh at most
+/// `max_radiance_weight`, the sampled albedo must match the integral of
+/// `f |cos wi|` by [`integrate_sphere`], which does not use the sampling, from
+/// each of `quadrature_wo`; where that weight is at most one the integral
+/// must also show a loss. `seeds` are those of the three albedo estimates.
+pub fn check_furnace_loss(
+    bsdf: impl Fn(f32) -> Bsdf,
+    mode: TransportMode,
+    seeds: [u64; 3],
+    quadrature_wo: [Vec3; 2],
+    max_radiance_weight: f64,
+) {
+    // Five standard deviations of a mean of weights in [0, 1].
+    let sqrt_n = (ALBEDO_SAMPLES as f64).sqrt();
+    let tol = (5.0 * 0.5 / sqrt_n) as f32;
+    for wo in test_directions() {
+        let mut previous = 1.0f32 + tol;
+        for roughness in [0.1, 0.4, 0.7, 1.0] {
+            let a = albedo(&bsdf(roughness), wo, mode, seeds[0]).average();
+            assert!(a <= 1.0 + 1e-4, "gain: roughness {roughness}, wo {wo:?}, albedo {a}");
+            // At grazing angles the loss is not monotonic in roughness:
+            // a smooth lobe loses the reflections that go below the
+            // horizon, a rough one masks them.
+            if wo.z.abs() > 0.2 {
+                assert!(a <= previous + tol, "albedo rose with roughness: {a} after {previous}");
+            }
+            previous = a;
+        }
+        // The single-scattering loss is known to be small for a smooth
+        // surface away from grazing: below 1% at alpha 0.01.
+        if wo.z.abs() > 0.2 {
+            let a = albedo(&bsdf(0.1), wo, mode, seeds[1]).average();
+            assert!(a > 0.99 - tol, "wo {wo:?}: albedo {a} at roughness 0.1");
+        }
+    }
+    // At alpha = 1 half the microfacets seen from the normal (those tilted
+    // beyond 45 degrees) scatter to the wrong side, so the loss is large,
+    // and the quadrature must find the same albedo as the samples.
+    let quadrature_tol = 5.0 * (max_radiance_weight / 2.0) / sqrt_n;
+    for roughness in [0.5, 1.0] {
+        for wo in quadrature_wo {
+            let b = bsdf(roughness);
+            let a = albedo(&b, wo, TransportMode::Radiance, seeds[2]).average() as f64;
+            let exact = integrate_sphere(|wi| (b.eval(wo, wi).average() * wi.z.abs()) as f64);
+            assert!((a - exact).abs() < quadrature_tol, "roughness {roughness}: albedo {a} vs {exact}");
+            if max_radiance_weight <= 1.0 {
+                assert!(exact < 1.0);
+            }
+        }
+    }
 }
 
 /// `f(wo, wi) == f(wi, wo)` for random pairs of directions.
