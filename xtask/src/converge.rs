@@ -346,10 +346,10 @@ fn plot_errors(path: &Path, name: &str, runs: &[MethodRun], seconds: f64) -> Res
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// An 8-bit sRGB value, as the PNG writer encodes it; non-finite values are black.
 fn srgb8(v: f32) -> u8 {
     let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
-    let e = if v <= 0.003_130_8 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 };
-    (e * 255.0 + 0.5) as u8
+    (caustic_render::output::srgb_encode(v) * 255.0 + 0.5) as u8
 }
 
 /// An exposure that maps the reference's 98th-percentile luminance to 1.

@@ -53,9 +53,10 @@ pub fn read_exr(path: &Path) -> Result<Image, String> {
     Ok(crate::Image { width: w as u32, height: h as u32, pixels })
 }
 
-/// The sRGB transfer function of a linear value in `[0, 1]`.
+/// The sRGB transfer function of a linear value in `[0, 1]`, shared by the
+/// PNG writer and every tool that shows an image, so that all encode alike.
 #[inline]
-fn srgb_encode(v: f32) -> f32 {
+pub fn srgb_encode(v: f32) -> f32 {
     if v <= 0.003_130_8 {
         12.92 * v
     } else {
