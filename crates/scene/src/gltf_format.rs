@@ -34,8 +34,9 @@ use std::collections::HashMap;
 use std::path::Path;
 
 /// Luminous efficacy used to turn lumens into watts, as the glTF
-/// specification's photometric units call for.
-const LUMENS_PER_WATT: f32 = 683.0;
+/// specification's photometric units call for; the writer turns watts back
+/// into lumens with the same factor.
+pub(crate) const LUMENS_PER_WATT: f32 = 683.0;
 
 /// Image height used when the camera has an aspect ratio.
 const IMAGE_HEIGHT: u32 = 512;

@@ -20,6 +20,7 @@
 //!   glTF cannot say the resolution or the lens aperture; the reader gives
 //!   images 512 pixels high.
 
+use crate::gltf_format::LUMENS_PER_WATT;
 use crate::{Light, Scene};
 use caustic_geometry::procedural;
 use caustic_materials::MaterialKind;
@@ -31,7 +32,6 @@ use std::path::Path;
 /// Segments of the mesh that stands in for a spherical light.
 pub const SPHERE_LIGHT_SEGMENTS: u32 = 64;
 
-const LUMENS_PER_WATT: f32 = 683.0;
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const FLOAT: u32 = 5126;
