@@ -9,6 +9,7 @@
 use crate::common::{self, take_flag, take_value, Calibration, Check, SuiteScene};
 use anyhow::{anyhow, bail, Result};
 use caustic_render::{Image, Silent};
+use caustic_scene::Scene;
 use std::fmt::Write as _;
 use std::sync::atomic::AtomicBool;
 
@@ -32,20 +33,22 @@ pub fn run(args: &[String]) -> Result<()> {
     let mut failed = 0;
     for mut scene in scenes {
         let reference = scene.reference()?;
+        // Loading builds the BVH, which is the same for every check and seed.
+        let loaded = scene.load()?;
         let mut changed = false;
         for i in 0..scene.suite.checks.len() {
             if quick && !scene.suite.checks[i].quick {
                 continue;
             }
             if calibrate {
-                let c = calibration(&scene, &scene.suite.checks[i], &reference, seeds)?;
+                let c = calibration(&scene, &loaded, &scene.suite.checks[i], &reference, seeds)?;
                 let check = &mut scene.suite.checks[i];
                 check.threshold = Some(round_up(c.mean + SIGMAS * c.std_dev));
                 check.calibration = Some(c);
                 changed = true;
             }
             let check = &scene.suite.checks[i];
-            let (image, seconds, nonfinite) = render(&scene, check, check.seed)?;
+            let (image, seconds, nonfinite) = render(&loaded, check, check.seed)?;
             let err = common::relmse(&image, &reference)?;
             let verdict = match check.threshold {
                 _ if nonfinite > 0 => format!("FAIL ({nonfinite} non-finite samples)"),
@@ -95,20 +98,24 @@ pub fn run(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-fn render(scene: &SuiteScene, check: &Check, seed: u64) -> Result<(Image, f64, u64)> {
-    let loaded = scene.load()?;
+fn render(scene: &Scene, check: &Check, seed: u64) -> Result<(Image, f64, u64)> {
     let options = check.budget.options(seed)?;
-    let out =
-        caustic_render::render(&loaded, &options, &mut Silent, &AtomicBool::new(false)).map_err(|e| anyhow!(e))?;
+    let out = caustic_render::render(scene, &options, &mut Silent, &AtomicBool::new(false)).map_err(|e| anyhow!(e))?;
     Ok((out.image, out.stats.seconds, out.stats.nonfinite_samples))
 }
 
-fn calibration(scene: &SuiteScene, check: &Check, reference: &Image, seeds: usize) -> Result<Calibration> {
+fn calibration(
+    scene: &SuiteScene,
+    loaded: &Scene,
+    check: &Check,
+    reference: &Image,
+    seeds: usize,
+) -> Result<Calibration> {
     // Seeds far from any check's own, so the check's image is not among them.
     let seeds: Vec<u64> = (0..seeds as u64).map(|i| 1000 + i).collect();
     let mut values = Vec::new();
     for &seed in &seeds {
-        let (image, _, _) = render(scene, check, seed)?;
+        let (image, _, _) = render(loaded, check, seed)?;
         let v = common::relmse(&image, reference)?;
         eprintln!("  {} {} seed {seed}: relMSE {v:.5}", scene.name, check.budget.describe());
         values.push(v);
