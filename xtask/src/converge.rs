@@ -1,14 +1,17 @@
-//! `cargo xtask converge SCENE... | --all [--methods ppm,pppm,pm,pt]
-//! [--seconds T] [--photons N] [--out DIR]`: what accuracy costs in time.
+//! `cargo xtask converge SCENE... | --all [--methods ppm,sppm,pppm,pm,pt]
+//! [--seconds T] [--photons N] [--out DIR] [--report FILE]`: what accuracy
+//! costs in time.
 //!
 //! For each method it records the relative MSE against the scene's reference
-//! at doubling times up to `T` (ppm, pppm and pt take snapshots of one run;
-//! pm, which is not progressive, is run afresh with doubling photon counts),
-//! writes the measurements as CSV, plots error against seconds on log-log
-//! axes, puts the same crop of every method's image at `T` side by side, and
-//! tabulates the seconds each method needs to reach a relative MSE of 0.1,
-//! 0.03 and 0.01. `--all` does every reference scene and writes
-//! `docs/convergence.md`.
+//! at doubling times up to `T` (ppm, sppm, pppm and pt take snapshots of one
+//! run; pm, which is not progressive, is run afresh with doubling photon
+//! counts), writes the measurements as CSV, plots error against seconds on
+//! log-log axes, puts the same crop of every method's image at `T` side by
+//! side, and tabulates the seconds each method needs to reach a relative MSE
+//! of 0.1, 0.03 and 0.01. `--all` does every reference scene and writes
+//! `docs/convergence.md`; `--report FILE` writes the report of the scenes
+//! measured to `FILE` instead, so that a run on a few scenes or methods does
+//! not replace the report of all of them.
 
 use crate::common::{self, take_flag, take_value, SuiteScene};
 use anyhow::{anyhow, bail, Context, Result};
@@ -52,6 +55,8 @@ struct SceneResult {
 }
 
 pub fn run(args: &[String]) -> Result<()> {
+    // The report names the command that made it, as it was typed.
+    let command = format!("cargo xtask converge {}", args.join(" "));
     let mut args = args.to_vec();
     let all = take_flag(&mut args, "--all");
     let methods: Vec<String> = take_value(&mut args, "--methods")?
@@ -60,7 +65,11 @@ pub fn run(args: &[String]) -> Result<()> {
         .map(|s| s.trim().to_string())
         .collect();
     for m in &methods {
-        let _: Integrator = m.parse().map_err(|e: String| anyhow!(e))?;
+        let integrator: Integrator = m.parse().map_err(|e: String| anyhow!(e))?;
+        // The report compares methods, so each must name one.
+        if integrator == Integrator::Auto {
+            bail!("--methods names the methods to compare; `auto` is not one");
+        }
     }
     let seconds: f64 = take_value(&mut args, "--seconds")?.map(|s| s.parse()).transpose()?.unwrap_or(60.0);
     if !(seconds > 0.0 && seconds.is_finite()) {
@@ -70,6 +79,7 @@ pub fn run(args: &[String]) -> Result<()> {
     let out = take_value(&mut args, "--out")?
         .map(PathBuf::from)
         .unwrap_or_else(|| common::root().join("docs").join("convergence"));
+    let report_file = take_value(&mut args, "--report")?.map(PathBuf::from);
     common::reject_options(&args)?;
     if all != args.is_empty() {
         bail!("name the scenes to measure, or give --all for every reference scene");
@@ -80,9 +90,10 @@ pub fn run(args: &[String]) -> Result<()> {
     for scene in common::suite_scenes(&args)? {
         results.push(measure_scene(&scene, &methods, seconds, photons, &out)?);
     }
-    if all {
-        let path = common::root().join("docs").join("convergence.md");
-        std::fs::write(&path, report(&results, seconds, photons, &out)?)?;
+    let report_file = report_file.or_else(|| all.then(|| common::root().join("docs").join("convergence.md")));
+    if let Some(path) = report_file {
+        let text = report(&results, &methods, &command, seconds, photons, &path)?;
+        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
         eprintln!("report written to {}", path.display());
     }
     Ok(())
@@ -270,6 +281,7 @@ fn colour(method: &str) -> RGBColor {
         "pppm" => RGBColor(255, 127, 14),
         "pm" => RGBColor(44, 160, 44),
         "pt" => RGBColor(31, 119, 180),
+        "sppm" => RGBColor(148, 103, 189),
         _ => RGBColor(100, 100, 100),
     }
 }
@@ -430,39 +442,64 @@ fn time_to(samples: &[Sample], level: f64) -> Option<f64> {
     None
 }
 
-fn relative(path: &Path) -> String {
-    let docs = common::root().join("docs");
-    path.strip_prefix(&docs).map_or_else(|_| path.display().to_string(), |p| p.display().to_string())
+/// `path` as a link from a file in `dir`.
+fn relative(path: &Path, dir: &Path) -> String {
+    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let (path, dir) = (abs(path), abs(dir));
+    path.strip_prefix(&dir).map_or_else(|_| path.display().to_string(), |p| p.display().to_string())
 }
 
-fn report(results: &[SceneResult], seconds: f64, photons: u64, out: &Path) -> Result<String> {
+/// What the report says of each method.
+fn describe_method(method: &str, photons: u64) -> String {
+    match method {
+        "ppm" => format!("`ppm` (progressive photon mapping, alpha 0.7, {photons} photons per pass at 4 samples per pixel)"),
+        "sppm" => format!(
+            "`sppm` (stochastic PPM, alpha 0.7, {photons} photons per pass and one new camera path per pixel every pass)"
+        ),
+        "pppm" => format!(
+            "`pppm` (probabilistic PPM, one global radius per pass, {photons} photons per pass at 4 samples per pixel)"
+        ),
+        "pm" => "`pm` (one photon map of doubling size, a separate render each)".into(),
+        "pt" => "`pt` (path tracing with next-event estimation and MIS)".into(),
+        m => format!("`{m}`"),
+    }
+}
+
+fn report(
+    results: &[SceneResult],
+    methods: &[String],
+    command: &str,
+    seconds: f64,
+    photons: u64,
+    path: &Path,
+) -> Result<String> {
+    let dir = path.parent().unwrap_or(Path::new("."));
     let mut s = String::new();
     writeln!(s, "# What accuracy costs in time\n")?;
     writeln!(
         s,
-        "Made by `cargo xtask converge --all --seconds {seconds}` at commit {}, {}, on this project's 2-core build machine (2 threads). \
-Each method renders each reference scene for {seconds} s; the error is measured at doubling times.\n",
+        "Made by `{}` at commit {}, {}, on this project's 2-core build machine (2 threads). \
+Each method renders each scene for {seconds} s; the error is measured at doubling times.\n",
+        command.trim_end(),
         common::commit(),
         common::now()
     )?;
+    let described: Vec<String> = methods.iter().map(|m| describe_method(m, photons)).collect();
     writeln!(
         s,
         "- **Error:** relMSE, the mean over pixels of the mean over channels of (a - b)^2 / (b^2 + 0.01), leaving out the 0.1% of pixels \
 with the largest errors (`docs/regression.md`), where b is the scene's reference \
 (`scenes/<name>/reference.exr`, made by `cargo xtask refs`; see its `reference.json`). The 0.01 keeps near-black pixels from dominating. \
 The reference has noise of its own, so a measured relMSE far below the reference's own error (listed in each scene's section) means little.\n\
-- **Methods:** `ppm` (progressive photon mapping, alpha 0.7), `pppm` (probabilistic PPM, one global radius per pass), `pm` (one photon map \
-of doubling size, a separate render each), `pt` (path tracing with next-event estimation and MIS). ppm and pppm emit {photons} photons per \
-pass at 4 samples per pixel.\n\
+- **Methods:** {}.\n\
 - **Time:** the renders' own wall-clock seconds, leaving out the time taken to compare snapshots. The CSV beside each plot also has \
-the process CPU seconds, which depend less on other load on the machine.\n"
+the process CPU seconds, which depend less on other load on the machine.\n",
+        described.join(", ")
     )?;
     writeln!(s, "## Time to reach each error\n")?;
     writeln!(s, "Seconds until the relMSE first falls to each level (interpolated between snapshots); `-` means not reached in {seconds} s.\n")?;
-    let methods: Vec<String> =
-        results.first().map(|r| r.runs.iter().map(|m| m.method.clone()).collect()).unwrap_or_default();
     write!(s, "| scene | error |")?;
-    for m in &methods {
+    for m in methods {
         write!(s, " {m} |")?;
     }
     writeln!(s)?;
@@ -482,7 +519,7 @@ the process CPU seconds, which depend less on other load on the machine.\n"
     writeln!(s, "\n## Error at equal time\n")?;
     writeln!(s, "relMSE after {seconds} s, and each method's error as a multiple of ppm's.\n")?;
     write!(s, "| scene |")?;
-    for m in &methods {
+    for m in methods {
         write!(s, " {m} |")?;
     }
     writeln!(s)?;
@@ -524,10 +561,10 @@ the process CPU seconds, which depend less on other load on the machine.\n"
                 )?;
             }
         }
-        writeln!(s, "![{} error against time]({})\n", r.name, relative(&r.plot))?;
-        writeln!(s, "![{} crops at equal time]({})\n", r.name, relative(&r.crops))?;
-        writeln!(s, "Measurements: [{}]({}).\n", relative(&r.csv), relative(&r.csv))?;
+        writeln!(s, "![{} error against time]({})\n", r.name, relative(&r.plot, dir))?;
+        writeln!(s, "![{} crops at equal time]({})\n", r.name, relative(&r.crops, dir))?;
+        let csv = relative(&r.csv, dir);
+        writeln!(s, "Measurements: [{csv}]({csv}).\n")?;
     }
-    let _ = out;
     Ok(s)
 }
