@@ -27,7 +27,8 @@ tasks:
   regress [--quick] [SCENE...]    compare small renders with the references
           [--calibrate] [--seeds N] [--markdown FILE]
   converge SCENE... | --all       error against time for each method
-          [--methods ppm,pppm,pm,pt] [--seconds T] [--out DIR]
+          [--methods ppm,sppm,pppm,pm,pt] [--seconds T] [--photons N]
+          [--out DIR] [--report FILE]
   export [SCENE...]               write the reference scenes as glTF (scene.glb)
   bench [--quick]                 every benchmark, short, into docs/performance.md";
 
