@@ -45,3 +45,71 @@ pub fn region_stats(img: &Image, x0: u32, y0: u32, x1: u32, y1: u32, f: impl Fn(
 pub fn all_valid(img: &Image) -> bool {
     img.pixels.iter().all(|p| p.is_valid())
 }
+
+/// A test scene in the native format, built from the camera, floor and
+/// light that most end-to-end tests share, with any other tables appended
+/// as TOML. Numbers are written with `{:?}`, which round-trips every `f64`
+/// and always reads back as a float.
+#[derive(Clone, Debug)]
+pub struct SceneToml {
+    text: String,
+}
+
+impl SceneToml {
+    /// A pinhole camera at `position` looking at `look_at`, with a square
+    /// image of `pixels` on a side and the loader's field of view unless
+    /// `fov` (degrees) is given.
+    pub fn camera(position: [f64; 3], look_at: [f64; 3], pixels: u32, fov: Option<f64>) -> Self {
+        let [px, py, pz] = position;
+        let [lx, ly, lz] = look_at;
+        let mut text = format!("[camera]\nposition = [{px:?}, {py:?}, {pz:?}]\nlook_at = [{lx:?}, {ly:?}, {lz:?}]\n");
+        if let Some(fov) = fov {
+            text += &format!("fov = {fov:?}\n");
+        }
+        text += &format!("resolution = [{pixels}, {pixels}]\n");
+        Self { text }
+    }
+
+    /// A diffuse quad of half-side `scale` in the plane z = 0 moved by
+    /// `translate`, of grey `reflectance`, with its own material `name`.
+    pub fn diffuse_floor(self, name: &str, reflectance: f64, scale: f64, translate: [f64; 3]) -> Self {
+        let mut text = format!(
+            "[materials.{name}]\ntype = \"diffuse\"\nreflectance = {reflectance:?}\n[[shapes]]\ntype = \"quad\"\nmaterial = \"{name}\"\nscale = {scale:?}\n"
+        );
+        if translate != [0.0; 3] {
+            let [x, y, z] = translate;
+            text += &format!("translate = [{x:?}, {y:?}, {z:?}]\n");
+        }
+        self.with(&text)
+    }
+
+    /// A point light of the given intensity.
+    pub fn point_light(self, position: [f64; 3], intensity: f64) -> Self {
+        let [x, y, z] = position;
+        self.light(&format!("type = \"point\"\nposition = [{x:?}, {y:?}, {z:?}]\nintensity = {intensity:?}\n"))
+    }
+
+    /// A light of any kind, given by the body of its `[[lights]]` table.
+    pub fn light(self, body: &str) -> Self {
+        self.with(&format!("[[lights]]\n{body}"))
+    }
+
+    /// More tables (materials, shapes), appended as they are.
+    pub fn with(mut self, toml: &str) -> Self {
+        self.text += toml;
+        if !self.text.ends_with('\n') {
+            self.text.push('\n');
+        }
+        self
+    }
+
+    /// The scene file's text.
+    pub fn toml(&self) -> &str {
+        &self.text
+    }
+
+    /// The scene, loaded.
+    pub fn build(&self) -> Scene {
+        scene(&self.text)
+    }
+}

@@ -7,7 +7,7 @@ use caustic_materials::{fresnel, Bsdf, Dielectric, TransportMode};
 use caustic_math::{Ray, Rgb, Vec2, Vec3};
 use caustic_render::{Image, Integrator, PhotonMappingSettings};
 use caustic_sampling::PathRng;
-use caustic_tests::{all_valid, region_stats, render_with, scene};
+use caustic_tests::{all_valid, region_stats, render_with, scene, SceneToml};
 use caustic_tracer::{russian_roulette, scatter, PhotonSettings, PhotonTracer, Shading};
 
 /// Fraction of uniformly distributed directions whose three components are
@@ -227,27 +227,12 @@ translate = [0.0, 0.0, 1.0]
 "#
         )
     });
-    format!(
-        r#"
-[camera]
-position = [0.0, 0.0, 4.0]
-look_at = [0.0, 0.0, 0.0]
-fov = 30.0
-resolution = [16, 16]
-[materials.floor]
-type = "diffuse"
-reflectance = 0.5
-[[shapes]]
-type = "quad"
-material = "floor"
-scale = 100.0
-[[lights]]
-type = "point"
-position = [0.0, 0.0, 1.0]
-intensity = 10.0
-{glass}
-"#
-    )
+    SceneToml::camera([0.0, 0.0, 4.0], [0.0; 3], 16, Some(30.0))
+        .diffuse_floor("floor", 0.5, 100.0, [0.0; 3])
+        .point_light([0.0, 0.0, 1.0], 10.0)
+        .with(&glass)
+        .toml()
+        .to_string()
 }
 
 #[test]
@@ -359,26 +344,11 @@ translate = [0.25, 0.0, {zc}]
 "#
         ),
     };
-    scene(&format!(
-        r#"
-[camera]
-position = [0.4, -2.2, 2.4]
-look_at = [0.0, 0.0, 0.3]
-resolution = [8, 8]
-[materials.floor]
-type = "diffuse"
-reflectance = 0.6
-[[shapes]]
-type = "quad"
-material = "floor"
-scale = 3.0
-[[lights]]
-type = "point"
-position = [0.7, -0.3, 2.5]
-intensity = 20.0
-{shapes}
-"#
-    ))
+    SceneToml::camera([0.4, -2.2, 2.4], [0.0, 0.0, 0.3], 8, None)
+        .diffuse_floor("floor", 0.6, 3.0, [0.0; 3])
+        .point_light([0.7, -0.3, 2.5], 20.0)
+        .with(&shapes)
+        .build()
 }
 
 /// Numbers from a list, for choosing lobes on purpose.

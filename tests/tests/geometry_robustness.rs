@@ -7,7 +7,7 @@ use caustic_math::{reflect, spawn_ray, Frame, Ray, Vec2, Vec3};
 use caustic_render::{Image, Integrator, PhotonMappingSettings, RenderOptions, Silent};
 use caustic_sampling::{warp, PathRng, Sampler};
 use caustic_scene::{Scene, SurfaceHit};
-use caustic_tests::{all_valid, render_with, scene};
+use caustic_tests::{all_valid, render_with, scene, SceneToml};
 
 fn camera(at: Vec3, size: f64) -> String {
     format!(
@@ -116,26 +116,10 @@ fn grazing_rays_on_triangles_and_spheres_hit_sanely_or_miss() {
     // Rays at cos(theta) from 1e-1 down to 1e-7 to a quad, and rays passing
     // a sphere light within 1e-7 radii of its silhouette: any hit is on the
     // surface with finite values, and the continuation does not hit again.
-    let s = scene(
-        r#"
-[camera]
-position = [0.0, -5.0, 1.0]
-look_at = [0.0, 0.0, 0.0]
-resolution = [8, 8]
-[materials.m]
-type = "diffuse"
-reflectance = 0.5
-[[shapes]]
-type = "quad"
-material = "m"
-scale = 10.0
-[[lights]]
-type = "sphere"
-center = [0.0, 0.0, 3.0]
-radius = 0.5
-radiance = 1.0
-"#,
-    );
+    let s = SceneToml::camera([0.0, -5.0, 1.0], [0.0; 3], 8, None)
+        .diffuse_floor("m", 0.5, 10.0, [0.0; 3])
+        .light("type = \"sphere\"\ncenter = [0.0, 0.0, 3.0]\nradius = 0.5\nradiance = 1.0\n")
+        .build();
     let mut quad_hits = 0;
     for k in 1..=14 {
         let cos = 10f32.powf(-(k as f32) / 2.0);
@@ -348,34 +332,13 @@ fn glass_with_inward_normals_is_a_cavity_of_the_inverse_index() {
     // therefore the same interface as one of index 1 / 1.5 with normals
     // outward: every ray follows the same path through both.
     let glass = |ior: f32, flip: bool| {
-        scene(&format!(
-            r#"
-[camera]
-position = [0.0, -3.0, 1.0]
-look_at = [0.0, 0.0, 0.0]
-resolution = [8, 8]
-[materials.g]
-type = "dielectric"
-ior = {ior}
-[materials.floor]
-type = "diffuse"
-reflectance = 0.5
-[[shapes]]
-type = "quad"
-material = "floor"
-scale = 5.0
-translate = [0.0, 0.0, -1.0]
-[[shapes]]
-type = "sphere"
-material = "g"
-segments = 64
-flip_normals = {flip}
-[[lights]]
-type = "point"
-position = [0.0, 0.0, 3.0]
-intensity = 1.0
-"#
-        ))
+        SceneToml::camera([0.0, -3.0, 1.0], [0.0; 3], 8, None)
+            .diffuse_floor("floor", 0.5, 5.0, [0.0, 0.0, -1.0])
+            .point_light([0.0, 0.0, 3.0], 1.0)
+            .with(&format!(
+                "[materials.g]\ntype = \"dielectric\"\nior = {ior}\n[[shapes]]\ntype = \"sphere\"\nmaterial = \"g\"\nsegments = 64\nflip_normals = {flip}\n"
+            ))
+            .build()
     };
     let (flipped, inverse) = (glass(1.5, true), glass(1.0 / 1.5, false));
     let mut rng = PathRng::new(3, 0, 0);

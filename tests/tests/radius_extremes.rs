@@ -4,7 +4,7 @@
 //! the statistics follow the update rule exactly.
 
 use caustic_render::{Integrator, PhotonMappingSettings};
-use caustic_tests::{all_valid, render_with, scene};
+use caustic_tests::{all_valid, render_with, scene, SceneToml};
 
 /// A diffuse square `[-s, s]^2` at z = 0 seen from above, lit by a point
 /// light at height `s` (intensity scaled by `s^2`, so the irradiance does
@@ -12,30 +12,11 @@ use caustic_tests::{all_valid, render_with, scene};
 /// the scene, so a photon deposits at most once: on the square, after which
 /// it leaves upwards.
 fn lit_square(s: f64, shift: f64, pixels: u32) -> String {
-    format!(
-        r#"
-[camera]
-position = [{x:e}, 0.0, {cam:e}]
-look_at = [{x:e}, 0.0, 0.0]
-fov = 40.0
-resolution = [{pixels}, {pixels}]
-[materials.white]
-type = "diffuse"
-reflectance = 0.5
-[[shapes]]
-type = "quad"
-material = "white"
-scale = {s:e}
-translate = [{x:e}, 0.0, 0.0]
-[[lights]]
-type = "point"
-position = [{x:e}, 0.0, {s:e}]
-intensity = {i:e}
-"#,
-        x = shift,
-        cam = 2.5 * s,
-        i = 10.0 * s * s,
-    )
+    SceneToml::camera([shift, 0.0, 2.5 * s], [shift, 0.0, 0.0], pixels, Some(40.0))
+        .diffuse_floor("white", 0.5, s, [shift, 0.0, 0.0])
+        .point_light([shift, 0.0, s], 10.0 * s * s)
+        .toml()
+        .to_string()
 }
 
 #[test]
@@ -86,28 +67,10 @@ fn points_outside_a_spot_light_stay_black_for_thousands_of_passes() {
     // A spot light lights a disc of radius 0.36 in the middle of the square;
     // photons deposit there once and leave upwards, so points outside it
     // never receive one. Budget: 2000 passes of 1000 photons, 16 x 16 points.
-    let s = scene(
-        r#"
-[camera]
-position = [0.0, 0.0, 2.5]
-look_at = [0.0, 0.0, 0.0]
-fov = 40.0
-resolution = [16, 16]
-[materials.white]
-type = "diffuse"
-reflectance = 0.5
-[[shapes]]
-type = "quad"
-material = "white"
-scale = 1.0
-[[lights]]
-type = "spot"
-position = [0.0, 0.0, 1.0]
-look_at = [0.0, 0.0, 0.0]
-intensity = 10.0
-outer_angle = 20.0
-"#,
-    );
+    let s = SceneToml::camera([0.0, 0.0, 2.5], [0.0; 3], 16, Some(40.0))
+        .diffuse_floor("white", 0.5, 1.0, [0.0; 3])
+        .light("type = \"spot\"\nposition = [0.0, 0.0, 1.0]\nlook_at = [0.0, 0.0, 0.0]\nintensity = 10.0\nouter_angle = 20.0\n")
+        .build();
     let pm = PhotonMappingSettings { spp: 1, photons_per_pass: 1_000, ..Default::default() };
     let out = render_with(&s, Integrator::Ppm, 2000, pm, 2);
     assert!(all_valid(&out.image));
