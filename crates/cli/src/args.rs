@@ -56,13 +56,18 @@ pub struct RenderArgs {
     #[arg(short, long)]
     pub output: Vec<PathBuf>,
     /// Light transport algorithm: auto (ppm, or sppm when the scene has a
-    /// glossy material or the camera an aperture; `caustic info` says which
+    /// glossy or dispersive material or the camera an aperture; `caustic info` says which
     /// and why), ppm (progressive photon mapping), sppm (stochastic PPM: a
     /// new camera sample per pixel every pass, for glossy surfaces, depth of
     /// field and anti-aliasing), pppm (probabilistic PPM), pm (photon
     /// mapping, memory-capped), pt (path tracing).
     #[arg(long, default_value = "auto")]
     pub integrator: String,
+    /// What photons and sppm camera paths carry: auto (spectral when a
+    /// material disperses; `caustic info` says which), rgb (glass at its
+    /// d-line index), spectral (one wavelength per path through glass).
+    #[arg(long, default_value = "auto")]
+    pub transport: String,
     /// Number of passes (pt: samples per pixel; ppm, sppm, pppm: photon passes).
     /// Accepts 1e3, 4k, 1M. Default: 32 photon passes, or 256 samples for pt.
     #[arg(long, value_parser = parse_count)]

@@ -143,7 +143,9 @@ fn run_render(a: Box<RenderArgs>) -> Result<()> {
             _ => pm.photons_per_pass = n,
         }
     }
+    let transport: caustic_render::Transport = a.transport.parse().map_err(input_error)?;
     let options = RenderOptions {
+        transport,
         photon_mapping: pm,
         first_pass: a.first_pass,
         integrator,

@@ -15,9 +15,14 @@ pub enum MaterialKind {
     Mirror {
         reflectance: Rgb,
     },
+    /// Smooth glass. `ior` is the index at the d line (587.56 nm), and
+    /// `cauchy_b` (in square micrometres) the Cauchy coefficient of its
+    /// dispersion, `n(lambda) = ior + cauchy_b (1 / lambda^2 - 1 / lambda_d^2)`;
+    /// zero for glass that does not disperse.
     Dielectric {
         ior: f32,
         tint: Rgb,
+        cauchy_b: f32,
     },
     /// A rough metal with complex index `eta + i k` per channel and a
     /// perceptual roughness in `[0, 1]`.
@@ -27,10 +32,12 @@ pub enum MaterialKind {
         roughness: f32,
     },
     /// Frosted glass: a dielectric with a perceptual roughness in `(0, 1]`.
+    /// Its `ior` and `cauchy_b` mean what they mean for `Dielectric`.
     RoughDielectric {
         ior: f32,
         tint: Rgb,
         roughness: f32,
+        cauchy_b: f32,
     },
 }
 
@@ -52,6 +59,7 @@ impl Material {
     /// The BSDF at a hit seen from the front (`front = true`) or the back.
     /// The back of a one-sided diffuse surface is black; mirrors reflect on
     /// both sides and dielectrics are interfaces, so sidedness does not apply.
+    /// Glass is evaluated at the d line, where its `ior` is given.
     #[inline]
     pub fn bsdf(&self, front: bool) -> Bsdf {
         match self.kind {
@@ -60,16 +68,53 @@ impl Material {
                 Bsdf::Diffuse(Diffuse { reflectance })
             }
             MaterialKind::Mirror { reflectance } => Bsdf::Mirror(Mirror { reflectance }),
-            MaterialKind::Dielectric { ior, tint } => Bsdf::Dielectric(Dielectric { ior, tint }),
+            MaterialKind::Dielectric { ior, tint, .. } => Bsdf::Dielectric(Dielectric { ior, tint }),
             MaterialKind::Conductor { eta, k, roughness } => {
                 Bsdf::Conductor(Conductor { eta, k, distribution: Ggx::isotropic(roughness_to_alpha(roughness)) })
             }
-            MaterialKind::RoughDielectric { ior, tint, roughness } => Bsdf::RoughDielectric(RoughDielectric {
+            MaterialKind::RoughDielectric { ior, tint, roughness, .. } => Bsdf::RoughDielectric(RoughDielectric {
                 ior,
                 tint,
                 distribution: Ggx::isotropic(roughness_to_alpha(roughness)),
             }),
         }
+    }
+
+    /// The BSDF at a hit for light of wavelength `lambda_nm`: the same as
+    /// [`Material::bsdf`], except that glass refracts with its index at that
+    /// wavelength.
+    #[inline]
+    pub fn bsdf_at(&self, front: bool, lambda_nm: f32) -> Bsdf {
+        match self.kind {
+            MaterialKind::Dielectric { ior, tint, cauchy_b } => {
+                Bsdf::Dielectric(Dielectric { ior: cauchy_ior(ior, cauchy_b, lambda_nm), tint })
+            }
+            MaterialKind::RoughDielectric { ior, tint, roughness, cauchy_b } => {
+                Bsdf::RoughDielectric(RoughDielectric {
+                    ior: cauchy_ior(ior, cauchy_b, lambda_nm),
+                    tint,
+                    distribution: Ggx::isotropic(roughness_to_alpha(roughness)),
+                })
+            }
+            _ => self.bsdf(front),
+        }
+    }
+
+    /// True for glass whose index depends on the wavelength.
+    pub fn is_dispersive(&self) -> bool {
+        match self.kind {
+            MaterialKind::Dielectric { cauchy_b, .. } | MaterialKind::RoughDielectric { cauchy_b, .. } => {
+                cauchy_b != 0.0
+            }
+            _ => false,
+        }
+    }
+
+    /// True for glass, smooth or rough: the interfaces at which a spectral
+    /// path chooses its wavelength.
+    #[inline]
+    pub fn is_dielectric(&self) -> bool {
+        matches!(self.kind, MaterialKind::Dielectric { .. } | MaterialKind::RoughDielectric { .. })
     }
 
     /// Emitted radiance towards a viewer on the given side.
@@ -107,5 +152,67 @@ impl Material {
             MaterialKind::Conductor { .. } => "conductor",
             MaterialKind::RoughDielectric { .. } => "rough dielectric",
         }
+    }
+}
+
+/// The Fraunhofer d line (helium, 587.56 nm), at which glass indices and
+/// Abbe numbers are quoted.
+pub const LAMBDA_D_NM: f32 = 587.56;
+/// The Fraunhofer F line (hydrogen, 486.13 nm).
+pub const LAMBDA_F_NM: f32 = 486.13;
+/// The Fraunhofer C line (hydrogen, 656.27 nm).
+pub const LAMBDA_C_NM: f32 = 656.27;
+
+/// The index `n(lambda) = A + B / lambda^2` of a Cauchy glass with index
+/// `n_d` at the d line and coefficient `b` in square micrometres, so that
+/// `A = n_d - B / lambda_d^2`. The index never falls below 1, as in
+/// `KHR_materials_dispersion`, since glass is denser than the air around it.
+#[inline]
+pub fn cauchy_ior(n_d: f32, b: f32, lambda_nm: f32) -> f32 {
+    let l = lambda_nm * 1e-3;
+    let ld = LAMBDA_D_NM * 1e-3;
+    (n_d + b * (1.0 / (l * l) - 1.0 / (ld * ld))).max(1.0)
+}
+
+/// The Cauchy coefficient `B` (square micrometres) of a glass with index
+/// `n_d` and Abbe number `V_d = (n_d - 1) / (n_F - n_C)`: the two-term
+/// Cauchy law gives `n_F - n_C = B (1 / lambda_F^2 - 1 / lambda_C^2)`.
+pub fn cauchy_b_from_abbe(n_d: f32, abbe: f32) -> f32 {
+    let (f, c) = (LAMBDA_F_NM as f64 * 1e-3, LAMBDA_C_NM as f64 * 1e-3);
+    ((n_d as f64 - 1.0) / (abbe as f64 * (1.0 / (f * f) - 1.0 / (c * c)))) as f32
+}
+
+/// The Abbe number of a Cauchy glass, the inverse of [`cauchy_b_from_abbe`];
+/// infinite for a glass that does not disperse.
+pub fn abbe_from_cauchy_b(n_d: f32, b: f32) -> f32 {
+    let (f, c) = (LAMBDA_F_NM as f64 * 1e-3, LAMBDA_C_NM as f64 * 1e-3);
+    ((n_d as f64 - 1.0) / (b as f64 * (1.0 / (f * f) - 1.0 / (c * c)))) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn abbe_number_round_trips_through_cauchy() {
+        // BK7: n_d 1.5168, V_d 64.17, n_F - n_C = 0.00805.
+        let b = cauchy_b_from_abbe(1.5168, 64.17);
+        let (nf, nc) = (cauchy_ior(1.5168, b, LAMBDA_F_NM), cauchy_ior(1.5168, b, LAMBDA_C_NM));
+        assert!(((1.5168 - 1.0) / (nf - nc) - 64.17).abs() < 0.05, "V_d {}", (1.5168 - 1.0) / (nf - nc));
+        assert!((abbe_from_cauchy_b(1.5168, b) - 64.17).abs() < 1e-3);
+        assert_eq!(cauchy_ior(1.5168, b, LAMBDA_D_NM), 1.5168);
+        assert!(cauchy_ior(1.5168, b, 450.0) > cauchy_ior(1.5168, b, 650.0));
+    }
+
+    #[test]
+    fn glass_without_dispersion_is_the_same_at_every_wavelength() {
+        let m = Material::new(MaterialKind::Dielectric { ior: 1.5, tint: Rgb::WHITE, cauchy_b: 0.0 });
+        assert!(!m.is_dispersive());
+        for l in [360.0, 500.0, 830.0] {
+            assert_eq!(m.bsdf_at(true, l), m.bsdf(true));
+        }
+        let d = Material::new(MaterialKind::Dielectric { ior: 1.5, tint: Rgb::WHITE, cauchy_b: 0.01 });
+        assert!(d.is_dispersive());
+        assert_eq!(d.bsdf_at(true, LAMBDA_D_NM), d.bsdf(true));
     }
 }

@@ -82,6 +82,52 @@ impl std::str::FromStr for Integrator {
     }
 }
 
+/// What photons and camera paths carry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Transport {
+    /// Spectral when the scene has dispersive glass, RGB otherwise; see
+    /// [`Transport::resolve`].
+    Auto,
+    /// Three channels per path, with glass at its index for the d line.
+    Rgb,
+    /// One wavelength per path through glass (`docs/spectral.md`), for the
+    /// photons of every photon-mapping integrator and the camera paths of
+    /// sppm. The eye pass of ppm, pppm and pm and the path tracer stay RGB.
+    Spectral,
+}
+
+impl Transport {
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::Auto => "auto",
+            Transport::Rgb => "rgb",
+            Transport::Spectral => "spectral",
+        }
+    }
+
+    /// The transport of `scene`: `Auto` becomes spectral exactly when a
+    /// material of the scene disperses.
+    pub fn resolve(self, scene: &Scene) -> Transport {
+        match self {
+            Transport::Auto if caustic_scene::SceneFeatures::of(scene).needs_spectral() => Transport::Spectral,
+            Transport::Auto => Transport::Rgb,
+            other => other,
+        }
+    }
+}
+
+impl std::str::FromStr for Transport {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Transport::Auto),
+            "rgb" => Ok(Transport::Rgb),
+            "spectral" => Ok(Transport::Spectral),
+            other => Err(format!("unknown transport `{other}` (expected auto, rgb or spectral)")),
+        }
+    }
+}
+
 /// Everything that controls a render besides the scene.
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
@@ -104,6 +150,8 @@ pub struct RenderOptions {
     /// independent: pppm images of ranges can be merged by averaging them
     /// weighted by their pass counts, and pt images likewise.
     pub first_pass: u64,
+    /// What the paths carry; `Auto` by default.
+    pub transport: Transport,
 }
 
 impl Default for RenderOptions {
@@ -112,6 +160,7 @@ impl Default for RenderOptions {
             integrator: Integrator::Auto,
             photon_mapping: PhotonMappingSettings::default(),
             first_pass: 0,
+            transport: Transport::Auto,
             passes: None,
             time: None,
             seed: 0,
@@ -223,7 +272,11 @@ pub fn render(
         .map_err(|e| format!("cannot start threads: {e}"))?;
     // `auto` is decided here, once per render, so that nothing downstream
     // tests the scene's effects again.
-    let resolved = RenderOptions { integrator: options.integrator.resolve(scene), ..options.clone() };
+    let resolved = RenderOptions {
+        integrator: options.integrator.resolve(scene),
+        transport: options.transport.resolve(scene),
+        ..options.clone()
+    };
     let options = &resolved;
     pool.install(|| {
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
@@ -259,6 +312,9 @@ fn run_passes(
         threads,
         ..Default::default()
     };
+    if options.transport == Transport::Spectral {
+        stats.extra.insert("transport".into(), "spectral".into());
+    }
     let mut pass = 0u64;
     // Time spent making images for the observer, which is not render time.
     let mut excluded = std::time::Duration::ZERO;

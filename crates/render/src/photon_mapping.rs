@@ -9,12 +9,12 @@
 //! - `pm`: standard photon mapping; one photon map of all photons, as many
 //!   as the memory cap allows, gathered once with a fixed radius.
 
-use crate::{Image, PassWork, Progressive, RenderOptions, RenderStats};
+use crate::{Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
 use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, Photon, PointGrid, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
 use caustic_tracer::{
-    trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer,
+    trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer, Spectral,
 };
 
 /// Default initial radius in pixel footprints at the point.
@@ -86,6 +86,9 @@ struct Core<'a> {
     tracer: PhotonTracer<Photon>,
     photons: Vec<Photon>,
     photon_settings: PhotonSettings,
+    /// Photons carry one wavelength through glass. The eye pass, traced
+    /// once, stays RGB and sees glass at its d-line index.
+    spectral: bool,
     grid: PointGrid,
     gatherer: Gatherer,
     n_emitted: u64,
@@ -111,6 +114,7 @@ impl<'a> Core<'a> {
             tracer: PhotonTracer::default(),
             photons: Vec::new(),
             photon_settings,
+            spectral: options.transport == Transport::Spectral,
             grid: PointGrid::new(),
             gatherer: Gatherer::new(),
             n_emitted: 0,
@@ -123,7 +127,11 @@ impl<'a> Core<'a> {
 
     /// Traces photon pass `pass` into `self.photons`.
     fn trace_pass(&mut self, pass: u64) -> u64 {
-        let st = self.tracer.trace(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon);
+        let st = if self.spectral {
+            self.tracer.trace_with::<Spectral>(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon)
+        } else {
+            self.tracer.trace(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon)
+        };
         self.n_emitted += st.emitted;
         self.nonfinite += st.nonfinite;
         self.deposited += st.deposited;

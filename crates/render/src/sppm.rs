@@ -18,11 +18,16 @@
 //! cannot. Emission seen by the camera paths is averaged over the passes:
 //! `L = L_direct / passes + tau / (pi R^2 N_emitted)`.
 
-use crate::{initial_radius2, Image, PassWork, PhotonMappingSettings, Progressive, RenderOptions, RenderStats};
+use crate::{
+    initial_radius2, Image, PassWork, PhotonMappingSettings, Progressive, RenderOptions, RenderStats, Transport,
+};
 use caustic_estimator::{Gatherer, Photon, PointGrid, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
-use caustic_tracer::{trace_visible_points, PhotonHit, PhotonSettings, PhotonTracer, VisiblePoints, VisibleSettings};
+use caustic_tracer::{
+    trace_visible_points, trace_visible_points_with, PhotonHit, PhotonSettings, PhotonTracer, Spectral, VisiblePoints,
+    VisibleSettings,
+};
 
 fn to_photon(h: &PhotonHit) -> Photon {
     Photon { p: h.p, wi: h.wi, n: h.n, flux: h.flux.to_array() }
@@ -33,6 +38,9 @@ pub struct Sppm<'a> {
     scene: &'a Scene,
     visible_settings: VisibleSettings,
     photon_settings: PhotonSettings,
+    /// Set once from the resolved transport; each pass picks the
+    /// monomorphised tracers by it, so no path ever tests it.
+    spectral: bool,
     visible: VisiblePoints,
     tracer: PhotonTracer<Photon>,
     photons: Vec<Photon>,
@@ -68,6 +76,7 @@ impl<'a> Sppm<'a> {
                 rr_depth: 0,
                 seed: options.seed,
             },
+            spectral: options.transport == Transport::Spectral,
             visible: VisiblePoints::default(),
             tracer: PhotonTracer::default(),
             photons: Vec::new(),
@@ -111,7 +120,11 @@ impl Progressive for Sppm<'_> {
     /// One pass: new visible points, new photons, the gather of the photons
     /// at this pass's points, and the per-pixel update of N, R, tau.
     fn run_pass(&mut self, pass: u64) -> PassWork {
-        let vs = trace_visible_points(self.scene, &self.visible_settings, pass, &mut self.visible);
+        let vs = if self.spectral {
+            trace_visible_points_with::<Spectral>(self.scene, &self.visible_settings, pass, &mut self.visible)
+        } else {
+            trace_visible_points(self.scene, &self.visible_settings, pass, &mut self.visible)
+        };
         self.camera_paths += vs.camera_paths;
         self.nonfinite += vs.nonfinite;
         for (d, l) in self.direct.iter_mut().zip(&self.visible.direct) {
@@ -120,7 +133,11 @@ impl Progressive for Sppm<'_> {
             d[2] += l.b as f64;
         }
         self.set_pass_radii();
-        let st = self.tracer.trace(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon);
+        let st = if self.spectral {
+            self.tracer.trace_with::<Spectral>(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon)
+        } else {
+            self.tracer.trace(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon)
+        };
         self.n_emitted += st.emitted;
         self.deposited += st.deposited;
         self.nonfinite += st.nonfinite;

@@ -1,5 +1,6 @@
 //! Random numbers keyed by path, warps from the unit square to the shapes the
-//! renderer samples, and discrete distributions.
+//! renderer samples, discrete distributions, and the wavelengths of
+//! spectral transport with their colour conversions.
 //!
 //! Every path (a camera sample or a photon) draws its numbers from a generator
 //! seeded by `(seed, pass, path index)`. Any path can therefore be regenerated
@@ -7,6 +8,7 @@
 
 mod distribution;
 mod rng;
+pub mod spectrum;
 #[doc(hidden)]
 pub mod testing;
 pub mod warp;

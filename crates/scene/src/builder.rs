@@ -45,18 +45,20 @@ fn check_material(m: &Material) -> Result<(), String> {
     match m.kind {
         MaterialKind::Diffuse { reflectance } => check_rgb(reflectance, "reflectance", Some(1.0))?,
         MaterialKind::Mirror { reflectance } => check_rgb(reflectance, "reflectance", Some(1.0))?,
-        MaterialKind::Dielectric { ior, tint } => {
+        MaterialKind::Dielectric { ior, tint, cauchy_b } => {
             if !ior.is_finite() || ior <= 0.0 {
                 return Err(format!("ior {ior} must be a positive finite number"));
             }
             check_rgb(tint, "tint", Some(1.0))?;
+            check_dispersion(ior, cauchy_b)?;
         }
-        MaterialKind::RoughDielectric { ior, tint, roughness } => {
+        MaterialKind::RoughDielectric { ior, tint, roughness, cauchy_b } => {
             if !ior.is_finite() || ior <= 0.0 {
                 return Err(format!("ior {ior} must be a positive finite number"));
             }
             check_rgb(tint, "tint", Some(1.0))?;
             check_roughness(roughness)?;
+            check_dispersion(ior, cauchy_b)?;
         }
         MaterialKind::Conductor { eta, k, roughness } => {
             check_rgb(eta, "eta", None)?;
@@ -72,6 +74,32 @@ fn check_material(m: &Material) -> Result<(), String> {
         }
     }
     check_rgb(m.emission, "emission", None)
+}
+
+/// The largest Cauchy coefficient accepted, in square micrometres. The most
+/// dispersive transparent solids (rutile, V_d about 10, and the
+/// exaggerations that `KHR_materials_dispersion` allows up to a few times
+/// that) stay well below it; beyond it the index at 360 nm would exceed
+/// that at 830 nm by more than 2, which no glass does.
+pub const MAX_CAUCHY_B: f32 = 0.3;
+
+fn check_dispersion(ior: f32, cauchy_b: f32) -> Result<(), String> {
+    if !cauchy_b.is_finite() || cauchy_b < 0.0 {
+        return Err(format!(
+            "Cauchy coefficient {cauchy_b} (from `cauchy_b` or `abbe`) must be a finite number >= 0: \
+             glass refracts blue more than red"
+        ));
+    }
+    if cauchy_b > MAX_CAUCHY_B {
+        return Err(format!(
+            "Cauchy coefficient {cauchy_b} um^2 (Abbe number {:.3}) exceeds {MAX_CAUCHY_B}: no glass disperses so much",
+            caustic_materials::abbe_from_cauchy_b(ior, cauchy_b)
+        ));
+    }
+    if cauchy_b > 0.0 && ior <= 1.0 {
+        return Err(format!("a dispersive glass needs ior > 1, not {ior}"));
+    }
+    Ok(())
 }
 
 fn check_roughness(roughness: f32) -> Result<(), String> {
@@ -97,7 +125,7 @@ impl SceneBuilder {
         }
     }
 
-    fn error(&self, message: impl Into<String>) -> SceneError {
+    pub(crate) fn error(&self, message: impl Into<String>) -> SceneError {
         SceneError::new(&self.path, message)
     }
 

@@ -108,7 +108,13 @@ impl Coincident {
                     Some((_, id)) => *id,
                     None => {
                         let id = MaterialId(materials.len() as u32);
-                        materials.push(Material::new(MaterialKind::Dielectric { ior: ni / nj, tint: Rgb::WHITE }));
+                        // The interface keeps the ratio of the d-line indices and does
+                        // not disperse: the ratio of two Cauchy laws is not one.
+                        materials.push(Material::new(MaterialKind::Dielectric {
+                            ior: ni / nj,
+                            tint: Rgb::WHITE,
+                            cauchy_b: 0.0,
+                        }));
                         names.push(format!("interface of {} and {}", names[mi.0 as usize], names[mj.0 as usize]));
                         interface_ids.push(((mi, mj), id));
                         id

@@ -14,6 +14,8 @@ pub struct SceneFeatures {
     pub has_specular: bool,
     /// Names of the glossy materials (rough metal, frosted glass) in use.
     pub glossy_materials: Vec<String>,
+    /// Names of the glass materials whose index depends on the wavelength.
+    pub dispersive_materials: Vec<String>,
     pub camera_aperture: bool,
     pub triangles: usize,
     pub spheres: usize,
@@ -31,6 +33,9 @@ impl SceneFeatures {
             f.has_specular |= mat.is_delta();
             if mat.is_glossy() {
                 f.glossy_materials.push(scene.material_names[m as usize].clone());
+            }
+            if mat.is_dispersive() {
+                f.dispersive_materials.push(scene.material_names[m as usize].clone());
             }
             f.has_emissive_surfaces |= mat.is_emissive();
         }
@@ -58,10 +63,31 @@ impl SceneFeatures {
     /// than ppm, one reason per effect; empty when ppm's measurement points,
     /// traced once, are exact: all on diffuse surfaces (mirrors and smooth
     /// glass are followed exactly by the eye pass) and seen through a
-    /// pinhole. A glossy lobe or a lens needs a new camera sample every pass.
+    /// pinhole. A glossy lobe or a lens needs a new camera sample every pass,
+    /// and so does dispersive glass, which each camera path must cross at a
+    /// wavelength of its own.
+    /// True when light must be carried by wavelength rather than by RGB
+    /// channel: some glass in the scene disperses.
+    pub fn needs_spectral(&self) -> bool {
+        !self.dispersive_materials.is_empty()
+    }
+
+    /// The transport line of `caustic info`.
+    pub fn transport_line(&self) -> String {
+        if self.dispersive_materials.is_empty() {
+            "rgb".to_string()
+        } else {
+            let names: Vec<String> = self.dispersive_materials.iter().map(|m| format!("`{m}`")).collect();
+            format!("spectral (dispersive material {})", names.join(", "))
+        }
+    }
+
     pub fn sppm_reasons(&self) -> Vec<String> {
         let mut r: Vec<String> =
             self.glossy_materials.iter().map(|m| format!("glossy material `{m}` -> sppm")).collect();
+        r.extend(
+            self.dispersive_materials.iter().map(|m| format!("dispersive material `{m}` -> spectral transport, sppm")),
+        );
         if self.camera_aperture {
             r.push("camera aperture > 0 -> sppm".into());
         }
@@ -92,6 +118,7 @@ impl fmt::Display for SceneFeatures {
         } else {
             writeln!(f, "glossy:          yes ({})", self.glossy_materials.join(", "))?;
         }
+        writeln!(f, "transport:       {}", self.transport_line())?;
         writeln!(f, "camera aperture: {}", if self.camera_aperture { "yes (depth of field)" } else { "no (pinhole)" })?;
         let reasons = self.sppm_reasons();
         if reasons.is_empty() {

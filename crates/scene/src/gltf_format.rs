@@ -592,7 +592,7 @@ impl MaterialTable {
         let id = match index.and_then(|i| document.materials().nth(i)) {
             Some(m) => {
                 let name = m.name().map_or_else(|| format!("material {}", index.unwrap_or(0)), str::to_string);
-                let material = convert_material(&m, &name, b);
+                let material = convert_material(&m, &name, b)?;
                 b.add_material(&name, material)?
             }
             None => {
@@ -611,7 +611,7 @@ impl MaterialTable {
     }
 }
 
-fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Material {
+fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Result<Material, SceneError> {
     let what = format!("material `{name}`");
     let pbr = m.pbr_metallic_roughness();
     let [r, g, bl, _] = pbr.base_color_factor();
@@ -625,10 +625,11 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Mat
             ));
         }
         let ior = m.ior().unwrap_or(1.5);
+        let cauchy_b = dispersion(m).map_err(|e| b.error(format!("{what}: {e}")))?(ior);
         if roughness == 0.0 {
-            MaterialKind::Dielectric { ior, tint: base }
+            MaterialKind::Dielectric { ior, tint: base, cauchy_b }
         } else {
-            MaterialKind::RoughDielectric { ior, tint: base, roughness }
+            MaterialKind::RoughDielectric { ior, tint: base, roughness, cauchy_b }
         }
     } else if metallic >= 0.5 {
         if roughness == 0.0 {
@@ -660,7 +661,7 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Mat
         b.warn(format!("{what}: alphaMode BLEND is ignored; the surface is opaque"));
     }
     let emission = Rgb::from_array(m.emissive_factor()) * m.emissive_strength().unwrap_or(1.0);
-    Material { kind, emission, two_sided: m.double_sided() }
+    Ok(Material { kind, emission, two_sided: m.double_sided() })
 }
 
 fn add_light(
@@ -724,4 +725,18 @@ fn perspective_camera(p: &gltf::camera::Perspective, world: &Mat4) -> Result<Cam
     let forward = forward.ok_or("its node's transform collapses the view direction")?;
     Camera::look_at(position, position + forward, up, p.yfov(), width, height)
         .ok_or_else(|| "its node's transform makes the up direction parallel to the view direction".to_string())
+}
+
+/// The Cauchy coefficient, as a function of n_d, from `KHR_materials_dispersion`,
+/// which the gltf crate does not model: its `dispersion` is `20 / V_d`, and 0
+/// (the default) means none.
+fn dispersion(m: &gltf::Material) -> Result<impl Fn(f32) -> f32, String> {
+    let d = match m.extension_value("KHR_materials_dispersion").and_then(|e| e.get("dispersion")) {
+        None => 0.0,
+        Some(v) => v.as_f64().ok_or_else(|| format!("KHR_materials_dispersion: dispersion {v} is not a number"))?,
+    };
+    if !(d.is_finite() && d >= 0.0) {
+        return Err(format!("KHR_materials_dispersion: dispersion {d} must be a finite number >= 0"));
+    }
+    Ok(move |n_d: f32| if d == 0.0 { 0.0 } else { caustic_materials::cauchy_b_from_abbe(n_d, (20.0 / d) as f32) })
 }

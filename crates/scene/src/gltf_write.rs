@@ -227,6 +227,9 @@ pub fn to_glb(scene: &Scene) -> Vec<u8> {
         used_ext.push("KHR_lights_punctual");
         root["extensions"] = json!({ "KHR_lights_punctual": { "lights": lights } });
     }
+    if scene.materials.iter().any(|m| m.is_dispersive()) {
+        used_ext.push("KHR_materials_dispersion");
+    }
     root["extensionsUsed"] = json!(used_ext);
 
     let mut text = serde_json::to_vec(&root).expect("glTF JSON serialises");
@@ -273,7 +276,7 @@ fn material_json(scene: &Scene, id: usize) -> Value {
         MaterialKind::Mirror { reflectance } => json!({ "pbrMetallicRoughness": {
             "baseColorFactor": rgba(reflectance), "metallicFactor": 1.0, "roughnessFactor": 0.0 },
             "doubleSided": m.two_sided }),
-        MaterialKind::Dielectric { ior, tint } => json!({ "pbrMetallicRoughness": {
+        MaterialKind::Dielectric { ior, tint, .. } => json!({ "pbrMetallicRoughness": {
             "baseColorFactor": rgba(tint), "metallicFactor": 0.0, "roughnessFactor": 0.0 },
             "doubleSided": true,
             "extensions": { "KHR_materials_transmission": { "transmissionFactor": 1.0 },
@@ -286,13 +289,20 @@ fn material_json(scene: &Scene, id: usize) -> Value {
                 "baseColorFactor": rgba(base), "metallicFactor": 1.0, "roughnessFactor": roughness },
                 "doubleSided": true })
         }
-        MaterialKind::RoughDielectric { ior, tint, roughness } => json!({ "pbrMetallicRoughness": {
+        MaterialKind::RoughDielectric { ior, tint, roughness, .. } => json!({ "pbrMetallicRoughness": {
             "baseColorFactor": rgba(tint), "metallicFactor": 0.0, "roughnessFactor": roughness },
             "doubleSided": true,
             "extensions": { "KHR_materials_transmission": { "transmissionFactor": 1.0 },
                             "KHR_materials_ior": { "ior": ior } } }),
     };
     v["name"] = json!(name);
+    if let MaterialKind::Dielectric { ior, cauchy_b, .. } | MaterialKind::RoughDielectric { ior, cauchy_b, .. } = m.kind
+    {
+        if cauchy_b > 0.0 {
+            let abbe = caustic_materials::abbe_from_cauchy_b(ior, cauchy_b);
+            v["extensions"]["KHR_materials_dispersion"] = json!({ "dispersion": 20.0 / abbe });
+        }
+    }
     let (colour, strength) = normalise(m.emission);
     if strength > 0.0 {
         v["emissiveFactor"] = json!(colour);

@@ -415,6 +415,7 @@ fn convert_material(m: &tobj::Material, b: &mut SceneBuilder) -> Material {
         Some(4 | 6 | 7) => MaterialKind::Dielectric {
             ior: m.optical_density.unwrap_or(1.5),
             tint: param_rgb(m, "Tf").unwrap_or(Rgb::WHITE),
+            cauchy_b: 0.0,
         },
         _ => MaterialKind::Diffuse { reflectance: kd },
     };

@@ -98,6 +98,10 @@ enum MaterialDesc {
         /// 0 is the smooth dielectric; anything else the rough one.
         #[serde(default)]
         roughness: f32,
+        /// Abbe number V_d; dispersion from `ior` (n_d) and V_d.
+        abbe: Option<f32>,
+        /// Cauchy coefficient B in square micrometres, instead of `abbe`.
+        cauchy_b: Option<f32>,
     },
     Conductor {
         roughness: f32,
@@ -238,14 +242,27 @@ fn material(m: &MaterialDesc) -> Result<Material, String> {
             emission: emission.map_or(Rgb::BLACK, Color::rgb),
             two_sided: true,
         },
-        MaterialDesc::Dielectric { ior, tint, roughness } => {
+        MaterialDesc::Dielectric { ior, tint, roughness, abbe, cauchy_b } => {
             let tint = tint.map_or(Rgb::WHITE, Color::rgb);
+            let cauchy_b = match (abbe, cauchy_b) {
+                (Some(_), Some(_)) => return Err("give at most one of `abbe` and `cauchy_b`".into()),
+                (Some(v), None) => {
+                    // An Abbe number is positive; infinity would mean no
+                    // dispersion, which is said by leaving the key out.
+                    if !(v.is_finite() && *v > 0.0) {
+                        return Err(format!("abbe {v} must be a positive finite number"));
+                    }
+                    caustic_materials::cauchy_b_from_abbe(*ior, *v)
+                }
+                (None, Some(b)) => *b,
+                (None, None) => 0.0,
+            };
             // Any roughness but exactly 0 (NaN and negative values too) makes
             // the rough dielectric, whose validation rejects what is invalid.
             if *roughness == 0.0 {
-                Material::new(MaterialKind::Dielectric { ior: *ior, tint })
+                Material::new(MaterialKind::Dielectric { ior: *ior, tint, cauchy_b })
             } else {
-                Material::new(MaterialKind::RoughDielectric { ior: *ior, tint, roughness: *roughness })
+                Material::new(MaterialKind::RoughDielectric { ior: *ior, tint, roughness: *roughness, cauchy_b })
             }
         }
         MaterialDesc::Conductor { roughness, eta, k, reflectance, edge_tint } => {

@@ -358,7 +358,7 @@ fn check_test_scene(scene: &Scene) {
     // placed by translation and scale.
     let (glass, lo, hi) =
         material_where(scene, |c| c.x > 0.45 && c.x < 1.55 && c.y > 0.0 && c.y < 1.0 + 1e-5 && c.z.abs() < 0.55);
-    assert_eq!(glass.kind, MaterialKind::Dielectric { ior: 1.33, tint: Rgb::new(0.9, 1.0, 0.95) });
+    assert_eq!(glass.kind, MaterialKind::Dielectric { ior: 1.33, tint: Rgb::new(0.9, 1.0, 0.95), cauchy_b: 0.0 });
     assert!(close(lo, Vec3::new(0.5, 0.0, -0.5)) && close(hi, Vec3::new(1.5, 1.0, 0.5)), "{lo} {hi}");
 
     // Mirror: the child's translation, then the parent's scale of 2 and
@@ -509,7 +509,10 @@ fn rough_metal_and_rough_transmission_map_to_the_glossy_materials() {
     let f0 = caustic_materials::fresnel::conductor_rgb(1.0, eta, k);
     assert!((f0 - Rgb::new(0.9, 0.6, 0.3)).map(f32::abs).max_component() < 1e-3, "{f0:?}");
     let (glass, _, _) = material_where(&scene, |c| (c.z + 2.0).abs() < 1e-6);
-    assert_eq!(glass.kind, MaterialKind::RoughDielectric { ior: 1.33, tint: Rgb::WHITE, roughness: 0.25 });
+    assert_eq!(
+        glass.kind,
+        MaterialKind::RoughDielectric { ior: 1.33, tint: Rgb::WHITE, roughness: 0.25, cauchy_b: 0.0 }
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -123,7 +123,7 @@ fn obj_with_mtl_maps_every_material_kind() {
     assert_eq!(lamp.emission, Rgb::splat(10.0));
 
     let glass = material_where(&scene, at(1.0));
-    assert_eq!(glass.kind, MaterialKind::Dielectric { ior: 1.5, tint: Rgb::new(0.9, 0.95, 1.0) });
+    assert_eq!(glass.kind, MaterialKind::Dielectric { ior: 1.5, tint: Rgb::new(0.9, 0.95, 1.0), cauchy_b: 0.0 });
 
     let mirror = material_where(&scene, at(3.0));
     assert_eq!(mirror.kind, MaterialKind::Mirror { reflectance: Rgb::new(0.8, 0.85, 0.9) });

@@ -151,7 +151,10 @@ fn a_scene_with_every_feature_loads() {
     // Six named materials plus the sphere light's emitter.
     assert_eq!(scene.materials.len(), 7, "{:?}", scene.material_names);
     let by_name = |n: &str| scene.materials[scene.material_names.iter().position(|m| m == n).unwrap()];
-    assert_eq!(by_name("glass").kind, MaterialKind::Dielectric { ior: 1.33, tint: Rgb::new(0.95, 1.0, 0.95) });
+    assert_eq!(
+        by_name("glass").kind,
+        MaterialKind::Dielectric { ior: 1.33, tint: Rgb::new(0.95, 1.0, 0.95), cauchy_b: 0.0 }
+    );
     assert_eq!(by_name("chrome").kind, MaterialKind::Mirror { reflectance: Rgb::WHITE });
     assert_eq!(by_name("grey").kind, MaterialKind::Diffuse { reflectance: Rgb::splat(0.5) });
     assert!(!by_name("grey").two_sided);
@@ -260,8 +263,11 @@ reflectance = 0.6
         let i = scene.material_names.iter().position(|n| n == name).unwrap();
         scene.materials[i].kind
     };
-    assert_eq!(kind("frosted"), MaterialKind::RoughDielectric { ior: 1.4, tint: Rgb::WHITE, roughness: 0.3 });
-    assert_eq!(kind("clear"), MaterialKind::Dielectric { ior: 1.5, tint: Rgb::WHITE });
+    assert_eq!(
+        kind("frosted"),
+        MaterialKind::RoughDielectric { ior: 1.4, tint: Rgb::WHITE, roughness: 0.3, cauchy_b: 0.0 }
+    );
+    assert_eq!(kind("clear"), MaterialKind::Dielectric { ior: 1.5, tint: Rgb::WHITE, cauchy_b: 0.0 });
     assert_eq!(
         kind("gold"),
         MaterialKind::Conductor {

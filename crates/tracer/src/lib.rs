@@ -4,13 +4,15 @@
 //! one visible point per pixel and pass, and the photon pass that deposits
 //! photons.
 
+mod carrier;
 mod eye;
 mod photon;
 mod visible;
 
+pub use carrier::{Carrier, Spectral};
 pub use eye::{trace_measurement_points, EyePassStats, EyeSettings, MeasurementPoints, BRANCH_CUTOFF};
 pub use photon::{PhotonHit, PhotonPassStats, PhotonSettings, PhotonTracer, PHOTON_CHUNK};
-pub use visible::{trace_visible_points, VisiblePassStats, VisiblePoints, VisibleSettings};
+pub use visible::{trace_visible_points, trace_visible_points_with, VisiblePassStats, VisiblePoints, VisibleSettings};
 
 use caustic_materials::{Bsdf, TransportMode};
 use caustic_math::{spawn_ray, Frame, Ray, Rgb, Vec3};
@@ -33,6 +35,25 @@ impl Shading {
         let frame = Frame::from_normal(hit.ns);
         let wo = frame.to_local(-dir);
         let bsdf = scene.material(hit.material).bsdf(hit.front);
+        Self { frame, wo, bsdf }
+    }
+}
+
+impl Shading {
+    /// Shading at `hit` for a path carrying `carrier`, which decides how
+    /// glass refracts (and, for a spectral path meeting its first glass,
+    /// draws the wavelength from `sampler`).
+    #[inline]
+    pub fn with_carrier<C: Carrier, S: Sampler>(
+        scene: &Scene,
+        hit: &SurfaceHit,
+        dir: Vec3,
+        carrier: &mut C,
+        sampler: &mut S,
+    ) -> Self {
+        let frame = Frame::from_normal(hit.ns);
+        let wo = frame.to_local(-dir);
+        let bsdf = carrier.bsdf(scene.material(hit.material), hit.front, sampler);
         Self { frame, wo, bsdf }
     }
 }

@@ -2,7 +2,7 @@
 //! scatter through every material in the importance transport mode, and
 //! are handed over at every non-specular hit.
 
-use crate::{russian_roulette, scatter, Shading};
+use crate::{russian_roulette, scatter, Carrier, Shading};
 use caustic_materials::{Bsdf, TransportMode};
 use caustic_math::{gamma, spawn_ray, Ray, Rgb, Vec3};
 use caustic_sampling::{PathRng, Sampler};
@@ -60,8 +60,22 @@ impl<T> Default for PhotonTracer<T> {
 impl<T: Send> PhotonTracer<T> {
     /// Traces pass `pass` and writes every deposit, converted by `make`, to
     /// `out` in photon order (cleared first). Photon `j` of pass `p` draws
-    /// from the stream `(seed, p, j)`.
+    /// from the stream `(seed, p, j)`. Photons carry RGB.
     pub fn trace(
+        &mut self,
+        scene: &Scene,
+        s: &PhotonSettings,
+        pass: u64,
+        out: &mut Vec<T>,
+        make: impl Fn(&PhotonHit) -> T + Sync,
+    ) -> PhotonPassStats {
+        self.trace_with::<Rgb>(scene, s, pass, out, make)
+    }
+
+    /// [`PhotonTracer::trace`] with photons that carry `C`; with
+    /// [`crate::Spectral`] they cross glass at a wavelength each, and their
+    /// deposits are still RGB.
+    pub fn trace_with<C: Carrier>(
         &mut self,
         scene: &Scene,
         s: &PhotonSettings,
@@ -81,7 +95,7 @@ impl<T: Send> PhotonTracer<T> {
                 let lo = c as u64 * PHOTON_CHUNK;
                 let hi = (lo + PHOTON_CHUNK).min(s.photons_per_pass);
                 for j in lo..hi {
-                    trace_photon(scene, s, pass, j, &mut st, &mut |h| buf.push(make(h)));
+                    trace_photon::<C>(scene, s, pass, j, &mut st, &mut |h| buf.push(make(h)));
                 }
                 st.emitted = hi - lo;
                 st
@@ -103,7 +117,7 @@ impl<T: Send> PhotonTracer<T> {
 /// Traces photon `j` of a pass: emission by power, then scattering with
 /// the flux update `phi *= f |cos| / pdf` and Russian roulette.
 #[inline]
-fn trace_photon(
+fn trace_photon<C: Carrier>(
     scene: &Scene,
     s: &PhotonSettings,
     pass: u64,
@@ -116,7 +130,7 @@ fn trace_photon(
     let light = &scene.lights.lights[li];
     let (u_pick, u_pos, u_dir) = (rng.next_1d(), rng.next_2d(), rng.next_2d());
     let Some(e) = scene.lights.sample_le(light, u_pick, u_pos, u_dir) else { return };
-    let mut flux = e.flux / pmf;
+    let mut flux = C::start(e.flux / pmf);
     if !(flux.is_valid() && e.origin.is_finite() && e.direction.is_finite()) {
         st.nonfinite += 1;
         return;
@@ -128,7 +142,7 @@ fn trace_photon(
     };
     for depth in 0..s.max_depth {
         let Some(hit) = scene.intersect(&ray) else { return };
-        let sh = Shading::at(scene, &hit, ray.d);
+        let sh = Shading::with_carrier(scene, &hit, ray.d, &mut flux, &mut rng);
         let wi = -ray.d;
         if let Bsdf::Diffuse(d) = sh.bsdf {
             if !d.reflectance.is_black() {
@@ -137,7 +151,7 @@ fn trace_photon(
                     st.nonfinite += 1;
                     return;
                 }
-                deposit(&PhotonHit { p: hit.p, wi, n, flux });
+                deposit(&PhotonHit { p: hit.p, wi, n, flux: flux.rgb() });
                 st.deposited += 1;
             }
         }
@@ -145,11 +159,11 @@ fn trace_photon(
         // Roulette on this bounce's weight (the albedo seen by the photon):
         // survivors are divided by their survival probability, so photons
         // keep roughly the power they were emitted with.
-        let mut beta = Rgb::new(sc.weight.r, sc.weight.g, sc.weight.b);
+        let mut beta = flux.weight(sc.weight);
         if !russian_roulette(&mut beta, depth + 1, s.rr_depth, &mut rng) {
             return;
         }
-        flux *= beta;
+        *flux.rgb_mut() *= beta;
         ray = sc.ray;
     }
 }

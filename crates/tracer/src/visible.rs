@@ -4,7 +4,7 @@
 //! scattering direction at random at each, to its first diffuse hit, where
 //! the pixel's visible point of that pass is stored.
 
-use crate::{russian_roulette, scatter, Shading};
+use crate::{russian_roulette, scatter, Carrier, Shading};
 use caustic_materials::{Bsdf, TransportMode};
 use caustic_math::{Rgb, Vec2, Vec3};
 use caustic_sampling::{PathRng, Sampler};
@@ -68,12 +68,12 @@ struct PathResult {
 /// visible point with `beta f`, where `beta` is the product of the
 /// `f |cos| / pdf` of the scattering events before it.
 #[inline]
-fn trace_path(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32, y: u32) -> PathResult {
+fn trace_path<C: Carrier>(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32, y: u32) -> PathResult {
     let pixel = y as u64 * scene.camera.width as u64 + x as u64;
     let mut rng = PathRng::new(s.seed ^ VISIBLE_STREAM, pass, pixel);
     let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
     let mut ray = scene.camera.generate_ray(film, rng.next_2d());
-    let mut beta = Rgb::WHITE;
+    let mut beta = C::start(Rgb::WHITE);
     let mut distance = 0.0f32;
     let mut out = PathResult::default();
     for depth in 0..s.max_depth {
@@ -82,16 +82,16 @@ fn trace_path(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32, y: u32) -> 
         let mat = scene.material(hit.material);
         let le = mat.emitted(hit.front);
         if !le.is_black() {
-            out.direct += beta * le;
+            out.direct += beta.rgb() * beta.weight(le);
         }
-        let sh = Shading::at(scene, &hit, ray.d);
+        let sh = Shading::with_carrier(scene, &hit, ray.d, &mut beta, &mut rng);
         if let Bsdf::Diffuse(d) = sh.bsdf {
             if d.reflectance.is_black() {
                 break;
             }
             let wo = -ray.d;
-            let weight_f = beta * d.reflectance * caustic_math::INV_PI;
-            if !(weight_f.is_valid() && hit.p.is_finite()) {
+            let weight_f = beta.rgb() * beta.weight(d.reflectance) * caustic_math::INV_PI;
+            if !(beta.is_valid() && weight_f.is_finite() && hit.p.is_finite()) {
                 out.nonfinite = true;
                 break;
             }
@@ -103,13 +103,15 @@ fn trace_path(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32, y: u32) -> 
             break;
         }
         let Some(sc) = scatter(&hit, &sh, ray.d, TransportMode::Radiance, &mut rng) else { break };
-        beta *= sc.weight;
-        if !russian_roulette(&mut beta, depth + 1, s.rr_depth, &mut rng) {
+        let w = beta.weight(sc.weight);
+        *beta.rgb_mut() *= w;
+        if !russian_roulette(beta.rgb_mut(), depth + 1, s.rr_depth, &mut rng) {
             break;
         }
         ray = sc.ray;
     }
-    if !out.direct.is_valid() {
+    let valid = if C::NON_NEGATIVE { out.direct.is_valid() } else { out.direct.is_finite() };
+    if !valid {
         out.direct = Rgb::BLACK;
         out.nonfinite = true;
     }
@@ -119,8 +121,22 @@ fn trace_path(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32, y: u32) -> 
 /// Traces one camera path per pixel for pass `pass` into `out`, replacing
 /// its contents. Rows are traced in parallel, each pixel from its own
 /// stream `(seed, pass, pixel)`, so the result does not depend on the
-/// number of threads.
+/// number of threads. Camera paths carry RGB.
 pub fn trace_visible_points(
+    scene: &Scene,
+    s: &VisibleSettings,
+    pass: u64,
+    out: &mut VisiblePoints,
+) -> VisiblePassStats {
+    trace_visible_points_with::<Rgb>(scene, s, pass, out)
+}
+
+/// [`trace_visible_points`] with camera paths that carry `C`; with
+/// [`crate::Spectral`] each path crosses glass at a wavelength of its own,
+/// drawn anew every pass, and its throughput becomes the RGB filter of that
+/// wavelength, by which the RGB photon flux at its visible point is
+/// multiplied channel by channel.
+pub fn trace_visible_points_with<C: Carrier>(
     scene: &Scene,
     s: &VisibleSettings,
     pass: u64,
@@ -130,7 +146,7 @@ pub fn trace_visible_points(
     let mut results = vec![PathResult::default(); w * h];
     results.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
         for (x, r) in row.iter_mut().enumerate() {
-            *r = trace_path(scene, s, pass, x as u32, y as u32);
+            *r = trace_path::<C>(scene, s, pass, x as u32, y as u32);
         }
     });
     out.position.clear();
