@@ -2,7 +2,7 @@
 //! with fixed seeds, and statistics over image regions.
 
 use caustic_math::Rgb;
-use caustic_render::{render, Image, Integrator, PhotonMappingSettings, RenderOptions, Silent};
+use caustic_render::{render, Image, Integrator, PhotonMappingSettings, RenderOptions, Silent, Transport};
 use caustic_scene::{LoadOptions, Scene};
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -24,6 +24,44 @@ pub fn render_with(
     let options =
         RenderOptions { integrator, passes: Some(passes), seed: 7, threads, photon_mapping: pm, ..Default::default() };
     render(scene, &options, &mut Silent, &AtomicBool::new(false)).expect("render")
+}
+
+/// [`render_with`] with the given transport.
+pub fn render_with_transport(
+    scene: &Scene,
+    integrator: Integrator,
+    passes: u64,
+    pm: PhotonMappingSettings,
+    threads: usize,
+    transport: Transport,
+) -> caustic_render::RenderOutput {
+    let options = RenderOptions {
+        integrator,
+        transport,
+        passes: Some(passes),
+        seed: 7,
+        threads,
+        photon_mapping: pm,
+        ..Default::default()
+    };
+    render(scene, &options, &mut Silent, &AtomicBool::new(false)).expect("render")
+}
+
+/// `E[X^2]` for the channel average `X` of the one-wavelength estimate of
+/// white, `X = avg(rgb_response(l)) upsample(white, l) / p(l)`, whose mean
+/// is 1: the factor by which spectral transport multiplies the variance of
+/// a white photon (or camera path) that crosses glass.
+pub fn spectral_second_moment() -> f64 {
+    use caustic_sampling::spectrum::*;
+    let n = 4700;
+    let h = (LAMBDA_MAX - LAMBDA_MIN) as f64 / n as f64;
+    (0..n)
+        .map(|i| {
+            let l = LAMBDA_MIN + ((i as f64 + 0.5) * h) as f32;
+            let x = rgb_response(l).average() as f64 * rgb_to_spectrum(Rgb::WHITE, l) as f64;
+            x * x / visible_wavelength_pdf(l) as f64 * h
+        })
+        .sum()
 }
 
 /// Mean and standard error of the mean of a channel-averaged function of

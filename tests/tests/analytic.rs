@@ -1,10 +1,11 @@
 //! Integrators on scenes with known answers: a point light over a diffuse
 //! plane, the same light inside a clear glass sphere, a directional light,
-//! and white furnaces with glass and mirror spheres inside.
+//! and white furnaces with glass and mirror spheres inside; each also with
+//! spectral transport and dispersive glass, which must not change them.
 
 use caustic_math::{Vec2, Vec3};
-use caustic_render::{Integrator, PhotonMappingSettings};
-use caustic_tests::{all_valid, region_stats, render_with, scene};
+use caustic_render::{Integrator, PhotonMappingSettings, Transport};
+use caustic_tests::{all_valid, region_stats, render_with, render_with_transport, scene, spectral_second_moment};
 
 const ALBEDO: f32 = 0.5;
 const INTENSITY: f32 = 10.0;
@@ -145,6 +146,17 @@ irradiance = 3.0
 /// average of a smooth density is below R^2 |lap E| / (8 E), under 0.2% here
 /// (R < 0.05, and E varies on the scale of the light height, 1).
 fn check_ppm_region(s: &caustic_scene::Scene, out: &caustic_render::RenderOutput, block: f32) -> f64 {
+    check_ppm_region_noisier(s, out, block, 1.0)
+}
+
+/// [`check_ppm_region`] for photons whose flux has `variance_factor` times
+/// the relative variance of an RGB photon's (spectral photons through glass).
+fn check_ppm_region_noisier(
+    s: &caustic_scene::Scene,
+    out: &caustic_render::RenderOutput,
+    block: f32,
+    variance_factor: f64,
+) -> f64 {
     let mut ratio = Vec::new();
     let mut pixels_area = 0.0f64;
     for y in 0..32 {
@@ -166,7 +178,7 @@ fn check_ppm_region(s: &caustic_scene::Scene, out: &caustic_render::RenderOutput
     let n_photons = out.stats.extra["mean_photon_count"].as_f64().unwrap();
     let radius = out.stats.extra["mean_radius"].as_f64().unwrap();
     let independent = (pixels_area / (std::f64::consts::PI * radius * radius)).clamp(1.0, ratio.len() as f64);
-    let sigma = 1.0 / (n_photons * independent).sqrt();
+    let sigma = (variance_factor / (n_photons * independent)).sqrt();
     let tol = 4.0 * sigma + 0.002;
     eprintln!("ppm/exact = {mean}, tolerance {tol} (N = {n_photons}, R = {radius})");
     assert!((mean - 1.0).abs() < tol, "ppm/exact = {mean}, tolerance {tol} (N = {n_photons}, R = {radius})");
@@ -418,5 +430,69 @@ fn non_finite_samples_are_dropped_and_counted_never_written() {
             // dropped and counted, besides the 32 x 32 camera samples.
             assert!(out.stats.nonfinite_samples >= 20_000, "{} dropped", out.stats.nonfinite_samples);
         }
+    }
+}
+
+/// The glass sphere around the light, dispersive.
+const FLINT_AROUND_LIGHT: &str = r#"
+[materials.flint]
+type = "dielectric"
+ior = 1.7
+abbe = 20.0
+
+[[shapes]]
+type = "sphere"
+material = "flint"
+segments = 192
+scale = 0.15
+translate = [0.3, -0.2, 1.0]
+"#;
+
+#[test]
+fn spectral_photons_through_clear_and_dispersive_glass_light_the_plane_as_rgb_ones() {
+    // The scene of the glass sphere around the point light, whose answer
+    // is the bare plane's. Spectral photons choose their wavelength at the
+    // sphere, so each carries the one-wavelength estimate of white and its
+    // relative variance grows by E[X^2]; the dispersive sphere refracts
+    // radial photons at normal incidence, so dispersion must not move
+    // anything either. Budget: 30 passes of 1e5 photons each.
+    let k = spectral_second_moment();
+    eprintln!("E[X^2] = {k}");
+    let rgb = scene(&point_light_scene(SIDE_CAMERA, GLASS_AROUND_LIGHT));
+    let a = render_with(&rgb, Integrator::Ppm, 30, ppm_settings(), 2);
+    let ra = check_ppm_region(&rgb, &a, 0.15);
+    let b = render_with_transport(&rgb, Integrator::Ppm, 30, ppm_settings(), 2, Transport::Spectral);
+    assert_eq!(b.stats.extra["transport"], "spectral");
+    let rb = check_ppm_region_noisier(&rgb, &b, 0.15, k);
+    let flint = scene(&point_light_scene(SIDE_CAMERA, FLINT_AROUND_LIGHT));
+    let c = render_with(&flint, Integrator::Ppm, 30, ppm_settings(), 2);
+    assert_eq!(c.stats.extra["transport"], "spectral", "auto must choose spectral for dispersive glass");
+    let rc = check_ppm_region_noisier(&flint, &c, 0.15, k);
+    eprintln!("rgb {ra}, spectral {rb}, dispersive {rc}");
+}
+
+#[test]
+fn sppm_spectral_white_furnace_with_dispersive_glass_inside() {
+    // A white furnace is white at every wavelength, so a dispersive sphere
+    // in it must leave L = 2. Photons and camera paths through the glass
+    // carry one wavelength each: the photon half of the tolerance derived
+    // for RGB grows by sqrt(E[X^2]), and the emission seen through the
+    // glass (exact for RGB) now has relative variance E[X^2] - 1 per path,
+    // averaged over 20 passes of 64 independent pixels.
+    let k = spectral_second_moment();
+    let spheres = FURNACE_SPHERES.replace("material = \"glass\"", "material = \"flint\"");
+    let extra = format!("{spheres}\n[materials.flint]\ntype = \"dielectric\"\nior = 1.7\nabbe = 20.0\n");
+    let s = scene(&furnace(&extra));
+    let out = render_with(&s, Integrator::Sppm, 20, ppm_settings(), 2);
+    assert_eq!(out.stats.extra["transport"], "spectral");
+    let n = out.stats.extra["mean_photon_count"].as_f64().unwrap();
+    let r = out.stats.extra["mean_radius"].as_f64().unwrap();
+    let footprint = 2.0 * (35f64).to_radians().tan() * 1.9 / 32.0;
+    let independent = ((8.0 * footprint).powi(2) / (std::f64::consts::PI * r * r)).clamp(1.0, 64.0);
+    let tol = 4.0 * (k / (n * independent)).sqrt() + 4.0 * ((k - 1.0) / (20.0 * 64.0)).sqrt() + 0.002;
+    for (x0, x1) in [(12, 20), (3, 11), (21, 29)] {
+        let (mean, _) = region_stats(&out.image, x0, 12, x1, 20, |_, _, p| p.average() as f64);
+        eprintln!("spectral furnace columns {x0}..{x1}: {mean}, tolerance {tol}");
+        assert!((mean - FURNACE_L).abs() < tol, "columns {x0}..{x1}: {mean}, tolerance {tol}");
     }
 }

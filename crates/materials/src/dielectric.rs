@@ -112,4 +112,48 @@ mod tests {
             assert_eq!(s.weight, Rgb::WHITE);
         }
     }
+
+    /// One refraction by `b` at a face of outward normal `n`, in world
+    /// coordinates; `None` unless the sample is a transmission.
+    fn refract_world(b: &Bsdf, n: Vec3, d: Vec3) -> Option<Vec3> {
+        let frame = caustic_math::Frame::from_normal(n);
+        let wo = frame.to_local(-d);
+        // u_lobe just below 1 takes refraction whenever F < 1.
+        let s = b.sample(wo, 0.999_999, Vec2::ZERO, TransportMode::Importance)?;
+        (s.wi.z * wo.z < 0.0).then(|| frame.to_world(s.wi))
+    }
+
+    #[test]
+    fn a_dispersive_prism_deviates_each_wavelength_as_snell_says() {
+        // A 60-degree prism of dense flint (n_d 1.785, V_d 25.8) in the xy
+        // plane, apex up: the ray enters the left face at i1 = 70 degrees and
+        // leaves the right one. Snell's law gives sin r1 = sin i1 / n,
+        // r2 = A - r1, sin e2 = n sin r2 and the deviation i1 + e2 - A.
+        let (apex, i1) = (60f64.to_radians(), 70f64.to_radians());
+        let b = crate::cauchy_b_from_abbe(1.785, 25.8);
+        let glass = crate::Material::new(crate::MaterialKind::Dielectric { ior: 1.785, tint: Rgb::WHITE, cauchy_b: b });
+        let half = apex / 2.0;
+        let n1 = Vec3::new(-half.cos() as f32, half.sin() as f32, 0.0);
+        let n2 = Vec3::new(half.cos() as f32, half.sin() as f32, 0.0);
+        // The inward normal of the left face points at -A/2; the ray makes
+        // i1 with it.
+        let a0 = -half + i1;
+        let d0 = Vec3::new(a0.cos() as f32, a0.sin() as f32, 0.0);
+        let mut last = f64::INFINITY;
+        for lambda in [450.0f32, 500.0, 550.0, 600.0, 650.0] {
+            let n = crate::cauchy_ior(1.785, b, lambda) as f64;
+            let bsdf = glass.bsdf_at(true, lambda);
+            let d1 = refract_world(&bsdf, n1, d0).expect("enters");
+            let d2 = refract_world(&bsdf, n2, d1).expect("leaves");
+            let deviation = (d0.y as f64).atan2(d0.x as f64) - (d2.y as f64).atan2(d2.x as f64);
+            let r1 = (i1.sin() / n).asin();
+            let e2 = (n * (apex - r1).sin()).asin();
+            let snell = i1 + e2 - apex;
+            assert!((deviation - snell).abs() < 1e-4, "{lambda} nm: deviation {deviation}, Snell {snell}");
+            assert!(d2.z.abs() < 1e-6);
+            // Longer waves are deviated less.
+            assert!(deviation < last, "{lambda} nm: {deviation} not below {last}");
+            last = deviation;
+        }
+    }
 }
