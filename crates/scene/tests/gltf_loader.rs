@@ -899,3 +899,50 @@ fn inconsistent_accessors_and_nodes_never_panic() {
     assert!(loaded < mutations.len() / 2, "{loaded} of {} mutations loaded", mutations.len());
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn khr_materials_dispersion_is_read_written_and_validated() {
+    let dir = temp_dir("gltf", "dispersion");
+    let path = dir.join("dispersion.gltf");
+    minimal(|d| {
+        let prism = d.material(json!({
+            "name": "prism",
+            "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.0},
+            "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1.0}, "KHR_materials_ior": {"ior": 1.6},
+                           "KHR_materials_dispersion": {"dispersion": 0.5}}
+        }));
+        let a = d.mesh(&[[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]], &[0, 1, 2], Some(prism));
+        d.root(json!({"mesh": a}));
+    })
+    .write_gltf(&path);
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
+    let (glass, _, _) = material_where(&scene, |c| (c.z + 1.0).abs() < 1e-6);
+    let MaterialKind::Dielectric { ior, cauchy_b, .. } = glass.kind else { panic!("{:?}", glass.kind) };
+    // dispersion = 20 / V_d, so V_d = 40.
+    assert_eq!(ior, 1.6);
+    assert!((caustic_materials::abbe_from_cauchy_b(ior, cauchy_b) - 40.0).abs() < 1e-3, "{cauchy_b}");
+    // The writer stores it back, and reading the file again gives it.
+    let glb = dir.join("again.glb");
+    caustic_scene::write_glb(&scene, &glb).unwrap();
+    let again = load_safely_with(&glb, &PHOTOMETRIC).unwrap();
+    let (glass, _, _) = material_where(&again, |c| (c.z + 1.0).abs() < 1e-6);
+    let MaterialKind::Dielectric { cauchy_b: b2, .. } = glass.kind else { panic!("{:?}", glass.kind) };
+    assert!((b2 - cauchy_b).abs() < 1e-6 * cauchy_b, "{b2} against {cauchy_b}");
+    for (i, value) in [json!(-0.5), json!("strong"), json!(1000.0)].into_iter().enumerate() {
+        let path = dir.join(format!("bad{i}.gltf"));
+        minimal(|d| {
+            let prism = d.material(json!({
+                "name": "prism",
+                "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.0},
+                "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1.0},
+                               "KHR_materials_dispersion": {"dispersion": value}}
+            }));
+            let a = d.mesh(&[[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]], &[0, 1, 2], Some(prism));
+            d.root(json!({"mesh": a}));
+        })
+        .write_gltf(&path);
+        let e = load_err(&path);
+        assert!(e.contains("material `prism`"), "{value}: {e}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -406,3 +406,65 @@ fn a_mesh_file_without_triangles_is_an_error() {
     assert!(msg.contains("scene.toml") && msg.contains("points.obj") && msg.contains("no triangles"), "{msg}");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn dispersive_glass_loads_from_an_abbe_number_or_a_cauchy_coefficient() {
+    let dir = temp_dir("toml", "dispersive");
+    let path = dir.join("dispersive.toml");
+    let text = format!(
+        "{BASE}
+[materials.crown]
+type = \"dielectric\"
+ior = 1.5168
+abbe = 64.17
+
+[materials.cauchy]
+type = \"dielectric\"
+ior = 1.6
+cauchy_b = 0.01
+roughness = 0.2
+"
+    );
+    std::fs::write(&path, text).unwrap();
+    let scene = load_safely(&path).unwrap();
+    let material = |name: &str| scene.materials[scene.material_names.iter().position(|n| n == name).unwrap()];
+    let MaterialKind::Dielectric { ior, cauchy_b, .. } = material("crown").kind else { panic!() };
+    assert_eq!(ior, 1.5168);
+    // BK7: n_F - n_C = (n_d - 1) / V_d = 0.00805.
+    let (nf, nc) = (
+        caustic_materials::cauchy_ior(ior, cauchy_b, caustic_materials::LAMBDA_F_NM),
+        caustic_materials::cauchy_ior(ior, cauchy_b, caustic_materials::LAMBDA_C_NM),
+    );
+    assert!((nf - nc - 0.5168 / 64.17).abs() < 2e-6, "n_F - n_C = {}", nf - nc);
+    assert_eq!(
+        material("cauchy").kind,
+        MaterialKind::RoughDielectric { ior: 1.6, tint: Rgb::WHITE, roughness: 0.2, cauchy_b: 0.01 }
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn bad_dispersion_is_an_error_naming_the_file_and_the_material() {
+    let dir = temp_dir("toml", "bad-dispersion");
+    for (i, (body, expect)) in [
+        ("abbe = nan", "abbe NaN must be a positive finite number"),
+        ("abbe = -20.0", "abbe -20 must be a positive finite number"),
+        ("abbe = 0.0", "abbe 0 must be a positive finite number"),
+        ("abbe = 0.01", "exceeds 0.3"),
+        ("cauchy_b = -0.01", "must be a finite number >= 0"),
+        ("cauchy_b = inf", "must be a finite number >= 0"),
+        ("cauchy_b = 5.0", "exceeds 0.3"),
+        ("abbe = 30.0\ncauchy_b = 0.01", "give at most one of `abbe` and `cauchy_b`"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let path = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&path, format!("{BASE}\n[materials.prism]\ntype = \"dielectric\"\nior = 1.6\n{body}\n"))
+            .unwrap();
+        let e = load_safely(&path).expect_err(body).to_string();
+        assert!(e.contains(&format!("bad{i}.toml")) && e.contains("material `prism`"), "{body}: {e}");
+        assert!(e.contains(expect), "{body}: {e}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
