@@ -3,9 +3,9 @@
 //!
 //! The transport code is generic over [`Carrier`] and monomorphised, so the
 //! choice is made once per render: a scene without dispersive glass runs
-//! the [`Rgb`] instance, which compiles to the same loop as plain RGB code
-//! (every method is the identity or one multiplication), and no ray ever
-//! asks which carrier it has.
+//! the [`Rgb`] instance, whose methods are each the identity or one
+//! multiplication (the operations of plain RGB code), and no ray ever asks
+//! which carrier it has.
 //!
 //! A [`Spectral`] path carries RGB until it first meets glass, and there
 //! draws its wavelength `lambda` from the visible-importance density `p`.
