@@ -358,7 +358,7 @@ fn check_test_scene(scene: &Scene) {
     // placed by translation and scale.
     let (glass, lo, hi) =
         material_where(scene, |c| c.x > 0.45 && c.x < 1.55 && c.y > 0.0 && c.y < 1.0 + 1e-5 && c.z.abs() < 0.55);
-    assert_eq!(glass.kind, MaterialKind::Dielectric { ior: 1.33, tint: Rgb::new(0.9, 1.0, 0.95) });
+    assert_eq!(glass.kind, MaterialKind::Dielectric { ior: 1.33, tint: Rgb::new(0.9, 1.0, 0.95), cauchy_b: 0.0 });
     assert!(close(lo, Vec3::new(0.5, 0.0, -0.5)) && close(hi, Vec3::new(1.5, 1.0, 0.5)), "{lo} {hi}");
 
     // Mirror: the child's translation, then the parent's scale of 2 and
@@ -509,7 +509,10 @@ fn rough_metal_and_rough_transmission_map_to_the_glossy_materials() {
     let f0 = caustic_materials::fresnel::conductor_rgb(1.0, eta, k);
     assert!((f0 - Rgb::new(0.9, 0.6, 0.3)).map(f32::abs).max_component() < 1e-3, "{f0:?}");
     let (glass, _, _) = material_where(&scene, |c| (c.z + 2.0).abs() < 1e-6);
-    assert_eq!(glass.kind, MaterialKind::RoughDielectric { ior: 1.33, tint: Rgb::WHITE, roughness: 0.25 });
+    assert_eq!(
+        glass.kind,
+        MaterialKind::RoughDielectric { ior: 1.33, tint: Rgb::WHITE, roughness: 0.25, cauchy_b: 0.0 }
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -894,5 +897,52 @@ fn inconsistent_accessors_and_nodes_never_panic() {
     // Most mutations are fatal; a few (a view-less accessor, no scenes) are
     // repaired with a warning.
     assert!(loaded < mutations.len() / 2, "{loaded} of {} mutations loaded", mutations.len());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn khr_materials_dispersion_is_read_written_and_validated() {
+    let dir = temp_dir("gltf", "dispersion");
+    let path = dir.join("dispersion.gltf");
+    minimal(|d| {
+        let prism = d.material(json!({
+            "name": "prism",
+            "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.0},
+            "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1.0}, "KHR_materials_ior": {"ior": 1.6},
+                           "KHR_materials_dispersion": {"dispersion": 0.5}}
+        }));
+        let a = d.mesh(&[[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]], &[0, 1, 2], Some(prism));
+        d.root(json!({"mesh": a}));
+    })
+    .write_gltf(&path);
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
+    let (glass, _, _) = material_where(&scene, |c| (c.z + 1.0).abs() < 1e-6);
+    let MaterialKind::Dielectric { ior, cauchy_b, .. } = glass.kind else { panic!("{:?}", glass.kind) };
+    // dispersion = 20 / V_d, so V_d = 40.
+    assert_eq!(ior, 1.6);
+    assert!((caustic_materials::abbe_from_cauchy_b(ior, cauchy_b) - 40.0).abs() < 1e-3, "{cauchy_b}");
+    // The writer stores it back, and reading the file again gives it.
+    let glb = dir.join("again.glb");
+    caustic_scene::write_glb(&scene, &glb).unwrap();
+    let again = load_safely_with(&glb, &PHOTOMETRIC).unwrap();
+    let (glass, _, _) = material_where(&again, |c| (c.z + 1.0).abs() < 1e-6);
+    let MaterialKind::Dielectric { cauchy_b: b2, .. } = glass.kind else { panic!("{:?}", glass.kind) };
+    assert!((b2 - cauchy_b).abs() < 1e-6 * cauchy_b, "{b2} against {cauchy_b}");
+    for (i, value) in [json!(-0.5), json!("strong"), json!(1000.0)].into_iter().enumerate() {
+        let path = dir.join(format!("bad{i}.gltf"));
+        minimal(|d| {
+            let prism = d.material(json!({
+                "name": "prism",
+                "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.0},
+                "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1.0},
+                               "KHR_materials_dispersion": {"dispersion": value}}
+            }));
+            let a = d.mesh(&[[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]], &[0, 1, 2], Some(prism));
+            d.root(json!({"mesh": a}));
+        })
+        .write_gltf(&path);
+        let e = load_err(&path);
+        assert!(e.contains("material `prism`"), "{value}: {e}");
+    }
     let _ = std::fs::remove_dir_all(dir);
 }
