@@ -30,7 +30,6 @@
 use caustic_geometry::AccelBackend;
 use caustic_render::{render, Image, Integrator, PhotonMappingSettings, RenderOptions, Silent};
 use caustic_scene::LoadOptions;
-use caustic_tests::all_valid;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
@@ -56,7 +55,10 @@ fn render_image(path: &Path, accel: AccelBackend, max_depth: u32, seed: u64) -> 
         ..Default::default()
     };
     let image = render(&scene, &options, &mut Silent, &AtomicBool::new(false)).expect("render").image;
-    assert!(all_valid(&image), "{} with {accel:?}", path.display());
+    // Spectral transport (the prism) estimates linear sRGB one wavelength at a
+    // time, and a single wavelength lies outside the sRGB gamut, so pixels may
+    // be negative there; they must still be finite.
+    assert!(image.pixels.iter().all(|p| p.is_finite()), "{} with {accel:?}", path.display());
     image
 }
 

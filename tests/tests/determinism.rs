@@ -67,7 +67,10 @@ fn every_reference_scene_renders_bit_identically_at_one_and_two_threads() {
             if integrator != Integrator::Pt {
                 assert!(img.pixels.iter().any(|p| p.average() > 0.0), "{}: {integrator:?} black", path.display());
             }
-            assert!(img.pixels.iter().all(|p| p.is_valid()), "{}: {integrator:?} non-finite", path.display());
+            // Finite, but not necessarily non-negative: spectral transport (the
+            // prism) estimates sRGB one wavelength at a time, and one wavelength
+            // lies outside the sRGB gamut.
+            assert!(img.pixels.iter().all(|p| p.is_finite()), "{}: {integrator:?} non-finite", path.display());
         }
     }
     std::fs::remove_dir_all(&dir).ok();
