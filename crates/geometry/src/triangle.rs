@@ -15,30 +15,7 @@ pub struct TriangleHit {
 /// hit, so they cannot produce NaN normals downstream.
 #[inline(always)]
 pub fn intersect_triangle(o: Vec3, d: Vec3, t_max: f32, p0: Vec3, p1: Vec3, p2: Vec3) -> Option<TriangleHit> {
-    let e1 = p1 - p0;
-    let e2 = p2 - p0;
-    let pv = d.cross(e2);
-    let det = e1.dot(pv);
-    if det == 0.0 || !det.is_finite() {
-        return None;
-    }
-    let inv_det = 1.0 / det;
-    let tv = o - p0;
-    let b1 = tv.dot(pv) * inv_det;
-    if !(0.0..=1.0).contains(&b1) {
-        return None;
-    }
-    let qv = tv.cross(e1);
-    let b2 = d.dot(qv) * inv_det;
-    if b2 < 0.0 || b1 + b2 > 1.0 {
-        return None;
-    }
-    let t = e2.dot(qv) * inv_det;
-    if t > 0.0 && t < t_max {
-        Some(TriangleHit { t, b1, b2 })
-    } else {
-        None
-    }
+    intersect_triangle_edges(o.into(), d.into(), t_max, p0.into(), (p1 - p0).into(), (p2 - p0).into())
 }
 
 /// The test of [`intersect_triangle`] for a triangle stored as its first
