@@ -7,7 +7,7 @@
 //! | `regress [--quick] [SCENE...]` | renders each scene with a small fixed budget and compares it with its reference |
 //! | `converge SCENE... \| --all` | error against time and photons for every method, plots and tables |
 //! | `export [SCENE...]` | writes each reference scene as binary glTF beside it |
-//! | `bench [--quick]` | every benchmark, short, in one process, into `docs/performance.md` |
+//! | `bench [--quick] [--effects]` | every benchmark, short, in one process, into `docs/performance.md` |
 
 mod bench;
 mod common;
@@ -30,7 +30,7 @@ tasks:
           [--methods ppm,sppm,pppm,pm,pt] [--seconds T] [--photons N]
           [--out DIR] [--report FILE]
   export [SCENE...]               write the reference scenes as glTF (scene.glb)
-  bench [--quick]                 every benchmark, short, into docs/performance.md";
+  bench [--quick] [--effects]     every benchmark, short, into docs/performance.md";
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
