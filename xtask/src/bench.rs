@@ -209,7 +209,11 @@ fn effects_cost(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<V
         ("before", base_target.join("release/examples/photon_profile")),
         ("after", root.join("target/release/examples/photon_profile")),
     ];
-    let (rounds, photons) = if quick { (3, 100_000u64) } else { (7, 400_000u64) };
+    let (rounds, photons) = if quick { (3, 200_000u64) } else { (5, 2_000_000u64) };
+    let valgrind = Command::new("valgrind").arg("--version").output().is_ok_and(|o| o.status.success());
+    if !valgrind {
+        eprintln!("bench: effects: valgrind is not installed, so instructions are not counted");
+    }
     let mut rows = Vec::new();
     for scene in EFFECTS_SCENES {
         let mut rates = [Vec::new(), Vec::new()];
@@ -234,19 +238,25 @@ fn effects_cost(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<V
                 deposits[i] = dep;
             }
         }
-        let median = |v: &[f64]| {
-            let mut v = v.to_vec();
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
+        // Load elsewhere only ever slows a run down, so the best run of each program is the figure to compare.
+        let best = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
         let paired: Vec<f64> = rates[1].iter().zip(&rates[0]).map(|(a, b)| a / b).collect();
+        let instructions = if valgrind {
+            let per_photon = |program: &Path| instructions_per_photon(program, scene);
+            let (b, a) = (per_photon(&programs[0].1)?, per_photon(&programs[1].1)?);
+            eprintln!("bench: effects: {scene}: {b:.0} instructions per photon before, {a:.0} after");
+            json!({ "before": b, "after": a, "ratio": a / b })
+        } else {
+            Value::Null
+        };
         rows.push(json!({
             "scene": scene,
+            "instructions_per_photon": instructions,
             "photons_per_run": photons,
             "rounds": rounds,
-            "before_mphotons_per_second": median(&rates[0]),
-            "after_mphotons_per_second": median(&rates[1]),
-            "median_paired_ratio": median(&paired),
+            "before_mphotons_per_second": best(&rates[0]),
+            "after_mphotons_per_second": best(&rates[1]),
+            "ratio_of_best": best(&rates[1]) / best(&rates[0]),
             "min_paired_ratio": paired.iter().copied().fold(f64::INFINITY, f64::min),
             "max_paired_ratio": paired.iter().copied().fold(0.0, f64::max),
             "before_deposits": deposits[0],
@@ -254,6 +264,28 @@ fn effects_cost(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<V
         }));
     }
     Ok(json!({ "baseline": EFFECTS_BASELINE, "patch": EFFECTS_BASELINE_PATCH, "scenes": rows }))
+}
+
+/// Instructions per emitted photon of `program` on `scene`, counted by callgrind, which does not depend on the
+/// machine's load: the difference between 60,000 and 20,000 photons, which leaves out loading and the BVH build.
+fn instructions_per_photon(program: &Path, scene: &str) -> Result<f64> {
+    let count = |photons: u64| -> Result<f64> {
+        let out = Command::new("valgrind")
+            .args(["--tool=callgrind", "--callgrind-out-file=/dev/null"])
+            .arg(program)
+            .args([scene, &photons.to_string(), "1"])
+            .output()
+            .context("cannot run valgrind")?;
+        let text = String::from_utf8_lossy(&out.stderr);
+        if !out.status.success() {
+            bail!("callgrind of {} failed: {text}", program.display());
+        }
+        text.lines()
+            .find_map(|l| l.split_once("Collected :").map(|(_, n)| n.trim().to_string()))
+            .and_then(|n| n.parse::<f64>().ok())
+            .with_context(|| format!("no instruction count in callgrind's output: {text}"))
+    };
+    Ok((count(60_000)? - count(20_000)?) / 40_000.0)
 }
 
 /// Runs `cmd` with `input` on its standard input.
@@ -425,28 +457,35 @@ fn tables(doc: &Value) -> String {
             "\nThe cost of the effects (glossy materials, sppm, depth of field, dispersion) in scenes that use none of \
              them: million photons emitted per second on one thread, tracing and depositing, by this tree and by \
              {} (the tree before the effects) with the leaf layout of {} applied. The two programs run in \
-             alternation; the ratio is the median of the rounds' after/before ratios, with their range.\n",
+             alternation, and the best run of each is kept; the range is that of the rounds' after/before ratios. \
+             The instructions per photon are callgrind's counts at 60,000 minus 20,000 photons, which do not depend \
+             on the machine's load.\n",
             e["baseline"].as_str().unwrap_or("?"),
             e["patch"].as_str().unwrap_or("?"),
         );
         s.push_str(
-            "| scene | photons per run | rounds | before | after | after / before | range | deposits before, after |\n",
+            "| scene | photons per run | rounds | before | after | after / before | range | deposits before, after \
+             | instructions per photon before, after (ratio) |\n",
         );
-        s.push_str("|---|---|---|---|---|---|---|---|\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|\n");
         for row in rows {
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3}-{:.3} | {}, {} |",
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3}-{:.3} | {}, {} | {} |",
                 row["scene"].as_str().unwrap_or("?"),
                 row["photons_per_run"],
                 row["rounds"],
                 f(row, "before_mphotons_per_second"),
                 f(row, "after_mphotons_per_second"),
-                f(row, "median_paired_ratio"),
+                f(row, "ratio_of_best"),
                 f(row, "min_paired_ratio"),
                 f(row, "max_paired_ratio"),
                 row["before_deposits"],
                 row["after_deposits"],
+                match &row["instructions_per_photon"] {
+                    Value::Null => "not counted (no valgrind)".to_string(),
+                    c => format!("{:.0}, {:.0} ({:.3}x)", f(c, "before"), f(c, "after"), f(c, "ratio")),
+                },
             );
         }
     }
