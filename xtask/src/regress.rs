@@ -59,12 +59,13 @@ pub fn run(args: &[String]) -> Result<()> {
             if verdict != "pass" {
                 failed += 1;
             }
-            let threshold = check.threshold.map_or("-".to_string(), |t| format!("{t:.5}"));
+            let threshold = check.threshold.map_or("-".to_string(), figure);
             let row = format!(
-                "| {} | {} | {} | {seconds:.1} | {err:.5} | {threshold} | {verdict} |",
+                "| {} | {} | {} | {seconds:.1} | {} | {threshold} | {verdict} |",
                 scene.name,
                 check.budget.method,
                 check.budget.describe(),
+                figure(err),
             );
             eprintln!("{row}");
             rows.push(row);
@@ -117,13 +118,23 @@ fn calibration(
     for &seed in &seeds {
         let (image, _, _) = render(loaded, check, seed)?;
         let v = common::relmse(&image, reference)?;
-        eprintln!("  {} {} seed {seed}: relMSE {v:.5}", scene.name, check.budget.describe());
+        eprintln!("  {} {} seed {seed}: relMSE {}", scene.name, check.budget.describe(), figure(v));
         values.push(v);
     }
     let n = values.len() as f64;
     let mean = values.iter().sum::<f64>() / n;
     let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
     Ok(Calibration { seeds, relmse: values, mean, std_dev: var.sqrt(), commit: common::commit() })
+}
+
+/// A relMSE for a table: five decimals, or three significant digits for one below 0.001 (a scene that is
+/// mostly black, such as prism, has errors of 1e-5).
+fn figure(v: f64) -> String {
+    if v != 0.0 && v.abs() < 1e-3 {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.5}")
+    }
 }
 
 /// Rounds up to three significant digits, so the JSON stays readable.
