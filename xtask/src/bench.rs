@@ -209,7 +209,7 @@ fn effects_cost(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<V
         ("before", base_target.join("release/examples/photon_profile")),
         ("after", root.join("target/release/examples/photon_profile")),
     ];
-    let (rounds, photons) = if quick { (3, 200_000u64) } else { (5, 2_000_000u64) };
+    let (rounds, photons) = if quick { (3, 200_000u64) } else { (9, 1_000_000u64) };
     let valgrind = Command::new("valgrind").arg("--version").output().is_ok_and(|o| o.status.success());
     if !valgrind {
         eprintln!("bench: effects: valgrind is not installed, so instructions are not counted");
@@ -240,7 +240,8 @@ fn effects_cost(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<V
         }
         // Load elsewhere only ever slows a run down, so the best run of each program is the figure to compare.
         let best = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
-        let paired: Vec<f64> = rates[1].iter().zip(&rates[0]).map(|(a, b)| a / b).collect();
+        let mut paired: Vec<f64> = rates[1].iter().zip(&rates[0]).map(|(a, b)| a / b).collect();
+        paired.sort_by(f64::total_cmp);
         let instructions = if valgrind {
             let per_photon = |program: &Path| instructions_per_photon(program, scene);
             let (b, a) = (per_photon(&programs[0].1)?, per_photon(&programs[1].1)?);
@@ -257,8 +258,9 @@ fn effects_cost(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<V
             "before_mphotons_per_second": best(&rates[0]),
             "after_mphotons_per_second": best(&rates[1]),
             "ratio_of_best": best(&rates[1]) / best(&rates[0]),
-            "min_paired_ratio": paired.iter().copied().fold(f64::INFINITY, f64::min),
-            "max_paired_ratio": paired.iter().copied().fold(0.0, f64::max),
+            "median_paired_ratio": paired[paired.len() / 2],
+            "min_paired_ratio": paired[0],
+            "max_paired_ratio": paired[paired.len() - 1],
             "before_deposits": deposits[0],
             "after_deposits": deposits[1],
         }));
@@ -457,27 +459,29 @@ fn tables(doc: &Value) -> String {
             "\nThe cost of the effects (glossy materials, sppm, depth of field, dispersion) in scenes that use none of \
              them: million photons emitted per second on one thread, tracing and depositing, by this tree and by \
              {} (the tree before the effects) with the leaf layout of {} applied. The two programs run in \
-             alternation, and the best run of each is kept; the range is that of the rounds' after/before ratios. \
+             alternation; the first ratio is that of the best run of each, the second the median of the rounds' \
+             after/before ratios, with their range. \
              The instructions per photon are callgrind's counts at 60,000 minus 20,000 photons, which do not depend \
              on the machine's load.\n",
             e["baseline"].as_str().unwrap_or("?"),
             e["patch"].as_str().unwrap_or("?"),
         );
         s.push_str(
-            "| scene | photons per run | rounds | before | after | after / before | range | deposits before, after \
+            "| scene | photons per run | rounds | before | after | after / before, best runs | median of rounds (range) | deposits before, after \
              | instructions per photon before, after (ratio) |\n",
         );
         s.push_str("|---|---|---|---|---|---|---|---|---|\n");
         for row in rows {
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3}-{:.3} | {}, {} | {} |",
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} ({:.3}-{:.3}) | {}, {} | {} |",
                 row["scene"].as_str().unwrap_or("?"),
                 row["photons_per_run"],
                 row["rounds"],
                 f(row, "before_mphotons_per_second"),
                 f(row, "after_mphotons_per_second"),
                 f(row, "ratio_of_best"),
+                f(row, "median_paired_ratio"),
                 f(row, "min_paired_ratio"),
                 f(row, "max_paired_ratio"),
                 row["before_deposits"],
