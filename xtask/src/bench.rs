@@ -495,3 +495,17 @@ fn tables(doc: &Value) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_profile;
+
+    #[test]
+    fn reads_the_rate_and_deposits_of_photon_profile() {
+        let line = "cornell-area: 1000000 photons, 1705515 deposits, 1.019 s, 0.981 M photons/s on one thread\n";
+        assert_eq!(parse_profile(line), Some((0.981, 1_705_515)));
+        // Only one-thread lines are comparisons of the photon pass.
+        assert_eq!(parse_profile("x: 10 photons, 5 deposits, 1.0 s, 2.0 M photons/s on 2 threads"), None);
+        assert_eq!(parse_profile("no figures here"), None);
+    }
+}

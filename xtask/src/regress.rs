@@ -145,3 +145,16 @@ fn round_up(v: f64) -> f64 {
     let scale = 10f64.powi(2 - v.log10().floor() as i32);
     (v * scale).ceil() / scale
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{figure, round_up};
+
+    #[test]
+    fn small_errors_keep_three_significant_digits() {
+        assert_eq!(figure(0.00443), "0.00443");
+        assert_eq!(figure(5.848e-6), "5.85e-6");
+        assert_eq!(figure(0.0), "0.00000");
+        assert_eq!(round_up(6.2106e-6), 6.22e-6);
+    }
+}
