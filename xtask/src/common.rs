@@ -190,6 +190,16 @@ pub fn suite_scenes(only: &[String]) -> Result<Vec<SuiteScene>> {
 /// Fraction of pixels, those with the largest errors, left out of [`relmse`].
 pub const OUTLIER_FRACTION: f64 = 0.001;
 
+/// A relMSE for a table: `decimals` decimals, or three significant digits for one below 0.001 (a scene that is
+/// mostly black, such as prism, has errors of 1e-5).
+pub fn figure(v: f64, decimals: usize) -> String {
+    if v != 0.0 && v.abs() < 1e-3 {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.decimals$}")
+    }
+}
+
 /// Relative mean squared error of `image` against `reference`: the per-pixel
 /// error is the mean over the three channels of (a - b)^2 / (b^2 + 0.01), and
 /// relMSE is its mean over the pixels, leaving out the 0.1% of pixels with

@@ -395,7 +395,11 @@ fn crop_panel(path: &Path, crop: [u32; 4], reference: &Image, runs: &[MethodRun]
     let mut tiles: Vec<(&Image, String, String)> = vec![(reference, "reference".into(), String::new())];
     for r in runs {
         let err = common::relmse(&r.image, reference).unwrap_or(f64::NAN);
-        tiles.push((&r.image, format!("{} {:.0} s", r.method, r.image_seconds), format!("relMSE {err:.4}")));
+        tiles.push((
+            &r.image,
+            format!("{} {:.0} s", r.method, r.image_seconds),
+            format!("relMSE {}", common::figure(err, 4)),
+        ));
     }
     for (i, (img, _, _)) in tiles.iter().enumerate() {
         let ox = pad + i as u32 * (tw + pad);
@@ -532,8 +536,10 @@ the process CPU seconds, which depend less on other load on the machine.\n",
         write!(s, "| {} |", r.name)?;
         for m in &r.runs {
             match (at_t(m), ppm) {
-                (Some(e), Some(p)) if m.method != "ppm" && p > 0.0 => write!(s, " {e:.4} ({:.1}x) |", e / p)?,
-                (Some(e), _) => write!(s, " {e:.4} |")?,
+                (Some(e), Some(p)) if m.method != "ppm" && p > 0.0 => {
+                    write!(s, " {} ({:.1}x) |", common::figure(e, 4), e / p)?
+                }
+                (Some(e), _) => write!(s, " {} |", common::figure(e, 4))?,
                 (None, _) => write!(s, " - |")?,
             }
         }

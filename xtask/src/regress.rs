@@ -59,13 +59,13 @@ pub fn run(args: &[String]) -> Result<()> {
             if verdict != "pass" {
                 failed += 1;
             }
-            let threshold = check.threshold.map_or("-".to_string(), figure);
+            let threshold = check.threshold.map_or("-".to_string(), |t| common::figure(t, 5));
             let row = format!(
                 "| {} | {} | {} | {seconds:.1} | {} | {threshold} | {verdict} |",
                 scene.name,
                 check.budget.method,
                 check.budget.describe(),
-                figure(err),
+                common::figure(err, 5),
             );
             eprintln!("{row}");
             rows.push(row);
@@ -118,23 +118,13 @@ fn calibration(
     for &seed in &seeds {
         let (image, _, _) = render(loaded, check, seed)?;
         let v = common::relmse(&image, reference)?;
-        eprintln!("  {} {} seed {seed}: relMSE {}", scene.name, check.budget.describe(), figure(v));
+        eprintln!("  {} {} seed {seed}: relMSE {}", scene.name, check.budget.describe(), common::figure(v, 5));
         values.push(v);
     }
     let n = values.len() as f64;
     let mean = values.iter().sum::<f64>() / n;
     let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
     Ok(Calibration { seeds, relmse: values, mean, std_dev: var.sqrt(), commit: common::commit() })
-}
-
-/// A relMSE for a table: five decimals, or three significant digits for one below 0.001 (a scene that is
-/// mostly black, such as prism, has errors of 1e-5).
-fn figure(v: f64) -> String {
-    if v != 0.0 && v.abs() < 1e-3 {
-        format!("{v:.2e}")
-    } else {
-        format!("{v:.5}")
-    }
 }
 
 /// Rounds up to three significant digits, so the JSON stays readable.
@@ -148,13 +138,15 @@ fn round_up(v: f64) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::{figure, round_up};
+    use super::round_up;
+    use crate::common::figure;
 
     #[test]
     fn small_errors_keep_three_significant_digits() {
-        assert_eq!(figure(0.00443), "0.00443");
-        assert_eq!(figure(5.848e-6), "5.85e-6");
-        assert_eq!(figure(0.0), "0.00000");
+        assert_eq!(figure(0.00443, 5), "0.00443");
+        assert_eq!(figure(5.848e-6, 5), "5.85e-6");
+        assert_eq!(figure(1.414e-5, 4), "1.41e-5");
+        assert_eq!(figure(0.0, 5), "0.00000");
         assert_eq!(round_up(6.2106e-6), 6.22e-6);
     }
 }
