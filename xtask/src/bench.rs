@@ -86,15 +86,9 @@ pub fn bench(args: &[String]) -> Result<()> {
 fn memory(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<Value> {
     // The same features as the benches, so that cargo reuses their build.
     let features: &[&str] = if embree { &["--features", "embree"] } else { &[] };
-    let status = Command::new(cargo)
-        .current_dir(root)
-        .args(["build", "--release", "-q", "-p", "caustic-cli"])
-        .args(features)
-        .status()
-        .context("cannot build caustic")?;
-    if !status.success() {
-        bail!("building caustic failed with {status}");
-    }
+    crate::run(
+        Command::new(cargo).current_dir(root).args(["build", "--release", "-q", "-p", "caustic-cli"]).args(features),
+    )?;
     let photons: u64 = if quick { 50_000 } else { 200_000 };
     let scene = root.join("scenes/cornell-area/scene.toml");
     let mut rows = Vec::new();
@@ -195,12 +189,7 @@ fn effects_cost(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<V
         if let Some(t) = target {
             cmd.env("CARGO_TARGET_DIR", t);
         }
-        eprintln!("bench: effects: building photon_profile in {}", dir.display());
-        let status = cmd.status().with_context(|| format!("cannot run {cmd:?}"))?;
-        if !status.success() {
-            bail!("{cmd:?} failed with {status}");
-        }
-        Ok(())
+        crate::run(&mut cmd)
     };
     let base_target = base_dir.join("target");
     build(&tree, Some(&base_target))?;
