@@ -1,6 +1,5 @@
 //! Throughput of the passes: photon tracing with deposits on the default
-//! scene and on cornell-area at one and two threads, the point grid's build
-//! and the gather, a whole ppm pass at one and two threads, the eye pass,
+//! scene and on cornell-area at one and two threads, the gather, a whole ppm pass at one and two threads, the eye pass,
 //! and one path-traced sample per pixel.
 //!
 //! Keep runs short on a shared machine, e.g.
@@ -47,8 +46,6 @@ fn grid_and_gather(c: &mut Criterion) {
     let mut bench = PassBench::new("cornell-area", 100_000, 128);
     let mut g = c.benchmark_group("estimator");
     g.sample_size(10);
-    g.throughput(Throughput::Elements(bench.points() as u64));
-    g.bench_function("grid_build_cornell_area_128x128_spp4", |b| b.iter(|| bench.build_grid()));
     g.throughput(Throughput::Elements(bench.photons.len() as u64));
     g.bench_function("gather_cornell_area_100k", |b| b.iter(|| bench.gather()));
     g.finish();

@@ -7,7 +7,7 @@
 //! turn within each repetition and the best repetition of each is kept, so a
 //! burst of load elsewhere on the machine affects them alike.
 
-use caustic_estimator::{Gatherer, Photon, PointGrid, ProgressiveStats};
+use caustic_estimator::{Gatherer, Photon, ProgressiveStats};
 use caustic_geometry::{procedural, Accel, AccelBackend, Sphere};
 use caustic_math::{Mat4, Ray, Vec2, Vec3};
 use caustic_render::{render, Integrator, PhotonMappingSettings, RenderOptions, Silent};
@@ -235,27 +235,25 @@ pub struct PassFigures {
     /// Photons emitted per pass, and deposits stored from them.
     pub photons_per_pass: u64,
     pub deposits_per_pass: usize,
-    /// Measurement points the grid holds.
+    /// Measurement points.
     pub points: usize,
-    pub grid_build_ms: f64,
+    /// One pass's gather: sorting the photons and every point's search and sum.
     pub gather_ms: f64,
-    /// A whole ppm pass (photons, grid, gather, statistics), the median of a
+    /// A whole ppm pass (photons, gather, statistics), the median of a
     /// short render's passes.
     pub ppm_pass_ms: f64,
 }
 
 /// The state of a photon-mapping pass on one scene, set up once: the eye
 /// pass's measurement points with their initial radii, and the buffers of
-/// the photon tracer, the grid and the gather.
+/// the photon tracer and the gather.
 pub struct PassBench {
     pub scene: Scene,
     pub photon_settings: PhotonSettings,
     tracer: PhotonTracer<Photon>,
     pub photons: Vec<Photon>,
     points: MeasurementPoints,
-    r2: Vec<f64>,
     stats: ProgressiveStats,
-    grid: PointGrid,
     gatherer: Gatherer,
     m: Vec<u32>,
     phi: Vec<[f64; 3]>,
@@ -264,30 +262,28 @@ pub struct PassBench {
 impl PassBench {
     /// Reference scene `name` at `side x side` pixels with 4 measurement
     /// points per pixel, and `photons` photons per pass; traces one pass so
-    /// that the grid and gather have photons.
+    /// that the gather has photons.
     pub fn new(name: &str, photons: u64, side: u32) -> Self {
         let mut scene = reference_scene(name, AccelBackend::Obvhs);
         scene.camera.width = side;
         scene.camera.height = side;
         let eye = EyeSettings { spp: 4, max_depth: 64, seed: 1 };
         let (points, _) = trace_measurement_points(&scene, &eye);
-        let r2: Vec<f64> = caustic_render::initial_radii(&scene, &points, None).iter().map(|r| r * r).collect();
+        // The automatic initial radii, squared, as a render's first pass has them.
+        let r2 = caustic_render::initial_radii(&scene, &points, None);
         let n = points.position.len();
         let mut b = Self {
             photon_settings: PhotonSettings { photons_per_pass: photons, max_depth: 64, rr_depth: 0, seed: 1 },
             scene,
             tracer: PhotonTracer::default(),
             photons: Vec::new(),
-            stats: ProgressiveStats::from_radii(r2.clone()),
+            stats: ProgressiveStats::from_radii(r2),
             points,
-            r2,
-            grid: PointGrid::new(),
             gatherer: Gatherer::new(),
             m: vec![0; n],
             phi: vec![[0.0; 3]; n],
         };
         b.trace_photons(0);
-        b.build_grid();
         b
     }
 
@@ -303,26 +299,15 @@ impl PassBench {
         self.photons.len()
     }
 
-    /// Builds the point grid over the points' gather spheres.
-    pub fn build_grid(&mut self) {
-        self.grid.build(&self.points.position, &self.r2);
-    }
-
     /// Gathers the photons of the last pass into the points.
     pub fn gather(&mut self) {
-        let f = &self.points.f;
-        let weight = |i: u32, ph: &Photon| {
-            let fi = f[i as usize];
-            [fi.r * ph.flux[0], fi.g * ph.flux[1], fi.b * ph.flux[2]]
-        };
         let p = &self.points;
         self.gatherer.gather(
-            &self.grid,
             &p.position,
             &p.normal,
-            &self.stats,
-            &self.photons,
-            weight,
+            &self.stats.r2,
+            &p.f,
+            std::slice::from_ref(&self.photons),
             &mut self.m,
             &mut self.phi,
         );
@@ -347,7 +332,7 @@ impl PassBench {
     }
 }
 
-/// Photon tracing, the point grid and the gather, and whole ppm passes on
+/// Photon tracing, the gather, and whole ppm passes on
 /// reference scene `name` with `threads` threads; the best of `reps` runs of
 /// each, and the median pass of a render of `2 reps + 1` passes.
 pub fn measure_passes(name: &str, threads: usize, photons: u64, side: u32, reps: usize) -> PassFigures {
@@ -367,7 +352,6 @@ pub fn measure_passes(name: &str, threads: usize, photons: u64, side: u32, reps:
             pass += 1;
             b.trace_photons(pass);
         });
-        let grid_s = best(&mut || b.build_grid());
         let gather_s = best(&mut || b.gather());
         let mut pass_s = b.ppm_passes(1 + 2 * reps.max(1) as u64, threads);
         pass_s.sort_by(f64::total_cmp);
@@ -378,7 +362,6 @@ pub fn measure_passes(name: &str, threads: usize, photons: u64, side: u32, reps:
             photons_per_pass: photons,
             deposits_per_pass: b.photons.len(),
             points: b.points(),
-            grid_build_ms: grid_s * 1e3,
             gather_ms: gather_s * 1e3,
             ppm_pass_ms: pass_s.get(pass_s.len() / 2).copied().unwrap_or(0.0) * 1e3,
         }

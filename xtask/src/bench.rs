@@ -440,24 +440,23 @@ fn tables(doc: &Value) -> String {
     }
     s.push_str(
         "\nPhoton-mapping passes on cornell-area with the obvhs CWBVH: photons emitted per second (tracing and \
-         depositing), the point grid's build and one pass's gather, and the median whole ppm pass of a short render. \
+         depositing), one pass's gather (sorting the photons, then every point's search and sum), and the median whole ppm pass of a short render. \
          In brackets: the ratio to one thread (the speed-up for photons per second, the time for the rest).\n\n",
     );
-    s.push_str("| threads | photons per pass | deposits | points | million photons/s | grid build ms | gather ms | ppm pass ms |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| threads | photons per pass | deposits | points | million photons/s | gather ms | ppm pass ms |\n");
+    s.push_str("|---|---|---|---|---|---|---|\n");
     let passes = r["passes"].as_array().unwrap_or(&empty);
     let one = passes.iter().find(|p| p["threads"] == 1);
     for p in passes {
         let base = one.unwrap_or(p);
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} |",
             p["threads"],
             p["photons_per_pass"],
             p["deposits_per_pass"],
             p["points"],
             with_ratio(f(p, "photons_per_second") / 1e6, f(base, "photons_per_second") / 1e6),
-            with_ratio(f(p, "grid_build_ms"), f(base, "grid_build_ms")),
             with_ratio(f(p, "gather_ms"), f(base, "gather_ms")),
             with_ratio(f(p, "ppm_pass_ms"), f(base, "ppm_pass_ms")),
         );

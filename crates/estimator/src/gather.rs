@@ -1,42 +1,67 @@
 //! Deterministic parallel gather of one pass's photons into the measurement points.
 //!
-//! The gather runs in two phases whose results do not depend on how rayon schedules them.
-//! First a counting sort files every photon, in photon order, under the grid bucket that holds it in each level of
-//! the [`PointGrid`], as a packed copy of the photon data the acceptance test reads.
-//! Then every point, in parallel over fixed point chunks, scans the photons filed under its own buckets, keeps those
-//! that pass the acceptance rule, puts them in photon order and sums them in that order.
-//! Each point's sum depends only on its own inputs, so the sums are bit-identical for any number of threads.
+//! The photons of a pass are sorted once along a Morton (Z-order) curve of a uniform grid over the measurement
+//! points' gather boxes, 2^21 cells a side, and copied in that order into packed arrays of what the gather reads.
+//! Any cube of 2^k x 2^k x 2^k cells aligned to its size then holds a contiguous run of the sorted photons, found by
+//! two binary searches, so every level of a hierarchy of grids with cells of 2^k base cells is available at once,
+//! from one sorted copy.
+//! Every point, in parallel over fixed point chunks, picks the level whose cells are just large enough for its box
+//! c +- R to overlap at most two of them per axis, scans the photons of those at most eight cells, and sums the flux
+//! of those that pass the acceptance rule in sorted order.
+//! The order is a function of the photons alone (ties in the Morton key are broken by photon index), and each
+//! point's sum depends only on its own inputs, so the sums are bit-identical for any number of threads.
 //!
-//! Earlier versions searched per photon: each photon visited the points of its bucket, recorded the accepted
-//! (point, photon) pairs, and a sequential counting sort grouped the pairs by point before the sums.
-//! Consecutive photons land in unrelated buckets, so every candidate was a cache miss into the point arrays, and the
-//! pair buffer and its sort cost as much again.
-//! Consecutive points, in contrast, are screen neighbours that share their buckets, so a chunk of points reuses the
-//! same filed photons from cache, no pairs are stored, and no global sort is needed.
-//! On the synthetic gather benchmark (`examples/gather_bench.rs`: 1 M points, 330 k photons, about 50 accepted per
-//! photon) the gather went from 18.3 to 2.3 us per photon on one thread and from 18.0 to 1.3 us on two, with
-//! unchanged bits.
+//! Earlier versions filed a copy of every photon under a hash bucket in each level of a multi-level hash grid built
+//! over the points each pass, and every point then merged the accepted photon indices of its buckets back into
+//! photon order and read the photons again to sum them.
+//! On a 512 x 512 render with four points per pixel (`scenes/cornell-point`, 1.16 M points, 1.9 M photon deposits
+//! a pass), the points spread over four levels, so every photon was copied about four times; the grid build, the
+//! filing and the gather took 0.08, 0.5 and 0.65 s a pass on two threads, 1.9 times the tracing of the photons.
 
-use caustic_math::Vec3;
+use caustic_math::{is_finite3, Rgb, Vec3};
 use rayon::prelude::*;
 
-use crate::grid::{PointGrid, NO_BUCKET};
 use crate::stats::ProgressiveStats;
 
 /// Photons per work item of the photon-centric search that earlier versions of the gather ran.
 ///
-/// The gather now works per point and its result depends on no chunking; the constant remains for callers that size
+/// The gather works per point and its result depends on no chunking; the constant remains for callers that size
 /// photon batches by it.
 pub const PHOTON_CHUNK: usize = 4096;
 
-/// Photons per parallel work item of the bucket lookup of the filing; the result does not depend on it.
-const FILING_CHUNK: usize = 4096;
+/// Photons per parallel work item of the key computation and of the copy in sorted order; the result does not
+/// depend on it.
+const SORT_CHUNK: usize = 16_384;
 
 /// Points per parallel work item of the per-point phase.
 ///
-/// Consecutive points are neighbours on screen and share most of their buckets, so a chunk of them reuses the same
-/// filed photons from cache.
+/// Consecutive points are neighbours on screen and share most of their cells, so a chunk of them reuses the same
+/// sorted photons from cache.
 const POINT_CHUNK: usize = 1024;
+
+/// Interleaved partial sums of the scan of a run.
+const LANES: usize = 8;
+
+/// Bits of the grid coordinate per axis; the Morton key of a base cell has three times as many.
+const GRID_BITS: u32 = 21;
+
+/// Cells per axis of the base grid.
+const GRID_CELLS: u64 = 1 << GRID_BITS;
+
+/// Bits of the key that index [`Gatherer::top`], the table that narrows every binary search.
+const TOP_BITS: u32 = 18;
+
+/// One point in this many may scan cells larger than its own level's, so that the sort's keys stay short.
+const FINE_POINTS: usize = 1000;
+
+/// Bits of the first radix digit of the sort.
+const RADIX_BITS: u32 = 12;
+
+/// Relative enlargement of every radius, which absorbs the rounding of the distance test.
+const RELATIVE_PAD: f64 = 1e-9;
+
+/// Enlargement of every radius relative to the centre's magnitude, which absorbs the rounding of `c +- R`.
+const ABSOLUTE_PAD: f64 = 8.0 * f64::EPSILON;
 
 /// Smallest cosine between a point's normal and a photon's normal for the photon to count.
 ///
@@ -80,48 +105,40 @@ fn accepts_at(c: Vec3, n: Vec3, r2: f64, p: Vec3, photon_n: Vec3) -> bool {
     dx * dx + dy * dy + dz * dz < r2 && n.dot(photon_n) > MIN_NORMAL_COSINE
 }
 
-/// What the acceptance test reads of the filed photons, as a struct of arrays grouped by bucket.
+/// The photons of a pass in Morton order, as a struct of arrays of what the gather reads.
 ///
-/// A point's scan of a bucket streams through contiguous memory instead of chasing photon indices, and the separate
-/// coordinate arrays let the compiler evaluate the f32 prefilter of [`PointTest`] four photons at a time.
+/// A point's scan of a cell streams through contiguous memory, and the separate coordinate arrays let the compiler
+/// evaluate the f32 prefilter of [`PointTest`] several photons at a time.
 #[derive(Clone, Debug, Default)]
-struct FiledPhotons {
-    /// Hit positions.
+struct SortedPhotons {
     x: Vec<f32>,
     y: Vec<f32>,
     z: Vec<f32>,
-    /// Geometric normals at the hits.
     nx: Vec<f32>,
     ny: Vec<f32>,
     nz: Vec<f32>,
-    /// Indices of the photons in the pass.
-    j: Vec<u32>,
+    fr: Vec<f32>,
+    fg: Vec<f32>,
+    fb: Vec<f32>,
 }
 
-impl FiledPhotons {
-    /// Resizes every array to `len` slots, reusing the allocations.
-    fn reset(&mut self, len: usize) {
-        for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.nx, &mut self.ny, &mut self.nz] {
-            v.clear();
-            v.resize(len, 0.0);
-        }
-        self.j.clear();
-        self.j.resize(len, 0);
+impl SortedPhotons {
+    fn arrays(&self) -> [&Vec<f32>; 9] {
+        [&self.x, &self.y, &self.z, &self.nx, &self.ny, &self.nz, &self.fr, &self.fg, &self.fb]
     }
 
-    /// Disjoint mutable views of the slots in each of `ranges`, which must be ascending and non-overlapping.
-    fn split_by_ranges(&mut self, ranges: &[std::ops::Range<usize>]) -> Vec<FiledSlots<'_>> {
-        let [x, y, z, nx, ny, nz] = [&mut self.x, &mut self.y, &mut self.z, &mut self.nx, &mut self.ny, &mut self.nz]
-            .map(|v| split_by_ranges(v.as_mut_slice(), ranges).into_iter());
-        let j = split_by_ranges(&mut self.j, ranges).into_iter();
-        x.zip(y)
-            .zip(z)
-            .zip(nx)
-            .zip(ny)
-            .zip(nz)
-            .zip(j)
-            .map(|((((((x, y), z), nx), ny), nz), j)| FiledSlots { x, y, z, nx, ny, nz, j })
-            .collect()
+    fn arrays_mut(&mut self) -> [&mut Vec<f32>; 9] {
+        [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.nx,
+            &mut self.ny,
+            &mut self.nz,
+            &mut self.fr,
+            &mut self.fg,
+            &mut self.fb,
+        ]
     }
 
     /// The photons in `start..end`.
@@ -134,53 +151,14 @@ impl FiledPhotons {
             nx: &self.nx[start..end],
             ny: &self.ny[start..end],
             nz: &self.nz[start..end],
-            j: &self.j[start..end],
+            fr: &self.fr[start..end],
+            fg: &self.fg[start..end],
+            fb: &self.fb[start..end],
         }
     }
 }
 
-/// A contiguous range of the slots of [`FiledPhotons`], written by one thread of the filing.
-#[derive(Debug)]
-struct FiledSlots<'a> {
-    x: &'a mut [f32],
-    y: &'a mut [f32],
-    z: &'a mut [f32],
-    nx: &'a mut [f32],
-    ny: &'a mut [f32],
-    nz: &'a mut [f32],
-    j: &'a mut [u32],
-}
-
-impl FiledSlots<'_> {
-    #[inline]
-    fn set(&mut self, slot: usize, photon: &Photon, j: u32) {
-        (self.x[slot], self.y[slot], self.z[slot]) = (photon.p.x, photon.p.y, photon.p.z);
-        (self.nx[slot], self.ny[slot], self.nz[slot]) = (photon.n.x, photon.n.y, photon.n.z);
-        self.j[slot] = j;
-    }
-}
-
-/// `0..len` cut into `parts` contiguous ranges whose lengths differ by at most one.
-fn split_evenly(len: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
-    let parts = parts.clamp(1, len.max(1));
-    (0..parts).map(|k| len * k / parts..len * (k + 1) / parts).collect()
-}
-
-/// Disjoint mutable sub-slices of `v`, one per range of `ranges`, which must be ascending and non-overlapping.
-fn split_by_ranges<'a, T>(mut v: &'a mut [T], ranges: &[std::ops::Range<usize>]) -> Vec<&'a mut [T]> {
-    let mut out = Vec::with_capacity(ranges.len());
-    let mut at = 0;
-    for r in ranges {
-        let (_, rest) = std::mem::take(&mut v).split_at_mut(r.start - at);
-        let (part, rest) = rest.split_at_mut(r.len());
-        out.push(part);
-        v = rest;
-        at = r.end;
-    }
-    out
-}
-
-/// The filed photons of one bucket; all slices have the same length.
+/// A contiguous run of sorted photons; all slices have the same length.
 #[derive(Clone, Copy, Debug)]
 struct Run<'a> {
     x: &'a [f32],
@@ -189,7 +167,9 @@ struct Run<'a> {
     nx: &'a [f32],
     ny: &'a [f32],
     nz: &'a [f32],
-    j: &'a [u32],
+    fr: &'a [f32],
+    fg: &'a [f32],
+    fb: &'a [f32],
 }
 
 impl Run<'_> {
@@ -204,13 +184,166 @@ impl Run<'_> {
     }
 }
 
-/// Per-thread scratch space of the per-point phase.
-#[derive(Debug, Default)]
-struct Scratch {
-    /// Accepted photon indices of the current point; entries past the point's count are scratch.
-    accepted: Vec<u32>,
-    /// Acceptance flag of every photon of the current run.
-    flags: Vec<u8>,
+/// The uniform base grid of one pass: 2^21 cells per axis over a cube that contains every point's padded box.
+#[derive(Clone, Copy, Debug)]
+struct Domain {
+    lo: [f64; 3],
+    hi: [f64; 3],
+    /// Base cells per unit length.
+    inv_cell: f64,
+    /// The finest level any point scans; keys drop the 3 * `coarse` bits below it.
+    coarse: u32,
+}
+
+impl Domain {
+    /// The cube around the padded boxes of every point that can gather, or `None` when no point can.
+    fn of_points(centres: &[Vec3], r2: &[f64]) -> Option<Self> {
+        let (lo, hi) = centres
+            .par_chunks(POINT_CHUNK)
+            .zip(r2.par_chunks(POINT_CHUNK))
+            .map(|(centres, r2)| {
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                for (c, &r2) in centres.iter().zip(r2) {
+                    if let Some(r) = padded_radius(*c, r2) {
+                        let c = c.to_array();
+                        for a in 0..3 {
+                            lo[a] = lo[a].min(f64::from(c[a]) - r);
+                            hi[a] = hi[a].max(f64::from(c[a]) + r);
+                        }
+                    }
+                }
+                (lo, hi)
+            })
+            // Minimum and maximum are exact, so any reduction order gives the same bounds.
+            .reduce(
+                || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+                |a, b| ([0, 1, 2].map(|k| a.0[k].min(b.0[k])), [0, 1, 2].map(|k| a.1[k].max(b.1[k]))),
+            );
+        if lo[0] > hi[0] {
+            return None;
+        }
+        let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0f64, f64::max);
+        // A degenerate or astronomically small extent still gets a finite cell size; the clamp in `cell` keeps
+        // every coordinate on the grid, and any monotone quantisation keeps the search conservative.
+        let inv_cell = (GRID_CELLS as f64 / extent).min(1e300);
+        let mut domain = Self { lo, hi, inv_cell, coarse: 0 };
+        domain.coarse = domain.coarse_level(centres, r2);
+        Some(domain)
+    }
+
+    /// The finest level worth keeping apart in the sort: the largest level below which at most one point in
+    /// [`FINE_POINTS`] would scan; those few scan that level's larger cells instead.
+    ///
+    /// The sort then orders photons only down to cells of that level, so its keys are short: about 33 bits on a
+    /// 512 x 512 render, three passes of a radix sort instead of six.
+    fn coarse_level(&self, centres: &[Vec3], r2: &[f64]) -> u32 {
+        let histogram = centres
+            .par_chunks(POINT_CHUNK)
+            .zip(r2.par_chunks(POINT_CHUNK))
+            .map(|(centres, r2)| {
+                let mut h = [0usize; GRID_BITS as usize + 1];
+                for (c, &r2) in centres.iter().zip(r2) {
+                    if let Some(radius) = padded_radius(*c, r2) {
+                        h[self.cell_box(*c, radius, 0).0 as usize] += 1;
+                    }
+                }
+                h
+            })
+            .reduce(
+                || [0usize; GRID_BITS as usize + 1],
+                |mut a, b| {
+                    a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+                    a
+                },
+            );
+        let total: usize = histogram.iter().sum();
+        let mut below = 0;
+        for (k, &count) in histogram.iter().enumerate() {
+            below += count;
+            if below * FINE_POINTS > total {
+                return k as u32;
+            }
+        }
+        GRID_BITS
+    }
+
+    /// The level of the box c +- radius, the smallest at least `coarse` whose cells the box overlaps at most two of
+    /// per axis, with the box's first and last cell per axis at that level.
+    #[inline]
+    fn cell_box(&self, c: Vec3, radius: f64, coarse: u32) -> (u32, [u64; 3], [u64; 3]) {
+        let c = c.to_array();
+        let lo = [0, 1, 2].map(|a| self.cell(a, f64::from(c[a]) - radius));
+        let hi = [0, 1, 2].map(|a| self.cell(a, f64::from(c[a]) + radius));
+        let span = (0..3).map(|a| hi[a] - lo[a]).max().unwrap_or(0);
+        // The smallest level k with (hi >> k) - (lo >> k) <= 1 on every axis is at least the bit length of the span
+        // minus one, and at most one more.
+        let mut level = (64 - span.leading_zeros()).saturating_sub(1).max(coarse);
+        while level < GRID_BITS && (0..3).any(|a| (hi[a] >> level) - (lo[a] >> level) > 1) {
+            level += 1;
+        }
+        (level, lo.map(|v| v >> level), hi.map(|v| v >> level))
+    }
+
+    /// Bits of a key: three per axis and level from `coarse` up.
+    #[inline]
+    fn key_bits(&self) -> u32 {
+        3 * (GRID_BITS - self.coarse)
+    }
+
+    /// Base-cell coordinate of `x` along axis `a`: floor((x - lo) / cell), clamped to the grid.
+    ///
+    /// It is non-decreasing in `x`, which is all the search needs: a photon inside a box lies in the cells between
+    /// those of the box's corners.
+    #[inline]
+    fn cell(&self, a: usize, x: f64) -> u64 {
+        let q = (x - self.lo[a]) * self.inv_cell;
+        // `as` saturates: negative values and NaN become 0, values past the grid its last cell.
+        (q as u64).min(GRID_CELLS - 1)
+    }
+
+    /// Whether a photon at `p` lies where some point's box reaches.
+    #[inline]
+    fn contains(&self, p: Vec3) -> bool {
+        let p = p.to_array();
+        (0..3).all(|a| f64::from(p[a]) >= self.lo[a] && f64::from(p[a]) <= self.hi[a])
+    }
+
+    /// Morton key of the cell of `p` at level `coarse`.
+    #[inline]
+    fn key(&self, p: Vec3) -> u64 {
+        let k = self.coarse;
+        morton(self.cell(0, f64::from(p.x)) >> k, self.cell(1, f64::from(p.y)) >> k, self.cell(2, f64::from(p.z)) >> k)
+    }
+}
+
+/// The conservative radius R' = R (1 + 1e-9) + 8 eps max_k |c_k| of a point that can gather, `None` for one that
+/// cannot (zero, negative or non-finite squared radius, or a non-finite centre).
+///
+/// If |p - c|^2 < R^2 holds in the f64 arithmetic of the acceptance rule, p lies inside the box c +- R' even after
+/// the rounding of its corners.
+#[inline]
+fn padded_radius(c: Vec3, r2: f64) -> Option<f64> {
+    (r2 > 0.0 && r2.is_finite() && is_finite3(c))
+        .then(|| r2.sqrt() * (1.0 + RELATIVE_PAD) + f64::from(c.abs().max_element()) * ABSOLUTE_PAD)
+}
+
+/// Spreads the 21 low bits of `v` to every third bit.
+#[inline]
+fn spread(v: u64) -> u64 {
+    let mut x = v & 0x1f_ffff;
+    x = (x | x << 32) & 0x1f_0000_0000_ffff;
+    x = (x | x << 16) & 0x1f_0000_ff00_00ff;
+    x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+    x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+    x = (x | x << 2) & 0x1249_2492_4924_9249;
+    x
+}
+
+/// Morton key of base cell (x, y, z): bit 3b + a holds bit b of the coordinate along axis a.
+#[inline]
+fn morton(x: u64, y: u64, z: u64) -> u64 {
+    spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
 /// Smallest squared radius for which the f32 prefilter of [`PointTest`] is used; below it, f32 underflow could
@@ -258,64 +391,82 @@ impl PointTest {
         Self { c, n, r2, inside, outside, prefilter }
     }
 
-    /// Appends to `scratch.accepted`, from position `len` on, the indices of the photons of `run` this point
-    /// accepts, in run order, and returns the new length.
+    /// The number and summed flux of the photons of `run` this point accepts.
+    ///
+    /// Where the f32 prefilter decides every photon of the run, the run is summed in [`LANES`] interleaved f32
+    /// partial sums (photon k into lane k mod 8) added in lane order in f64; otherwise in f64 in run order.
+    /// Which of the two applies depends only on the point and the run, so either way the result is deterministic.
     #[inline]
-    fn scan(&self, run: Run<'_>, scratch: &mut Scratch, len: usize) -> usize {
-        let l = run.j.len();
-        if scratch.accepted.len() < len + l {
-            scratch.accepted.resize(len + l, 0);
-        }
-        if scratch.flags.len() < l {
-            scratch.flags.resize(l, 0);
-        }
-        let flags = &mut scratch.flags[..l];
+    fn sum_run(&self, run: Run<'_>) -> (u32, [f64; 3]) {
         if self.prefilter {
-            self.prefilter_run(run, flags);
-        } else {
-            for k in 0..l {
-                flags[k] = u8::from(accepts_at(self.c, self.n, self.r2, run.p(k), run.n(k)));
+            if let Some(sums) = self.sum_run_prefiltered(run) {
+                return sums;
             }
         }
-        // Every index is written at the next free slot, which advances only past accepted photons, so the append has
-        // no branch to mispredict although about half of the candidates are accepted.
-        let slots = &mut scratch.accepted[len..len + l];
-        let mut m = 0;
-        for k in 0..l {
-            slots[m] = run.j[k];
-            m += usize::from(flags[k]);
+        let mut count = 0;
+        let mut sum = [0.0f64; 3];
+        for k in 0..run.x.len() {
+            if accepts_at(self.c, self.n, self.r2, run.p(k), run.n(k)) {
+                count += 1;
+                sum[0] += f64::from(run.fr[k]);
+                sum[1] += f64::from(run.fg[k]);
+                sum[2] += f64::from(run.fb[k]);
+            }
         }
-        len + m
+        (count, sum)
     }
 
-    /// Sets `flags[k]` to whether photon k of `run` is accepted, deciding by the f32 prefilter where it is conclusive.
+    /// The sums of [`PointTest::sum_run`] by the f32 prefilter alone, or `None` when some photon of the run lies in
+    /// the band where only the exact test can decide.
     ///
-    /// The first loop has no branches and reads only contiguous f32 arrays, so the compiler vectorises it.
-    /// Compared side by side with the exact f64 test applied to every candidate of the same arrays, this took the
-    /// gather of the synthetic benchmark (`examples/gather_bench.rs`) from 3040 to 1910 ns of CPU time per photon.
+    /// The loop has no branches, reads only contiguous f32 arrays and keeps its sums in lanes, so the compiler
+    /// evaluates several photons at a time; an accepted photon adds its flux times one, a rejected one adds zero.
     #[inline]
-    fn prefilter_run(&self, run: Run<'_>, flags: &mut [u8]) {
-        let l = flags.len();
+    fn sum_run_prefiltered(&self, run: Run<'_>) -> Option<(u32, [f64; 3])> {
+        let l = run.x.len();
         let (x, y, z) = (&run.x[..l], &run.y[..l], &run.z[..l]);
         let (nx, ny, nz) = (&run.nx[..l], &run.ny[..l], &run.nz[..l]);
+        let (fr, fg, fb) = (&run.fr[..l], &run.fg[..l], &run.fb[..l]);
         let (c, n) = (self.c, self.n);
-        let mut borderline = false;
-        for k in 0..l {
+        let mut count = [0.0f32; LANES];
+        let mut sum = [[0.0f32; LANES]; 3];
+        let mut borderline = [0u32; LANES];
+        let (inside, outside) = (self.inside, self.outside);
+        let blocks = l / LANES;
+        for b in 0..blocks {
+            let at = b * LANES;
+            let (x, y, z) = (&x[at..at + LANES], &y[at..at + LANES], &z[at..at + LANES]);
+            let (nx, ny, nz) = (&nx[at..at + LANES], &ny[at..at + LANES], &nz[at..at + LANES]);
+            let (fr, fg, fb) = (&fr[at..at + LANES], &fg[at..at + LANES], &fb[at..at + LANES]);
+            for lane in 0..LANES {
+                let (dx, dy, dz) = (x[lane] - c.x, y[lane] - c.y, z[lane] - c.z);
+                let d2 = dx * dx + dy * dy + dz * dz;
+                let cosine = n.x * nx[lane] + n.y * ny[lane] + n.z * nz[lane];
+                let w = if (d2 < inside) & (cosine > MIN_NORMAL_COSINE) { 1.0f32 } else { 0.0 };
+                count[lane] += w;
+                sum[0][lane] += fr[lane] * w;
+                sum[1][lane] += fg[lane] * w;
+                sum[2][lane] += fb[lane] * w;
+                borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside));
+            }
+        }
+        for k in blocks * LANES..l {
+            let lane = k - blocks * LANES;
             let (dx, dy, dz) = (x[k] - c.x, y[k] - c.y, z[k] - c.z);
             let d2 = dx * dx + dy * dy + dz * dz;
             let cosine = n.x * nx[k] + n.y * ny[k] + n.z * nz[k];
-            flags[k] = u8::from((d2 < self.inside) & (cosine > MIN_NORMAL_COSINE));
-            borderline |= (d2 >= self.inside) & (d2 < self.outside);
+            let w = if (d2 < inside) & (cosine > MIN_NORMAL_COSINE) { 1.0f32 } else { 0.0 };
+            count[lane] += w;
+            sum[0][lane] += fr[k] * w;
+            sum[1][lane] += fg[k] * w;
+            sum[2][lane] += fb[k] * w;
+            borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside));
         }
-        if borderline {
-            for k in 0..l {
-                let d = run.p(k) - c;
-                let d2 = d.x * d.x + d.y * d.y + d.z * d.z;
-                if d2 >= self.inside && d2 < self.outside {
-                    flags[k] = u8::from(accepts_at(c, n, self.r2, run.p(k), run.n(k)));
-                }
-            }
+        if borderline.iter().any(|&b| b != 0) {
+            return None;
         }
+        let total = |lanes: &[f32; LANES]| lanes.iter().fold(0.0f64, |s, &v| s + f64::from(v));
+        Some((total(&count) as u32, [total(&sum[0]), total(&sum[1]), total(&sum[2])]))
     }
 }
 
@@ -350,16 +501,24 @@ fn f32_at_least(x: f64) -> f32 {
 /// the side it arrived from.
 /// Photons on the other side of a thin wall, or on a perpendicular wall at a corner, therefore never count: their
 /// contribution is zero, and counting them in M would shrink the radius without adding flux.
+///
+/// # What it sums
+///
+/// Phi_i = factor_i * sum_j flux_j over the accepted photons, the sum taken in f64 in the photons' Morton order and
+/// multiplied by the point's factor once: measurement points lie on Lambertian surfaces, where the BSDF, and with
+/// it the factor path throughput times BSDF, is the same for every photon of the point.
 #[derive(Clone, Debug, Default)]
 pub struct Gatherer {
-    /// The photons of grid bucket b are `filed[offsets[b]..offsets[b + 1]]`, in photon order.
-    offsets: Vec<u32>,
-    /// Packed photons grouped by bucket; a photon appears once per level whose bucket at its position holds points.
-    filed: FiledPhotons,
-    /// Scatter position of every bucket during the filing.
-    cursor: Vec<u32>,
-    /// The bucket of every photon in each level that stores points, [`NO_BUCKET`] where it has none, photon-major.
-    photon_buckets: Vec<u32>,
+    /// (Morton key, photon index) of every photon inside the domain, sorted.
+    order: Vec<(u64, u32)>,
+    /// The keys of `order`, alone, for the binary searches.
+    keys: Vec<u64>,
+    /// `top[t]` is the first sorted position whose key has `t` in its [`TOP_BITS`] high bits.
+    top: Vec<u32>,
+    /// The photons in sorted order.
+    sorted: SortedPhotons,
+    /// Scratch of the sort: where each bucket of the first radix digit starts.
+    bucket_starts: Vec<usize>,
     /// Photon counts of the last [`Gatherer::accumulate_pass`].
     pass_m: Vec<u32>,
     /// Flux sums of the last [`Gatherer::accumulate_pass`].
@@ -373,186 +532,302 @@ impl Gatherer {
     }
 
     /// Gathers one pass of photons: `out_m[i]` = M_i, the number of photons accepted by point i, and
-    /// `out_phi[i]` = Phi_i, the sum over those photons, in photon-index order, of `weight(i, photon)` in f64.
+    /// `out_phi[i]` = Phi_i = `factors[i]` * (sum of their flux), see the type documentation.
     ///
-    /// `grid` must have been built from `centres` and the current `stats.r2`; `normals[i]` is the geometric normal of
-    /// point i oriented toward the camera side.
-    /// `weight` usually returns the photon flux times the BSDF of the point for the photon's direction.
-    /// See the type documentation for the acceptance rule.
+    /// `normals[i]` is the geometric normal of point i oriented toward the camera side and `r2[i]` its squared
+    /// radius; a point with a zero, negative or non-finite squared radius, or a non-finite centre, gathers nothing.
+    /// `photons` is the pass, in as many slices as the tracer produced it; photon j is the j-th of their
+    /// concatenation.
     /// The result is bit-identical whatever the number of rayon threads.
     ///
     /// # Panics
     ///
-    /// Panics when the per-point slices differ in length, the grid was built for a different number of points, or
-    /// there are more than `u32::MAX` photons.
-    pub fn gather<W>(
+    /// Panics when the per-point slices differ in length or there are more than `u32::MAX` photons.
+    #[allow(clippy::too_many_arguments)]
+    pub fn gather<P: AsRef<[Photon]> + Sync>(
         &mut self,
-        grid: &PointGrid,
         centres: &[Vec3],
         normals: &[Vec3],
-        stats: &ProgressiveStats,
-        photons: &[Photon],
-        weight: W,
+        r2: &[f64],
+        factors: &[Rgb],
+        photons: &[P],
         out_m: &mut [u32],
         out_phi: &mut [[f64; 3]],
-    ) where
-        W: Fn(u32, &Photon) -> [f32; 3] + Sync,
-    {
+    ) {
         let count = centres.len();
-        assert!(normals.len() == count && stats.len() == count, "one normal and one radius per point are required");
+        assert!(normals.len() == count && r2.len() == count, "one normal and one radius per point are required");
+        assert!(factors.len() == count, "one factor per point is required");
         assert!(out_m.len() == count && out_phi.len() == count, "one output slot per point is required");
-        assert_eq!(grid.point_count(), count, "the grid was built for a different set of points");
-        assert!(photons.len() <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
-        self.file_photons(grid, photons);
-        self.gather_points(grid, centres, normals, &stats.r2, photons, &weight, out_m, out_phi);
+        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
+        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
+        let Some(domain) = Domain::of_points(centres, r2) else {
+            out_m.fill(0);
+            out_phi.fill([0.0; 3]);
+            self.clear_sorted();
+            return;
+        };
+        self.sort_photons(&domain, photons);
+        self.gather_points(&domain, centres, normals, r2, factors, out_m, out_phi);
     }
 
-    /// Runs one full progressive pass: rebuilds `grid` from the current radii, gathers `photons`, and applies
+    /// Runs one full progressive pass: gathers `photons` at the current radii and applies
     /// N' = N + alpha M, R'^2 = R^2 (N + alpha M) / (N + M), tau' = (tau + Phi) R'^2 / R^2 to every point.
     ///
     /// The per-pass counts and sums live in the gatherer, so a render loop needs no buffers of its own.
-    /// The gather does not read the grid's point entries, so the rebuild leaves them to be filled by the grid's
-    /// first [`PointGrid::for_each_candidate`], if any.
-    pub fn accumulate_pass<W>(
+    pub fn accumulate_pass<P: AsRef<[Photon]> + Sync>(
         &mut self,
-        grid: &mut PointGrid,
         centres: &[Vec3],
         normals: &[Vec3],
+        factors: &[Rgb],
         stats: &mut ProgressiveStats,
-        photons: &[Photon],
-        weight: W,
+        photons: &[P],
         alpha: f64,
-    ) where
-        W: Fn(u32, &Photon) -> [f32; 3] + Sync,
-    {
-        grid.build_buckets(centres, &stats.r2);
+    ) {
         let mut m = std::mem::take(&mut self.pass_m);
         let mut phi = std::mem::take(&mut self.pass_phi);
         m.resize(centres.len(), 0);
         phi.resize(centres.len(), [0.0; 3]);
-        self.gather(grid, centres, normals, stats, photons, weight, &mut m, &mut phi);
+        self.gather(centres, normals, &stats.r2, factors, photons, &mut m, &mut phi);
         stats.update_all(&m, &phi, alpha);
         self.pass_m = m;
         self.pass_phi = phi;
     }
 
-    /// Files every photon under its bucket in each level that stores points, by a stable counting sort:
-    /// offset_b = sum_{b' < b} count_b', then filed[cursor_b++] = photon j for the photons read in index order, which
-    /// keeps each bucket's photons in photon-index order.
+    /// Bytes held by the gatherer's buffers (their capacities), for memory accounting.
+    pub fn buffer_bytes(&self) -> usize {
+        let s = &self.sorted;
+        self.order.capacity() * std::mem::size_of::<(u64, u32)>()
+            + self.keys.capacity() * 8
+            + self.top.capacity() * 4
+            + s.arrays().iter().map(|v| v.capacity() * 4).sum::<usize>()
+            + self.pass_m.capacity() * 4
+            + self.pass_phi.capacity() * 24
+    }
+
+    fn clear_sorted(&mut self) {
+        self.order.clear();
+        self.keys.clear();
+        for v in self.sorted.arrays_mut() {
+            v.clear();
+        }
+    }
+
+    /// Sorts the photons inside the domain by (Morton key of their base cell, index) and copies them in that order.
     ///
-    /// Buckets without points are skipped, since no point would ever scan them.
-    /// The sort's result is unique (each bucket lists its photons in ascending index), so it may run in parallel in
-    /// any split without changing a bit: first every photon's buckets are looked up, in parallel over photons; then
-    /// the buckets are split into as many contiguous ranges as there are threads, and each range counts, and later
-    /// scatters, the photons of its own buckets into its own contiguous part of the filed arrays.
-    /// Every range reads the whole list of photon buckets, a sequential stream of a few bytes per photon, but writes
-    /// only its own slots, so no atomics or locks are needed.
-    fn file_photons(&mut self, grid: &PointGrid, photons: &[Photon]) {
-        let levels = grid.occupied_level_count();
-        let buckets = grid.bucket_count();
-        self.photon_buckets.clear();
-        self.photon_buckets.resize(photons.len() * levels, NO_BUCKET);
-        if levels > 0 {
-            self.photon_buckets.par_chunks_mut(FILING_CHUNK * levels).zip(photons.par_chunks(FILING_CHUNK)).for_each(
-                |(out, photons)| {
-                    for (out, photon) in out.chunks_exact_mut(levels).zip(photons) {
-                        grid.occupied_buckets(photon.p, out);
-                    }
-                },
-            );
+    /// The pairs are distinct, so the sorted order is unique and the parallel unstable sort gives it whatever the
+    /// number of threads; photons outside the domain lie outside every point's box and are left out.
+    fn sort_photons<P: AsRef<[Photon]> + Sync>(&mut self, domain: &Domain, photons: &[P]) {
+        self.clear_sorted();
+        let mut start = 0u32;
+        let slices: Vec<(u32, &[Photon])> = photons
+            .iter()
+            .map(|p| {
+                let s = p.as_ref();
+                let first = start;
+                start += s.len() as u32;
+                (first, s)
+            })
+            .collect();
+        let keyed: Vec<Vec<(u64, u32)>> = slices
+            .par_iter()
+            .flat_map_iter(|&(first, s)| {
+                s.chunks(SORT_CHUNK).enumerate().map(move |(c, chunk)| (first + (c * SORT_CHUNK) as u32, chunk))
+            })
+            .map(|(first, chunk)| {
+                chunk
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, ph)| domain.contains(ph.p))
+                    .map(|(k, ph)| (domain.key(ph.p), first + k as u32))
+                    .collect()
+            })
+            .collect();
+        for part in keyed {
+            self.order.extend_from_slice(&part);
         }
-        let photon_buckets = &self.photon_buckets;
-        let ranges = split_evenly(buckets, rayon::current_num_threads());
-        self.offsets.clear();
-        self.offsets.resize(buckets + 1, 0);
-        split_by_ranges(&mut self.offsets[1..], &ranges).into_par_iter().zip(&ranges).for_each(|(counts, range)| {
-            for &b in photon_buckets {
-                if let Some(k) = (b as usize).checked_sub(range.start).filter(|&k| k < counts.len()) {
-                    counts[k] += 1;
+        sort_pairs(&mut self.order, domain.key_bits(), &mut self.bucket_starts);
+        let n = self.order.len();
+        self.keys.resize(n, 0);
+        for v in self.sorted.arrays_mut() {
+            v.resize(n, 0.0);
+        }
+        let s = &mut self.sorted;
+        let photon = |j: u32| -> &Photon {
+            let at = slices.partition_point(|&(first, _)| first <= j) - 1;
+            &slices[at].1[(j - slices[at].0) as usize]
+        };
+        let order = &self.order;
+        self.keys
+            .par_chunks_mut(SORT_CHUNK)
+            .zip(s.x.par_chunks_mut(SORT_CHUNK))
+            .zip(s.y.par_chunks_mut(SORT_CHUNK))
+            .zip(s.z.par_chunks_mut(SORT_CHUNK))
+            .zip(s.nx.par_chunks_mut(SORT_CHUNK))
+            .zip(s.ny.par_chunks_mut(SORT_CHUNK))
+            .zip(s.nz.par_chunks_mut(SORT_CHUNK))
+            .zip(s.fr.par_chunks_mut(SORT_CHUNK))
+            .zip(s.fg.par_chunks_mut(SORT_CHUNK))
+            .zip(s.fb.par_chunks_mut(SORT_CHUNK))
+            .enumerate()
+            .for_each(|(c, (((((((((keys, x), y), z), nx), ny), nz), fr), fg), fb))| {
+                for k in 0..keys.len() {
+                    let (key, j) = order[c * SORT_CHUNK + k];
+                    let ph = photon(j);
+                    keys[k] = key;
+                    (x[k], y[k], z[k]) = (ph.p.x, ph.p.y, ph.p.z);
+                    (nx[k], ny[k], nz[k]) = (ph.n.x, ph.n.y, ph.n.z);
+                    (fr[k], fg[k], fb[k]) = (ph.flux[0], ph.flux[1], ph.flux[2]);
                 }
+            });
+        let bits = domain.key_bits();
+        let shift = bits.saturating_sub(TOP_BITS);
+        let tops = 1usize << (bits - shift);
+        self.top.clear();
+        self.top.resize(tops + 1, n as u32);
+        let mut t = 0usize;
+        for (at, &key) in self.keys.iter().enumerate() {
+            let bucket = (key >> shift) as usize;
+            while t <= bucket {
+                self.top[t] = at as u32;
+                t += 1;
             }
-        });
-        for b in 1..self.offsets.len() {
-            self.offsets[b] += self.offsets[b - 1];
         }
-        let total = *self.offsets.last().unwrap_or(&0) as usize;
-        self.filed.reset(total);
-        self.cursor.clear();
-        self.cursor.extend_from_slice(&self.offsets[..self.offsets.len() - 1]);
-        let slot_ranges: Vec<std::ops::Range<usize>> =
-            ranges.iter().map(|r| self.offsets[r.start] as usize..self.offsets[r.end] as usize).collect();
-        let parts = self.filed.split_by_ranges(&slot_ranges);
-        let cursors = split_by_ranges(&mut self.cursor, &ranges);
-        parts.into_par_iter().zip(cursors).zip(&ranges).zip(&slot_ranges).for_each(
-            |(((mut part, cursor), range), slots)| {
-                if levels == 0 {
-                    return;
-                }
-                for (j, (photon, bs)) in photons.iter().zip(photon_buckets.chunks_exact(levels)).enumerate() {
-                    for &b in bs {
-                        if let Some(k) = (b as usize).checked_sub(range.start).filter(|&k| k < cursor.len()) {
-                            let slot = &mut cursor[k];
-                            part.set(*slot as usize - slots.start, photon, j as u32);
-                            *slot += 1;
+    }
+
+    /// The first sorted position whose key is at least `key`.
+    #[inline]
+    fn lower_bound(&self, domain: &Domain, key: u64) -> usize {
+        let bits = domain.key_bits();
+        if key >= 1 << bits {
+            return self.keys.len();
+        }
+        let shift = bits.saturating_sub(TOP_BITS);
+        let t = (key >> shift) as usize;
+        let (lo, hi) = (self.top[t] as usize, self.top[t + 1] as usize);
+        if key & ((1 << shift) - 1) == 0 {
+            return lo;
+        }
+        lo + self.keys[lo..hi].partition_point(|&k| k < key)
+    }
+
+    /// Computes, in parallel over points, M_i and Phi_i over the photons of the cells of point i's level that its
+    /// box overlaps.
+    ///
+    /// A photon that point i accepts lies in its box, so in one of those cells; the cells are distinct and their runs
+    /// disjoint, so no photon counts twice.
+    #[allow(clippy::too_many_arguments)]
+    fn gather_points(
+        &self,
+        domain: &Domain,
+        centres: &[Vec3],
+        normals: &[Vec3],
+        r2: &[f64],
+        factors: &[Rgb],
+        out_m: &mut [u32],
+        out_phi: &mut [[f64; 3]],
+    ) {
+        let sorted = &self.sorted;
+        out_m.par_chunks_mut(POINT_CHUNK).zip(out_phi.par_chunks_mut(POINT_CHUNK)).enumerate().for_each(
+            |(chunk, (m, phi))| {
+                let first = chunk * POINT_CHUNK;
+                for k in 0..m.len() {
+                    let i = first + k;
+                    let (c, r2) = (centres[i], r2[i]);
+                    let (mut count, mut sum) = (0u32, [0.0f64; 3]);
+                    if let Some(radius) = padded_radius(c, r2) {
+                        let test = PointTest::new(c, normals[i], r2);
+                        for (start, end) in self.runs_of_box(domain, c, radius).iter().flatten() {
+                            let (n, s) = test.sum_run(sorted.run(*start, *end));
+                            count += n;
+                            for a in 0..3 {
+                                sum[a] += s[a];
+                            }
                         }
                     }
+                    let f = factors[i];
+                    m[k] = count;
+                    phi[k] = [sum[0] * f64::from(f.r), sum[1] * f64::from(f.g), sum[2] * f64::from(f.b)];
                 }
             },
         );
     }
 
-    /// Computes, in parallel over points, M_i = |A_i| and Phi_i = sum_{j in A_i} weight(i, photon_j) in ascending j,
-    /// where A_i is the set of photons filed under point i's buckets that pass the acceptance rule.
-    ///
-    /// A photon that point i accepts lies in the box c_i +- R'_i, so it is filed under one of point i's buckets at the
-    /// point's level; each bucket of a point is distinct and holds a photon at most once, so no photon counts twice.
-    fn gather_points<W>(
-        &self,
-        grid: &PointGrid,
-        centres: &[Vec3],
-        normals: &[Vec3],
-        r2: &[f64],
-        photons: &[Photon],
-        weight: &W,
-        out_m: &mut [u32],
-        out_phi: &mut [[f64; 3]],
-    ) where
-        W: Fn(u32, &Photon) -> [f32; 3] + Sync,
-    {
-        let (offsets, filed) = (&self.offsets, &self.filed);
-        out_m.par_chunks_mut(POINT_CHUNK).zip(out_phi.par_chunks_mut(POINT_CHUNK)).enumerate().for_each_init(
-            Scratch::default,
-            |scratch: &mut Scratch, (chunk, (m, phi))| {
-                let first = chunk * POINT_CHUNK;
-                for k in 0..m.len() {
-                    let i = first + k;
-                    let mut len = 0;
-                    let buckets = grid.buckets_of_point(i);
-                    if !buckets.is_empty() {
-                        let test = PointTest::new(centres[i], normals[i], r2[i]);
-                        for &b in buckets {
-                            let b = b as usize;
-                            let run = filed.run(offsets[b] as usize, offsets[b + 1] as usize);
-                            len = test.scan(run, scratch, len);
-                        }
-                        // Every bucket lists its photons in photon order, so only photons from several buckets
-                        // need to be merged; the indices are distinct, so an unstable sort is exact.
-                        if buckets.len() > 1 {
-                            scratch.accepted[..len].sort_unstable();
-                        }
-                    }
-                    let accepted = &scratch.accepted[..len];
-                    let mut sum = [0.0f64; 3];
-                    for &j in accepted.iter() {
-                        let w = weight(i as u32, &photons[j as usize]);
-                        for c in 0..3 {
-                            sum[c] += f64::from(w[c]);
-                        }
-                    }
-                    m[k] = len as u32;
-                    phi[k] = sum;
+    /// The sorted runs of the at most eight cells, at the smallest level whose cells the box c +- radius overlaps at
+    /// most two of per axis, in ascending key order, with runs that touch merged.
+    #[inline]
+    fn runs_of_box(&self, domain: &Domain, c: Vec3, radius: f64) -> [Option<(usize, usize)>; 8] {
+        let (level, lo, hi) = domain.cell_box(c, radius, domain.coarse);
+        // Keys count cells of level `coarse`, so a cell of `level` spans 8^(level - coarse) of them.
+        let shift = 3 * (level - domain.coarse);
+        let mut bases = [u64::MAX; 8];
+        let mut n = 0;
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    bases[n] = morton(x, y, z) << shift;
+                    n += 1;
                 }
-            },
-        );
+            }
+        }
+        bases[..n].sort_unstable();
+        let width = 1u64 << shift;
+        let mut runs = [None; 8];
+        let mut r = 0;
+        let mut b = 0;
+        while b < n {
+            let start = bases[b];
+            let mut end = start + width;
+            b += 1;
+            while b < n && bases[b] == end {
+                end += width;
+                b += 1;
+            }
+            let (s, e) = (self.lower_bound(domain, start), self.lower_bound(domain, end));
+            if s < e {
+                runs[r] = Some((s, e));
+                r += 1;
+            }
+        }
+        runs
     }
+}
+
+/// Sorts distinct (key, index) pairs with keys below 2^`bits`: an in-place distribution by the key's top
+/// [`RADIX_BITS`] bits (American flag sort), then each bucket sorted on its own, in parallel.
+///
+/// The pairs are distinct, so the sorted order is unique and independent of the number of threads.
+fn sort_pairs(pairs: &mut [(u64, u32)], bits: u32, starts: &mut Vec<usize>) {
+    let shift = bits.saturating_sub(RADIX_BITS);
+    let buckets = 1usize << (bits - shift);
+    let digit = |p: &(u64, u32)| (p.0 >> shift) as usize;
+    starts.clear();
+    starts.resize(buckets + 1, 0);
+    for p in pairs.iter() {
+        starts[digit(p) + 1] += 1;
+    }
+    for b in 0..buckets {
+        starts[b + 1] += starts[b];
+    }
+    let mut next: Vec<usize> = starts[..buckets].to_vec();
+    for b in 0..buckets {
+        while next[b] < starts[b + 1] {
+            let d = digit(&pairs[next[b]]);
+            if d == b {
+                next[b] += 1;
+            } else {
+                pairs.swap(next[b], next[d]);
+                next[d] += 1;
+            }
+        }
+    }
+    let mut parts = Vec::with_capacity(buckets);
+    let mut rest = pairs;
+    for b in 0..buckets {
+        let (part, tail) = std::mem::take(&mut rest).split_at_mut(starts[b + 1] - starts[b]);
+        if part.len() > 1 {
+            parts.push(part);
+        }
+        rest = tail;
+    }
+    parts.into_par_iter().for_each(|part| part.sort_unstable());
 }

@@ -2,29 +2,25 @@
 //!
 //! This crate never sees a ray: it receives measurement points (centre, normal, current radius) and the photons of a
 //! pass, and turns them into radiance estimates.
-//! It is split into four parts:
+//! It is split into three parts:
 //!
 //! - [`ProgressiveStats`] stores N, R^2 and tau per measurement point and applies the progressive update of
 //!   Hachisuka et al. 2008, N' = N + alpha M, R'^2 = R^2 (N + alpha M) / (N + M), tau' = (tau + Phi) R'^2 / R^2, and
 //!   the estimate L = tau / (pi R^2 N_emitted).
-//! - [`PointGrid`] is a multi-level spatial hash grid over the gather spheres, rebuilt every pass by a counting sort,
-//!   that lists the points whose sphere may contain a photon.
-//! - [`Gatherer`] finds, for one pass, the photons each point accepts and sums their weighted flux, deterministically
-//!   and in parallel: its result is bit-identical for any number of threads.
+//! - [`Gatherer`] finds, for one pass, the photons each point accepts and sums their flux, deterministically and in
+//!   parallel: it sorts the pass's photons along a Morton curve once, and every point scans the runs of the at most
+//!   eight grid cells its gather box overlaps. Its result is bit-identical for any number of threads.
 //! - [`pppm_radius2`] and [`PppmSchedule`] give the global radius schedule of probabilistic PPM (Knaus and Zwicker
 //!   2011), and [`pppm_pass_radiance`] its per-pass estimate.
 //!
 //! A render loop builds the measurement points once, then per pass traces photons and calls
-//! [`Gatherer::accumulate_pass`] (or [`PointGrid::build`], [`Gatherer::gather`] and [`ProgressiveStats::update_all`]
-//! separately); the image is [`ProgressiveStats::radiance`] with the total number of photons emitted so far.
+//! [`Gatherer::accumulate_pass`] (or [`Gatherer::gather`] and [`ProgressiveStats::update_all`] separately); the image is [`ProgressiveStats::radiance`] with the total number of photons emitted so far.
 //! All buffers are reused from pass to pass, so the steady state does not allocate.
 
 mod gather;
-mod grid;
 mod pppm;
 mod stats;
 
 pub use gather::{accepts, Gatherer, Photon, MIN_NORMAL_COSINE, PHOTON_CHUNK};
-pub use grid::{PointGrid, MAX_LEVELS, MAX_POINTS};
 pub use pppm::{pppm_pass_radiance, pppm_radius2, PppmSchedule};
 pub use stats::{update_point, ProgressiveStats};

@@ -1,15 +1,17 @@
-//! The gather must equal a brute-force gather bit for bit, whatever the thread count, and respect the normal test.
+//! The gather must accept exactly the photons of a brute-force search, sum their flux to within the rounding of its
+//! summation order, give the same bits whatever the thread count, and respect the normal test.
 
 use crate::common;
 
-use caustic_estimator::{accepts, Gatherer, Photon, PointGrid, ProgressiveStats, PHOTON_CHUNK};
-use caustic_math::Vec3;
+use caustic_estimator::{accepts, Gatherer, Photon, ProgressiveStats, PHOTON_CHUNK};
+use caustic_math::{Rgb, Vec3};
 use common::SplitMix64;
 
 /// A set of measurement points with their normals and statistics.
 struct Points {
     centres: Vec<Vec3>,
     normals: Vec<Vec3>,
+    factors: Vec<Rgb>,
     stats: ProgressiveStats,
 }
 
@@ -18,7 +20,14 @@ fn random_points(rng: &mut SplitMix64, count: usize) -> Points {
     let centres = (0..count).map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), 0.0)).collect();
     let normals = (0..count).map(|i| if i % 5 == 0 { -Vec3::Z } else { Vec3::Z }).collect();
     let r2 = (0..count).map(|_| rng.range(0.005, 0.05).powi(2)).collect();
-    Points { centres, normals, stats: ProgressiveStats::from_radii(r2) }
+    Points { centres, normals, factors: factors(count), stats: ProgressiveStats::from_radii(r2) }
+}
+
+/// A different factor per point and channel, so that a factor applied to the wrong point shows.
+fn factors(count: usize) -> Vec<Rgb> {
+    (0..count)
+        .map(|i| Rgb::new(1.0 + 0.37 * (i % 3) as f32, 0.5, 0.1 * (i % 7) as f32) * std::f32::consts::FRAC_1_PI)
+        .collect()
 }
 
 /// Photons on the plane z = 0 arriving from either side, with a few on a tilted wall, and random flux.
@@ -37,33 +46,23 @@ fn random_photons(rng: &mut SplitMix64, count: usize) -> Vec<Photon> {
         .collect()
 }
 
-/// A weight that depends on the point and the photon direction, so the summation order is visible in the bits.
-fn weight(points: &Points) -> impl Fn(u32, &Photon) -> [f32; 3] + Sync + '_ {
-    move |i, photon| {
-        let cosine = points.normals[i as usize].dot(photon.wi).abs();
-        let scale = cosine * (1.0 + 0.37 * (i % 3) as f32) * std::f32::consts::FRAC_1_PI;
-        photon.flux.map(|f| f * scale)
-    }
-}
-
-/// Gathers with a fresh grid and gatherer inside a rayon pool of `threads` threads.
+/// Gathers with a fresh gatherer inside a rayon pool of `threads` threads, the photons split in slices of `slice`.
 fn gather_with_threads(threads: usize, points: &Points, photons: &[Photon]) -> (Vec<u32>, Vec<[f64; 3]>) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
-        let mut grid = PointGrid::new();
-        grid.build(&points.centres, &points.stats.r2);
         let mut gatherer = Gatherer::new();
         let mut m = vec![0; points.centres.len()];
         let mut phi = vec![[0.0; 3]; points.centres.len()];
-        let (c, n, s) = (&points.centres, &points.normals, &points.stats);
-        gatherer.gather(&grid, c, n, s, photons, weight(points), &mut m, &mut phi);
+        let (c, n, f) = (&points.centres, &points.normals, &points.factors);
+        let slices: Vec<&[Photon]> = photons.chunks(PHOTON_CHUNK).collect();
+        gatherer.gather(c, n, &points.stats.r2, f, &slices, &mut m, &mut phi);
         (m, phi)
     })
 }
 
-/// The definition of the gather: every point sums the photons it accepts, in photon order.
+/// The definition of the gather: every point sums the flux of the photons it accepts, in photon order, in f64, and
+/// multiplies the sum by its factor.
 fn brute_force(points: &Points, photons: &[Photon]) -> (Vec<u32>, Vec<[f64; 3]>) {
-    let w = weight(points);
     (0..points.centres.len())
         .map(|i| {
             let (c, n, r2) = (points.centres[i], points.normals[i], points.stats.r2[i]);
@@ -71,14 +70,33 @@ fn brute_force(points: &Points, photons: &[Photon]) -> (Vec<u32>, Vec<[f64; 3]>)
             let mut phi = [0.0f64; 3];
             for photon in photons.iter().filter(|photon| accepts(c, n, r2, photon)) {
                 m += 1;
-                let value = w(i as u32, photon);
                 for k in 0..3 {
-                    phi[k] += f64::from(value[k]);
+                    phi[k] += f64::from(photon.flux[k]);
                 }
             }
-            (m, phi)
+            let f = points.factors[i].to_array();
+            (m, [0, 1, 2].map(|k| phi[k] * f64::from(f[k])))
         })
         .unzip()
+}
+
+/// Asserts that the gather accepted the same photons as the brute force and that its sums agree to within the
+/// rounding of a different summation order.
+///
+/// The gather sums a run in eight interleaved f32 partial sums, so each partial sum of at most `m` non-negative
+/// terms is within m 2^-24 of its exact value relative to the sum (the classic bound gamma_m of recursive
+/// summation); the f64 sums and the factor add a few 2^-53 more.
+/// The tolerance is therefore (m 2^-24 + 2^-40) times the exact sum, which the brute force, in f64, gives to far
+/// better than that.
+fn assert_matches(m: &[u32], phi: &[[f64; 3]], m_ref: &[u32], phi_ref: &[[f64; 3]]) {
+    assert_eq!(m, m_ref, "the accepted photons differ");
+    for i in 0..m.len() {
+        let tolerance = f64::from(m[i]) * 2f64.powi(-24) + 2f64.powi(-40);
+        for k in 0..3 {
+            let (a, b) = (phi[i][k], phi_ref[i][k]);
+            assert!((a - b).abs() <= tolerance * b.abs(), "point {i} channel {k}: {a} against {b}");
+        }
+    }
 }
 
 fn bits(phi: &[[f64; 3]]) -> Vec<[u64; 3]> {
@@ -86,7 +104,7 @@ fn bits(phi: &[[f64; 3]]) -> Vec<[u64; 3]> {
 }
 
 #[test]
-fn gather_is_bit_identical_across_thread_counts_and_matches_brute_force() {
+fn gather_is_bit_identical_across_thread_counts_and_agrees_with_brute_force() {
     let mut rng = SplitMix64::new(0x6761_7468);
     let points = random_points(&mut rng, 1500);
     let photons = random_photons(&mut rng, 3 * PHOTON_CHUNK + 123);
@@ -95,8 +113,7 @@ fn gather_is_bit_identical_across_thread_counts_and_matches_brute_force() {
     assert_eq!(m1, m2);
     assert_eq!(bits(&phi1), bits(&phi2));
     let (m_ref, phi_ref) = brute_force(&points, &photons);
-    assert_eq!(m1, m_ref);
-    assert_eq!(bits(&phi1), bits(&phi_ref));
+    assert_matches(&m1, &phi1, &m_ref, &phi_ref);
     assert!(m1.iter().sum::<u32>() > 10 * points.centres.len() as u32, "too few photons were gathered");
 }
 
@@ -104,18 +121,17 @@ fn gather_is_bit_identical_across_thread_counts_and_matches_brute_force() {
 fn buffers_are_reused_across_passes_of_different_sizes() {
     let mut rng = SplitMix64::new(11);
     let points = random_points(&mut rng, 400);
-    let mut grid = PointGrid::new();
-    grid.build(&points.centres, &points.stats.r2);
     let mut gatherer = Gatherer::new();
     let mut m = vec![0; 400];
     let mut phi = vec![[0.0; 3]; 400];
     for &count in &[3 * PHOTON_CHUNK, 5, 0, PHOTON_CHUNK + 1, 2 * PHOTON_CHUNK] {
         let photons = random_photons(&mut rng, count);
-        let (c, n, s) = (&points.centres, &points.normals, &points.stats);
-        gatherer.gather(&grid, c, n, s, &photons, weight(&points), &mut m, &mut phi);
+        let (c, n, f) = (&points.centres, &points.normals, &points.factors);
+        gatherer.gather(c, n, &points.stats.r2, f, &[&photons], &mut m, &mut phi);
         let (m_ref, phi_ref) = brute_force(&points, &photons);
-        assert_eq!(m, m_ref, "{count} photons");
-        assert_eq!(bits(&phi), bits(&phi_ref), "{count} photons");
+        assert_matches(&m, &phi, &m_ref, &phi_ref);
+        // A fresh gatherer gives the same bits as the one whose buffers served earlier passes.
+        assert_eq!(bits(&phi), bits(&gather_with_threads(1, &points, &photons).1), "{count} photons");
     }
 }
 
@@ -135,12 +151,10 @@ fn photons_from_the_other_side_or_a_perpendicular_wall_do_not_count() {
             photons.push(Photon { p: c + offset, wi: Vec3::Z, n: Vec3::Z, flux: [1.0; 3] });
         }
     }
-    let mut grid = PointGrid::new();
-    grid.build(&centres, &stats.r2);
     let mut m = [0; 2];
     let mut phi = [[0.0; 3]; 2];
-    let flux = |_: u32, photon: &Photon| photon.flux;
-    Gatherer::new().gather(&grid, &centres, &normals, &stats, &photons, flux, &mut m, &mut phi);
+    let ones = [Rgb::WHITE; 2];
+    Gatherer::new().gather(&centres, &normals, &stats.r2, &ones, &[&photons], &mut m, &mut phi);
     assert_eq!(m, [10, 10]);
     assert_eq!(phi, [[10.0; 3]; 2]);
 
@@ -149,7 +163,7 @@ fn photons_from_the_other_side_or_a_perpendicular_wall_do_not_count() {
     let mut lone = ProgressiveStats::new(0.01, 1);
     let mut gatherer = Gatherer::new();
     for _ in 0..50 {
-        gatherer.accumulate_pass(&mut grid, &centres[..1], &normals[..1], &mut lone, &behind, flux, 0.7);
+        gatherer.accumulate_pass(&centres[..1], &normals[..1], &ones[..1], &mut lone, &[&behind], 0.7);
     }
     assert_eq!(lone.n[0], 0.0);
     assert_eq!(lone.r2[0], 0.01);
@@ -162,19 +176,15 @@ fn accumulate_pass_equals_separate_steps() {
     let mut rng = SplitMix64::new(99);
     let mut points = random_points(&mut rng, 300);
     let mut manual = points.stats.clone();
-    let mut grid = PointGrid::new();
     let mut gatherer = Gatherer::new();
-    let mut manual_grid = PointGrid::new();
     let mut manual_gatherer = Gatherer::new();
     let mut m = vec![0; 300];
     let mut phi = vec![[0.0; 3]; 300];
     for _ in 0..8 {
         let photons = random_photons(&mut rng, 2000);
-        let w = |_: u32, photon: &Photon| photon.flux;
-        let (c, n) = (&points.centres, &points.normals);
-        gatherer.accumulate_pass(&mut grid, c, n, &mut points.stats, &photons, w, 0.6);
-        manual_grid.build(c, &manual.r2);
-        manual_gatherer.gather(&manual_grid, c, n, &manual, &photons, w, &mut m, &mut phi);
+        let (c, n, f) = (&points.centres, &points.normals, &points.factors);
+        gatherer.accumulate_pass(c, n, f, &mut points.stats, &[&photons], 0.6);
+        manual_gatherer.gather(c, n, &manual.r2, f, &[&photons], &mut m, &mut phi);
         manual.update_all(&m, &phi, 0.6);
         assert_eq!(points.stats, manual);
     }
@@ -211,41 +221,37 @@ fn photons_at_the_exact_radius_follow_the_f64_rule() {
         r2.push(f64::from_bits((d2.to_bits() as i64 + nudge) as u64).max(f64::MIN_POSITIVE));
     }
     let normals = vec![Vec3::Z; centres.len()];
-    let points = Points { centres, normals, stats: ProgressiveStats::from_radii(r2) };
+    let count = centres.len();
+    let points = Points { centres, normals, factors: factors(count), stats: ProgressiveStats::from_radii(r2) };
     let (m, phi) = gather_with_threads(2, &points, &photons);
     let (m_ref, phi_ref) = brute_force(&points, &photons);
-    assert_eq!(m, m_ref);
-    assert_eq!(bits(&phi), bits(&phi_ref));
+    assert_matches(&m, &phi, &m_ref, &phi_ref);
     assert!(m.iter().filter(|&&m| m > 0).count() > 200, "too few points accepted their boundary photon");
 }
 
 #[test]
-fn points_outside_the_grid_gather_nothing() {
+fn points_without_a_radius_gather_nothing() {
     let mut rng = SplitMix64::new(5);
     let photons = random_photons(&mut rng, 500);
     let centres = vec![Vec3::new(0.5, 0.5, 0.0); 3];
     let normals = vec![Vec3::Z; 3];
-    let mut grid = PointGrid::new();
-    // No point has a positive radius, then only the middle one has.
-    for r2 in [vec![0.0; 3], vec![0.0, 0.01, 0.0]] {
-        let mut stats = ProgressiveStats::from_radii(r2);
-        let before = stats.clone();
-        Gatherer::new().accumulate_pass(&mut grid, &centres, &normals, &mut stats, &photons, |_, p| p.flux, 0.7);
-        assert_eq!((stats.n[0], stats.r2[0], stats.n[2]), (0.0, 0.0, 0.0));
-        assert_eq!(stats.n[1] > 0.0, before.r2[1] > 0.0);
-        let mut found = Vec::new();
-        grid.for_each_candidate(centres[0], |i| found.push(i));
-        assert_eq!(found, if before.r2[1] > 0.0 { vec![1] } else { vec![] });
+    let ones = [Rgb::WHITE; 3];
+    // No point has a positive radius, then only the middle one has, then the others have non-finite ones.
+    for r2 in [vec![0.0; 3], vec![0.0, 0.01, 0.0], vec![f64::NAN, 0.01, f64::INFINITY]] {
+        let mut stats = ProgressiveStats { n: vec![0.0; 3], r2: r2.clone(), tau: vec![[0.0; 3]; 3] };
+        Gatherer::new().accumulate_pass(&centres, &normals, &ones, &mut stats, &[&photons], 0.7);
+        assert_eq!((stats.n[0], stats.n[2]), (0.0, 0.0));
+        assert_eq!(stats.n[1] > 0.0, r2[1] > 0.0);
     }
 }
 
 #[test]
 fn no_points_and_no_photons() {
-    let mut grid = PointGrid::new();
     let mut stats = ProgressiveStats::new(1.0, 0);
     let photons = [Photon { p: Vec3::ZERO, wi: Vec3::Z, n: Vec3::Z, flux: [1.0; 3] }];
-    Gatherer::new().accumulate_pass(&mut grid, &[], &[], &mut stats, &photons, |_, p| p.flux, 0.7);
+    Gatherer::new().accumulate_pass(&[], &[], &[], &mut stats, &[&photons], 0.7);
     let mut stats = ProgressiveStats::new(1.0, 1);
-    Gatherer::new().accumulate_pass(&mut grid, &[Vec3::ZERO], &[Vec3::Z], &mut stats, &[], |_, p| p.flux, 0.7);
+    let none: [&[Photon]; 0] = [];
+    Gatherer::new().accumulate_pass(&[Vec3::ZERO], &[Vec3::Z], &[Rgb::WHITE], &mut stats, &none, 0.7);
     assert_eq!(stats, ProgressiveStats::new(1.0, 1));
 }

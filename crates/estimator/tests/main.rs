@@ -3,6 +3,5 @@
 
 mod common;
 mod gather;
-mod grid;
 mod long_runs;
 mod progressive;

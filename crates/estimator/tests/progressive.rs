@@ -3,8 +3,8 @@
 
 use crate::common;
 
-use caustic_estimator::{Gatherer, Photon, PointGrid, ProgressiveStats};
-use caustic_math::Vec3;
+use caustic_estimator::{Gatherer, Photon, ProgressiveStats};
+use caustic_math::{Rgb, Vec3};
 use common::SplitMix64;
 use std::f64::consts::PI;
 
@@ -36,21 +36,21 @@ fn uniform_density_converges_to_the_irradiance() {
     centres.extend([Vec3::new(3.0, 3.0, 0.0), Vec3::new(0.5, 0.5, 0.0)]);
     normals.extend([Vec3::Z, -Vec3::Z]);
     let mut stats = ProgressiveStats::new(R0 * R0, centres.len());
-    let (mut grid, mut gatherer, mut photons) = (PointGrid::new(), Gatherer::new(), Vec::new());
+    let (mut gatherer, mut photons) = (Gatherer::new(), Vec::new());
     let mut rng = SplitMix64::new(0x7070_6d21);
     // Sum over passes of the relative variance (1 - q) / (N_pass q) of the binomial photon count of one pass, where
     // q = pi R^2 is the chance that a photon lands in the disc used by that pass.
     let mut relative_variance_sum = vec![0.0f64; centres.len()];
     // Photons carry flux FLUX and land on unit area, so the irradiance is FLUX and a Lambertian white surface
     // reflects the radiance FLUX / pi.
-    let weight = |_: u32, photon: &Photon| photon.flux.map(|f| f * std::f32::consts::FRAC_1_PI);
+    let lambertian = vec![Rgb::splat(std::f32::consts::FRAC_1_PI); centres.len()];
     for _ in 0..PASSES {
         for (sum, &r2) in relative_variance_sum.iter_mut().zip(&stats.r2) {
             let q = PI * r2;
             *sum += (1.0 - q) / (PHOTONS_PER_PASS as f64 * q);
         }
         uniform_photons(&mut rng, &mut photons, PHOTONS_PER_PASS);
-        gatherer.accumulate_pass(&mut grid, &centres, &normals, &mut stats, &photons, weight, ALPHA);
+        gatherer.accumulate_pass(&centres, &normals, &lambertian, &mut stats, &[&photons], ALPHA);
     }
     let emitted = (PASSES * PHOTONS_PER_PASS) as u64;
     // The estimate tau / (pi R^2 N_emitted) equals the mean over passes of count_p FLUX / (pi N_pass q_p), an average of

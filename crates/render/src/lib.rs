@@ -320,6 +320,7 @@ fn run_passes(
         height: scene.camera.height,
         seed: options.seed,
         threads,
+        setup_seconds: start.elapsed().as_secs_f64(),
         ..Default::default()
     };
     if options.transport == Transport::Spectral {

@@ -10,7 +10,7 @@
 //!   as the memory cap allows, gathered once with a fixed radius.
 
 use crate::{Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
-use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, Photon, PointGrid, ProgressiveStats};
+use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, Photon, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
 use caustic_tracer::{
@@ -53,7 +53,7 @@ impl Default for PhotonMappingSettings {
     }
 }
 
-/// The automatic initial radius of each point: [`RADIUS_FOOTPRINTS`] pixel
+/// The squared initial radius of each point, automatic unless `radius` is given: [`RADIUS_FOOTPRINTS`] pixel
 /// footprints at the point (the footprint grows with the length of the
 /// camera path, through mirrors and glass), clamped to
 /// `[RADIUS_MIN_FRACTION, RADIUS_MAX_FRACTION]` of the scene radius.
@@ -89,19 +89,22 @@ struct Core<'a> {
     /// Photons carry one wavelength through glass. The eye pass, traced
     /// once, stays RGB and sees glass at its d-line index.
     spectral: bool,
-    grid: PointGrid,
     gatherer: Gatherer,
     n_emitted: u64,
     nonfinite: u64,
     deposited: u64,
     eye_paths: u64,
     dropped_branches: u64,
+    /// Seconds spent tracing photons, and estimating (grid, gather, update), over all passes.
+    trace_seconds: f64,
+    estimate_seconds: f64,
 }
 
 impl<'a> Core<'a> {
     fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
         let eye = EyeSettings { spp: s.spp, max_depth: s.max_depth, seed: options.seed };
-        let (points, eye_stats) = trace_measurement_points(scene, &eye);
+        let (mut points, eye_stats) = trace_measurement_points(scene, &eye);
+        points.sort_spatially();
         let photon_settings = PhotonSettings {
             photons_per_pass: s.photons_per_pass,
             max_depth: s.max_depth,
@@ -115,18 +118,20 @@ impl<'a> Core<'a> {
             photons: Vec::new(),
             photon_settings,
             spectral: options.transport == Transport::Spectral,
-            grid: PointGrid::new(),
             gatherer: Gatherer::new(),
             n_emitted: 0,
             nonfinite: eye_stats.nonfinite,
             deposited: 0,
             eye_paths: eye_stats.camera_paths,
             dropped_branches: eye_stats.dropped_branches,
+            trace_seconds: 0.0,
+            estimate_seconds: 0.0,
         }
     }
 
     /// Traces photon pass `pass` into `self.photons`.
     fn trace_pass(&mut self, pass: u64) -> u64 {
+        let t0 = std::time::Instant::now();
         let st = if self.spectral {
             self.tracer.trace_with::<Spectral>(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon)
         } else {
@@ -135,6 +140,7 @@ impl<'a> Core<'a> {
         self.n_emitted += st.emitted;
         self.nonfinite += st.nonfinite;
         self.deposited += st.deposited;
+        self.trace_seconds += t0.elapsed().as_secs_f64();
         st.emitted
     }
 
@@ -168,6 +174,8 @@ impl<'a> Core<'a> {
         stats.extra.insert("camera_paths".into(), self.eye_paths.into());
         stats.extra.insert("photons_deposited".into(), self.deposited.into());
         stats.extra.insert("dropped_eye_branches".into(), self.dropped_branches.into());
+        stats.extra.insert("photon_trace_seconds".into(), self.trace_seconds.into());
+        stats.extra.insert("estimate_seconds".into(), self.estimate_seconds.into());
     }
 }
 
@@ -192,17 +200,18 @@ impl Progressive for Ppm<'_> {
     /// R'^2 = R^2 (N + alpha M)/(N + M), tau' = (tau + Phi) R'^2/R^2.
     fn run_pass(&mut self, pass: u64) -> PassWork {
         let emitted = self.core.trace_pass(pass);
+        let t0 = std::time::Instant::now();
         let c = &mut self.core;
         let f = &c.points.f;
         c.gatherer.accumulate_pass(
-            &mut c.grid,
             &c.points.position,
             &c.points.normal,
+            f,
             &mut self.stats,
-            &c.photons,
-            |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+            std::slice::from_ref(&c.photons),
             self.alpha,
         );
+        c.estimate_seconds += t0.elapsed().as_secs_f64();
         PassWork { paths: 0, photons: emitted }
     }
 
@@ -276,14 +285,12 @@ impl Progressive for Pppm<'_> {
         self.pass_stats.r2.iter_mut().for_each(|x| *x = r2);
         let c = &mut self.core;
         let f = &c.points.f;
-        c.grid.build(&c.points.position, &self.pass_stats.r2);
         c.gatherer.gather(
-            &c.grid,
             &c.points.position,
             &c.points.normal,
-            &self.pass_stats,
-            &c.photons,
-            |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+            &self.pass_stats.r2,
+            f,
+            std::slice::from_ref(&c.photons),
             &mut self.m,
             &mut self.phi,
         );
@@ -356,20 +363,18 @@ impl Pm<'_> {
     fn gather(&mut self) {
         let c = &mut self.core;
         let f = &c.points.f;
-        c.grid.build(&c.points.position, &self.radius_stats.r2);
         let n = c.points.position.len();
         let mut m = vec![0u32; n];
         let mut phi = vec![[0.0f64; 3]; n];
-        // Gather in slices of the map so that the pair buffers stay bounded
+        // Gather in slices of the map so that the sorted copy stays bounded
         // by one slice, not by the whole map.
-        for slice in self.map.chunks(1 << 20) {
+        for slice in self.map.chunks(1 << 22) {
             c.gatherer.gather(
-                &c.grid,
                 &c.points.position,
                 &c.points.normal,
-                &self.radius_stats,
-                slice,
-                |i, ph| (f[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+                &self.radius_stats.r2,
+                f,
+                std::slice::from_ref(&slice),
                 &mut m,
                 &mut phi,
             );

@@ -21,7 +21,7 @@
 use crate::{
     initial_radius2, Image, PassWork, PhotonMappingSettings, Progressive, RenderOptions, RenderStats, Transport,
 };
-use caustic_estimator::{Gatherer, Photon, PointGrid, ProgressiveStats};
+use caustic_estimator::{Gatherer, Photon, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
 use caustic_tracer::{
@@ -44,7 +44,6 @@ pub struct Sppm<'a> {
     visible: VisiblePoints,
     tracer: PhotonTracer<Photon>,
     photons: Vec<Photon>,
-    grid: PointGrid,
     gatherer: Gatherer,
     /// Per pixel N, R^2, tau, persisting across passes.
     stats: ProgressiveStats,
@@ -80,7 +79,6 @@ impl<'a> Sppm<'a> {
             visible: VisiblePoints::default(),
             tracer: PhotonTracer::default(),
             photons: Vec::new(),
-            grid: PointGrid::new(),
             gatherer: Gatherer::new(),
             stats: ProgressiveStats::new(0.0, n),
             pass_r2: ProgressiveStats::new(0.0, n),
@@ -143,14 +141,12 @@ impl Progressive for Sppm<'_> {
         self.nonfinite += st.nonfinite;
         let v = &self.visible;
         let wf = &v.weight_f;
-        self.grid.build(&v.position, &self.pass_r2.r2);
         self.gatherer.gather(
-            &self.grid,
             &v.position,
             &v.normal,
-            &self.pass_r2,
-            &self.photons,
-            |i, ph| (wf[i as usize] * Rgb::from_array(ph.flux)).to_array(),
+            &self.pass_r2.r2,
+            wf,
+            std::slice::from_ref(&self.photons),
             &mut self.m,
             &mut self.phi,
         );

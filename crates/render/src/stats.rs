@@ -6,6 +6,9 @@ pub struct RenderStats {
     pub integrator: String,
     pub passes: u64,
     pub seconds: f64,
+    /// Seconds from the start of the budget (the process, for `caustic`) to
+    /// the first pass: loading, BVH build and the eye pass.
+    pub setup_seconds: f64,
     pub photons_emitted: u64,
     pub paths_traced: u64,
     pub peak_rss_bytes: u64,

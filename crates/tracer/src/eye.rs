@@ -54,6 +54,57 @@ pub struct MeasurementPoints {
     pub height: u32,
 }
 
+impl MeasurementPoints {
+    /// Reorders the points along a Morton (Z-order) curve of their positions, on a grid of 2^10 cells per axis over
+    /// their bounding box, ties kept in pixel order.
+    ///
+    /// Nothing depends on the order of the points but the memory access pattern of the gather: consecutive points
+    /// then lie close together in the scene (not only on screen, which points seen in a mirror or through glass do
+    /// not), so a chunk of them scans the same few grid cells of photons from cache.
+    pub fn sort_spatially(&mut self) {
+        let n = self.position.len();
+        if n < 2 {
+            return;
+        }
+        let (lo, hi) =
+            self.position.iter().fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), p| {
+                if p.is_finite() {
+                    (lo.min(*p), hi.max(*p))
+                } else {
+                    (lo, hi)
+                }
+            });
+        let scale = 1023.0 / (hi - lo).max_element().max(f32::MIN_POSITIVE);
+        let spread = |v: f32| -> u32 {
+            // `as` saturates, so non-finite positions land on the grid's edge.
+            let mut x = (v as u32).min(1023);
+            x = (x | x << 16) & 0x0300_00ff;
+            x = (x | x << 8) & 0x0300_f00f;
+            x = (x | x << 4) & 0x030c_30c3;
+            (x | x << 2) & 0x0924_9249
+        };
+        let mut order: Vec<(u32, u32)> = self
+            .position
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let q = (*p - lo) * scale;
+                (spread(q.x) | spread(q.y) << 1 | spread(q.z) << 2, i as u32)
+            })
+            .collect();
+        order.par_sort_unstable();
+        fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[(u32, u32)]) {
+            *v = order.par_iter().map(|&(_, i)| v[i as usize]).collect();
+        }
+        permute(&mut self.position, &order);
+        permute(&mut self.normal, &order);
+        permute(&mut self.weight, &order);
+        permute(&mut self.f, &order);
+        permute(&mut self.pixel, &order);
+        permute(&mut self.footprint, &order);
+    }
+}
+
 /// Counts from the eye pass.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct EyePassStats {
