@@ -4,6 +4,7 @@
 mod agreement;
 mod analytic;
 mod backends;
+mod budget;
 mod convergence;
 mod determinism;
 mod dielectrics;

@@ -204,12 +204,20 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
         })
         .context("cannot install the Ctrl-C handler")?;
     }
-    let mut bar = progress::Bar::new(!a.quiet);
-    let out = render(&scene, &options, &mut bar, &cancel).map_err(|e| anyhow!(e))?;
-    bar.finish();
-    for o in &outputs {
-        output::write_image(o, &out.image, 2f32.powf(a.exposure)).map_err(|e| anyhow!(e))?;
+    let pixels = scene.camera.width as u64 * scene.camera.height as u64;
+    let bar = progress::Bar::new(!a.quiet);
+    let mut observer = progress::Render::new(bar, outputs.clone(), 2f32.powf(a.exposure), a.time, pixels, started);
+    let out = render(&scene, &options, &mut observer, &cancel).map_err(|e| anyhow!(e))?;
+    observer.bar.finish();
+    if let Some(e) = observer.error.take() {
+        return Err(anyhow!(e));
     }
+    observer.write(&out.image).map_err(|e| anyhow!(e))?;
+    let mut out = out;
+    if let Some(t) = observer.first_image_seconds {
+        out.stats.extra.insert("first_image_seconds".into(), t.into());
+    }
+    out.stats.extra.insert("process_seconds".into(), started.elapsed().as_secs_f64().into());
     if let Some(p) = &a.stats {
         let json = serde_json::to_string_pretty(&out.stats)? + "\n";
         output::write_file_atomically(p, json.as_bytes()).map_err(|e| anyhow!(e))?;
@@ -241,7 +249,7 @@ const MAX_PASS_INDEX: u64 = 1 << 48;
 /// Refuses a render whose buffers could not fit in this machine's memory,
 /// before anything is allocated, with what to change. The figures are upper
 /// bounds per item measured on 512 x 512 renders (about 250 bytes per
-/// measurement point with its statistics and grid entries, 48 bytes per
+/// measurement point with its statistics and gather sums, 48 bytes per
 /// photon deposit and a few deposits per photon); a render that passes may
 /// still be too large for the memory that is free, but one that fails could
 /// never have run.

@@ -235,8 +235,8 @@ impl Domain {
     /// The finest level worth keeping apart in the sort: the largest level below which at most one point in
     /// [`FINE_POINTS`] would scan; those few scan that level's larger cells instead.
     ///
-    /// The sort then orders photons only down to cells of that level, so its keys are short: about 33 bits on a
-    /// 512 x 512 render, three passes of a radix sort instead of six.
+    /// The sort then orders photons only down to cells of that level, so its keys are short: 21 bits on a 512 x 512
+    /// render of `scenes/cornell-point`, where the points span eight levels, instead of 63.
     fn coarse_level(&self, centres: &[Vec3], r2: &[f64]) -> u32 {
         let histogram = centres
             .par_chunks(POINT_CHUNK)
@@ -509,10 +509,8 @@ fn f32_at_least(x: f64) -> f32 {
 /// it the factor path throughput times BSDF, is the same for every photon of the point.
 #[derive(Clone, Debug, Default)]
 pub struct Gatherer {
-    /// (Morton key, photon index) of every photon inside the domain, sorted.
+    /// (Morton key, photon index) of every photon inside the domain, sorted; the binary searches read its keys.
     order: Vec<(u64, u32)>,
-    /// The keys of `order`, alone, for the binary searches.
-    keys: Vec<u64>,
     /// `top[t]` is the first sorted position whose key has `t` in its [`TOP_BITS`] high bits.
     top: Vec<u32>,
     /// The photons in sorted order.
@@ -597,7 +595,6 @@ impl Gatherer {
     pub fn buffer_bytes(&self) -> usize {
         let s = &self.sorted;
         self.order.capacity() * std::mem::size_of::<(u64, u32)>()
-            + self.keys.capacity() * 8
             + self.top.capacity() * 4
             + s.arrays().iter().map(|v| v.capacity() * 4).sum::<usize>()
             + self.pass_m.capacity() * 4
@@ -606,7 +603,6 @@ impl Gatherer {
 
     fn clear_sorted(&mut self) {
         self.order.clear();
-        self.keys.clear();
         for v in self.sorted.arrays_mut() {
             v.clear();
         }
@@ -647,7 +643,6 @@ impl Gatherer {
         }
         sort_pairs(&mut self.order, domain.key_bits(), &mut self.bucket_starts);
         let n = self.order.len();
-        self.keys.resize(n, 0);
         for v in self.sorted.arrays_mut() {
             v.resize(n, 0.0);
         }
@@ -657,9 +652,7 @@ impl Gatherer {
             &slices[at].1[(j - slices[at].0) as usize]
         };
         let order = &self.order;
-        self.keys
-            .par_chunks_mut(SORT_CHUNK)
-            .zip(s.x.par_chunks_mut(SORT_CHUNK))
+        s.x.par_chunks_mut(SORT_CHUNK)
             .zip(s.y.par_chunks_mut(SORT_CHUNK))
             .zip(s.z.par_chunks_mut(SORT_CHUNK))
             .zip(s.nx.par_chunks_mut(SORT_CHUNK))
@@ -669,11 +662,10 @@ impl Gatherer {
             .zip(s.fg.par_chunks_mut(SORT_CHUNK))
             .zip(s.fb.par_chunks_mut(SORT_CHUNK))
             .enumerate()
-            .for_each(|(c, (((((((((keys, x), y), z), nx), ny), nz), fr), fg), fb))| {
-                for k in 0..keys.len() {
-                    let (key, j) = order[c * SORT_CHUNK + k];
+            .for_each(|(c, ((((((((x, y), z), nx), ny), nz), fr), fg), fb))| {
+                for k in 0..x.len() {
+                    let j = order[c * SORT_CHUNK + k].1;
                     let ph = photon(j);
-                    keys[k] = key;
                     (x[k], y[k], z[k]) = (ph.p.x, ph.p.y, ph.p.z);
                     (nx[k], ny[k], nz[k]) = (ph.n.x, ph.n.y, ph.n.z);
                     (fr[k], fg[k], fb[k]) = (ph.flux[0], ph.flux[1], ph.flux[2]);
@@ -685,7 +677,7 @@ impl Gatherer {
         self.top.clear();
         self.top.resize(tops + 1, n as u32);
         let mut t = 0usize;
-        for (at, &key) in self.keys.iter().enumerate() {
+        for (at, &(key, _)) in self.order.iter().enumerate() {
             let bucket = (key >> shift) as usize;
             while t <= bucket {
                 self.top[t] = at as u32;
@@ -699,7 +691,7 @@ impl Gatherer {
     fn lower_bound(&self, domain: &Domain, key: u64) -> usize {
         let bits = domain.key_bits();
         if key >= 1 << bits {
-            return self.keys.len();
+            return self.order.len();
         }
         let shift = bits.saturating_sub(TOP_BITS);
         let t = (key >> shift) as usize;
@@ -707,7 +699,7 @@ impl Gatherer {
         if key & ((1 << shift) - 1) == 0 {
             return lo;
         }
-        lo + self.keys[lo..hi].partition_point(|&k| k < key)
+        lo + self.order[lo..hi].partition_point(|&(k, _)| k < key)
     }
 
     /// Computes, in parallel over points, M_i and Phi_i over the photons of the cells of point i's level that its

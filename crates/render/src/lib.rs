@@ -200,6 +200,86 @@ struct PassWork {
     photons: u64,
 }
 
+/// Passes over which a time-budgeted ppm render grows its photons to a full
+/// pass: pass k < RAMP_PASSES has full / 2^(RAMP_PASSES - k) photons, so the
+/// first image comes after a sixteenth of a pass and the ramp costs the
+/// fixed part of four passes.
+pub const RAMP_PASSES: u64 = 4;
+
+/// The smallest pass a budget trims to, as a fraction of a full pass: a
+/// smaller one would cost more in its fixed part than its photons add.
+pub const MIN_PASS_FRACTION: u64 = 64;
+
+/// Photons of pass `pass` (from 0) of a time-budgeted ppm render whose full
+/// pass has `full` photons: a fixed schedule, doubling from full / 16 to
+/// full over the first [`RAMP_PASSES`] passes.
+pub fn ramp_photons(pass: u64, full: u64) -> u64 {
+    let shift = RAMP_PASSES.saturating_sub(pass);
+    (full >> shift).max(1).min(full)
+}
+
+/// The cost of a pass as a + b photons, fitted to the passes run so far, for
+/// sizing passes to a budget.
+#[derive(Clone, Debug, Default)]
+pub struct PassModel {
+    /// (photons, seconds) of the most recent pass, and of the most recent
+    /// pass of a different size.
+    last: Option<(u64, f64)>,
+    other: Option<(u64, f64)>,
+}
+
+impl PassModel {
+    /// Records a pass of `photons` photons that took `seconds`.
+    pub fn add(&mut self, photons: u64, seconds: f64) {
+        if let Some(last) = self.last {
+            if last.0 != photons {
+                self.other = Some(last);
+            }
+        }
+        self.last = Some((photons, seconds));
+    }
+
+    /// Seconds of the last pass, 0 before the first.
+    pub fn last_seconds(&self) -> f64 {
+        self.last.map_or(0.0, |l| l.1)
+    }
+
+    /// The fixed cost a and the cost per photon b: the line through the last
+    /// two passes of different sizes, or through the origin and the last pass
+    /// when there is no such pair or the line would have a negative part.
+    pub fn coefficients(&self) -> Option<(f64, f64)> {
+        let (p1, t1) = self.last?;
+        let proportional = (0.0, t1 / p1.max(1) as f64);
+        let Some((p0, t0)) = self.other else { return Some(proportional) };
+        let b = (t1 - t0) / (p1 as f64 - p0 as f64);
+        let a = t1 - b * p1 as f64;
+        if b > 0.0 && a >= 0.0 && a.is_finite() {
+            Some((a, b))
+        } else {
+            Some(proportional)
+        }
+    }
+
+    /// Predicted seconds of a pass of `photons` photons (0 before any pass).
+    pub fn predict(&self, photons: u64) -> f64 {
+        self.coefficients().map_or(0.0, |(a, b)| a + b * photons as f64)
+    }
+}
+
+/// The photons of the next pass of a budgeted render: `planned` when the
+/// model says it ends within `remaining` seconds, else as many as fit, down
+/// to full / [`MIN_PASS_FRACTION`]; `None` when not even that fits. Before
+/// any pass, the planned size.
+pub fn fit_pass(model: &PassModel, planned: u64, full: u64, remaining: f64) -> Option<u64> {
+    let Some((a, b)) = model.coefficients() else { return Some(planned) };
+    if a + b * planned as f64 <= remaining {
+        return Some(planned);
+    }
+    let fit = ((remaining - a) / b).floor();
+    let smallest = (full / MIN_PASS_FRACTION).max(1);
+    (fit >= smallest as f64).then(|| (fit as u64).min(planned))
+}
+
 /// Progress of a render, reported after every pass.
 #[derive(Clone, Debug)]
 pub struct PassReport {
@@ -229,6 +309,17 @@ pub trait Observer {
     }
     /// The image after the pass `report` describes, when `wants_image` asked for it.
     fn image(&mut self, _report: &PassReport, _image: &Image) {}
+    /// True when the time spent in [`Observer::image`] counts in the time
+    /// budget after all, as it does for a caller that writes the image to
+    /// disk while the budget runs.
+    fn images_count_in_budget(&self) -> bool {
+        false
+    }
+    /// Seconds the caller will need after the render returns and before its
+    /// budget ends (writing the final image); passes end that much earlier.
+    fn finishing_seconds(&self) -> f64 {
+        0.0
+    }
 }
 
 /// An observer that ignores everything.
@@ -260,6 +351,15 @@ trait Progressive {
     /// Completes work the image needs when the budget ends (pm gathers its
     /// photon map, however full, if it has not yet).
     fn finish(&mut self) {}
+    /// Photons of a full pass when the integrator can run a pass of any
+    /// number of photons (ppm), so that a time budget can grow its first
+    /// passes and trim its last; `None` otherwise.
+    fn sized_passes(&self) -> Option<u64> {
+        None
+    }
+    /// Sets the photons of the next pass, for an integrator with
+    /// [`Progressive::sized_passes`].
+    fn set_pass_photons(&mut self, _photons: u64) {}
 }
 
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
@@ -330,20 +430,41 @@ fn run_passes(
     // Time spent making images for the observer, which is not render time.
     let mut excluded = std::time::Duration::ZERO;
     let render_time = |excluded: std::time::Duration| start.elapsed().saturating_sub(excluded).as_secs_f64();
+    let counts_images = observer.images_count_in_budget();
+    let budget_time = |excluded: std::time::Duration| {
+        if counts_images {
+            start.elapsed().as_secs_f64()
+        } else {
+            render_time(excluded)
+        }
+    };
+    let full = integrator.sized_passes().filter(|_| options.time.is_some());
+    let mut model = PassModel::default();
     loop {
         if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() {
             break;
         }
-        // The next pass is predicted to take as long as the last one.
-        let next = stats.pass_seconds.last().copied().unwrap_or(0.0);
-        if options.time.is_some_and(|t| render_time(excluded) + next > t) && pass > 0 {
-            break;
+        let photons = full.map(|full| ramp_photons(pass, full));
+        if let Some(t) = options.time {
+            let remaining = t - budget_time(excluded) - observer.finishing_seconds();
+            match photons {
+                Some(planned) => match fit_pass(&model, planned, full.unwrap_or(planned), remaining) {
+                    Some(n) => integrator.set_pass_photons(n),
+                    None if pass > 0 => break,
+                    None => integrator.set_pass_photons(planned),
+                },
+                // The next pass is predicted to take as long as the last one.
+                None if pass > 0 && model.last_seconds() > remaining => break,
+                None => {}
+            }
         }
         let t0 = Instant::now();
         let work = integrator.run_pass(options.first_pass + pass);
+        let seconds = t0.elapsed().as_secs_f64();
+        model.add(work.photons, seconds);
         stats.paths_traced += work.paths;
         stats.photons_emitted += work.photons;
-        stats.pass_seconds.push(t0.elapsed().as_secs_f64());
+        stats.pass_seconds.push(seconds);
         pass += 1;
         stats.passes = pass;
         let elapsed = render_time(excluded);

@@ -83,8 +83,8 @@ fn to_photon(h: &PhotonHit) -> Photon {
 struct Core<'a> {
     scene: &'a Scene,
     points: MeasurementPoints,
+    /// Traces the photons of a pass and holds them, in chunks, until the next.
     tracer: PhotonTracer<Photon>,
-    photons: Vec<Photon>,
     photon_settings: PhotonSettings,
     /// Photons carry one wavelength through glass. The eye pass, traced
     /// once, stays RGB and sees glass at its d-line index.
@@ -115,7 +115,6 @@ impl<'a> Core<'a> {
             scene,
             points,
             tracer: PhotonTracer::default(),
-            photons: Vec::new(),
             photon_settings,
             spectral: options.transport == Transport::Spectral,
             gatherer: Gatherer::new(),
@@ -129,19 +128,24 @@ impl<'a> Core<'a> {
         }
     }
 
-    /// Traces photon pass `pass` into `self.photons`.
+    /// Traces photon pass `pass` into the tracer's chunks, [`Core::photons`].
     fn trace_pass(&mut self, pass: u64) -> u64 {
         let t0 = std::time::Instant::now();
         let st = if self.spectral {
-            self.tracer.trace_with::<Spectral>(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon)
+            self.tracer.trace_chunks_with::<Spectral>(self.scene, &self.photon_settings, pass, to_photon)
         } else {
-            self.tracer.trace(self.scene, &self.photon_settings, pass, &mut self.photons, to_photon)
+            self.tracer.trace_chunks_with::<Rgb>(self.scene, &self.photon_settings, pass, to_photon)
         };
         self.n_emitted += st.emitted;
         self.nonfinite += st.nonfinite;
         self.deposited += st.deposited;
         self.trace_seconds += t0.elapsed().as_secs_f64();
         st.emitted
+    }
+
+    /// The photons of the last pass, in photon order, in the tracer's chunks.
+    fn photons(&self) -> &[Vec<Photon>] {
+        self.tracer.chunks()
     }
 
     /// The image: per pixel, the directly seen emission plus the weighted
@@ -184,13 +188,15 @@ pub struct Ppm<'a> {
     core: Core<'a>,
     stats: ProgressiveStats,
     alpha: f64,
+    /// Photons of a full pass.
+    full_pass: u64,
 }
 
 impl<'a> Ppm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
         let core = Core::new(scene, options, s);
         let stats = ProgressiveStats::from_radii(initial_radii(scene, &core.points, s.radius));
-        Self { core, stats, alpha: s.alpha }
+        Self { core, stats, alpha: s.alpha, full_pass: s.photons_per_pass }
     }
 }
 
@@ -208,7 +214,7 @@ impl Progressive for Ppm<'_> {
             &c.points.normal,
             f,
             &mut self.stats,
-            std::slice::from_ref(&c.photons),
+            c.tracer.chunks(),
             self.alpha,
         );
         c.estimate_seconds += t0.elapsed().as_secs_f64();
@@ -234,6 +240,14 @@ impl Progressive for Ppm<'_> {
 
     fn rate_unit(&self) -> &'static str {
         "photons/s"
+    }
+
+    fn sized_passes(&self) -> Option<u64> {
+        Some(self.full_pass)
+    }
+
+    fn set_pass_photons(&mut self, photons: u64) {
+        self.core.photon_settings.photons_per_pass = photons;
     }
 }
 
@@ -290,7 +304,7 @@ impl Progressive for Pppm<'_> {
             &c.points.normal,
             &self.pass_stats.r2,
             f,
-            std::slice::from_ref(&c.photons),
+            c.tracer.chunks(),
             &mut self.m,
             &mut self.phi,
         );
@@ -398,14 +412,17 @@ impl Progressive for Pm<'_> {
         }
         let emitted = self.core.trace_pass(pass);
         let mut work = PassWork { paths: 0, photons: emitted };
-        if self.map.len() + self.core.photons.len() > self.max_photons_stored {
+        let deposits: usize = self.core.photons().iter().map(Vec::len).sum();
+        if self.map.len() + deposits > self.max_photons_stored {
             // The batch that would overflow the map is discarded whole, so
             // the map holds exactly the photons of the batches kept.
             self.truncated = true;
             self.core.n_emitted -= emitted;
             work.photons = 0;
         } else {
-            self.map.extend_from_slice(&self.core.photons);
+            for chunk in self.core.photons() {
+                self.map.extend_from_slice(chunk);
+            }
         }
         if self.truncated || self.core.n_emitted >= self.total_photons {
             self.gather();

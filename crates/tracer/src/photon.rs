@@ -83,6 +83,27 @@ impl<T: Send> PhotonTracer<T> {
         out: &mut Vec<T>,
         make: impl Fn(&PhotonHit) -> T + Sync,
     ) -> PhotonPassStats {
+        let stats = self.trace_chunks_with::<C>(scene, s, pass, make);
+        out.clear();
+        out.reserve(stats.deposited as usize);
+        for buf in &mut self.chunks {
+            out.append(buf);
+        }
+        stats
+    }
+}
+
+impl<T: Send> PhotonTracer<T> {
+    /// Traces pass `pass` like [`PhotonTracer::trace_with`], but leaves the
+    /// deposits in the tracer's per-chunk buffers, [`PhotonTracer::chunks`],
+    /// instead of copying them into one vector.
+    pub fn trace_chunks_with<C: Carrier>(
+        &mut self,
+        scene: &Scene,
+        s: &PhotonSettings,
+        pass: u64,
+        make: impl Fn(&PhotonHit) -> T + Sync,
+    ) -> PhotonPassStats {
         let n_chunks = s.photons_per_pass.div_ceil(PHOTON_CHUNK) as usize;
         self.chunks.resize_with(n_chunks, Vec::new);
         let stats: PhotonPassStats = self
@@ -105,12 +126,13 @@ impl<T: Send> PhotonTracer<T> {
                 deposited: a.deposited + b.deposited,
                 nonfinite: a.nonfinite + b.nonfinite,
             });
-        out.clear();
-        out.reserve(stats.deposited as usize);
-        for buf in &mut self.chunks {
-            out.append(buf);
-        }
         stats
+    }
+
+    /// The deposits of the last pass traced by [`PhotonTracer::trace_chunks_with`], in photon order: chunk c holds
+    /// those of photons c * PHOTON_CHUNK up to the next chunk's first.
+    pub fn chunks(&self) -> &[Vec<T>] {
+        &self.chunks
     }
 }
 
