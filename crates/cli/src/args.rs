@@ -76,8 +76,11 @@ pub struct RenderArgs {
     /// independent, so pppm and pt images of ranges can be averaged.
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub first_pass: u64,
-    /// Stop within this many seconds of the start, loading included: a pass
-    /// starts only if one as long as the last would end in time.
+    /// Finish within this many seconds of the start, loading and writing the
+    /// outputs included: ppm grows its first passes from a sixteenth of
+    /// --photons and trims its last to the time left; other integrators start
+    /// a pass only if one as long as the last would end in time. The outputs
+    /// are written after the first pass and again every tenth of the budget.
     #[arg(long, allow_negative_numbers = true)]
     pub time: Option<f64>,
     /// Image size, overriding the scene's.

@@ -255,3 +255,54 @@ fn no_points_and_no_photons() {
     Gatherer::new().accumulate_pass(&[Vec3::ZERO], &[Vec3::Z], &[Rgb::WHITE], &mut stats, &none, 0.7);
     assert_eq!(stats, ProgressiveStats::new(1.0, 1));
 }
+
+#[test]
+fn radii_from_micrometres_to_hectometres_agree_with_brute_force() {
+    // Points of one scene whose radii span eleven orders of magnitude use cells of every level of the grid at once;
+    // the photons cluster around the points at matching scales, so every level finds photons to accept.
+    let mut rng = SplitMix64::new(0x6d69_6372);
+    let mut centres = Vec::new();
+    let mut r2 = Vec::new();
+    let mut photons = Vec::new();
+    for k in 0..400 {
+        let radius = 10f64.powf(-6.0 + 8.0 * f64::from(k % 41) / 40.0);
+        let c = Vec3::new(rng.range(-50.0, 50.0) as f32, rng.range(-50.0, 50.0) as f32, 0.0);
+        centres.push(c);
+        r2.push(radius * radius);
+        for _ in 0..6 {
+            let d = Vec3::new(rng.range(-1.5, 1.5) as f32, rng.range(-1.5, 1.5) as f32, 0.0) * radius as f32;
+            photons.push(Photon { p: c + d, wi: Vec3::Z, n: Vec3::Z, flux: [1.0, 2.0, 0.5] });
+        }
+    }
+    let count = centres.len();
+    let points = Points {
+        centres,
+        normals: vec![Vec3::Z; count],
+        factors: factors(count),
+        stats: ProgressiveStats::from_radii(r2),
+    };
+    let (m, phi) = gather_with_threads(2, &points, &photons);
+    let (m_ref, phi_ref) = brute_force(&points, &photons);
+    assert_matches(&m, &phi, &m_ref, &phi_ref);
+    assert!(m.iter().filter(|&&m| m > 0).count() > 300, "too few points found their photons");
+}
+
+#[test]
+fn an_extreme_spread_of_radii_agrees_with_brute_force() {
+    // Radii from 1e-120 to 1e120: the grid's cells are clamped to its 2^21 per axis, tiny points scan cells far
+    // larger than their spheres and huge ones the whole domain, and both stay exact.
+    let mut rng = SplitMix64::new(0x6578_7472);
+    let photons = random_photons(&mut rng, 3000);
+    let mut points = random_points(&mut rng, 300);
+    for (i, r2) in points.stats.r2.iter_mut().enumerate() {
+        *r2 = 10f64.powi(-240 + (i as i32 % 9) * 60);
+    }
+    // One tiny point sits exactly on a photon, so the smallest radius accepts it.
+    points.centres[0] = photons[5].p;
+    points.normals[0] = photons[5].n;
+    let (m, phi) = gather_with_threads(2, &points, &photons);
+    let (m_ref, phi_ref) = brute_force(&points, &photons);
+    assert_matches(&m, &phi, &m_ref, &phi_ref);
+    assert!(m[0] >= 1, "a point on a photon must accept it");
+    assert!(m.iter().any(|&m| m as usize > photons.len() / 2), "the huge points must accept most photons");
+}
