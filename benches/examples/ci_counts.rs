@@ -151,7 +151,7 @@ fn run(name: &str, size: u64, extra: f64) -> Option<u64> {
             }
             let scene = reference_scene(scene, AccelBackend::Obvhs);
             let photons = size * PHOTONS;
-            let to_photon = |h: &PhotonHit| Photon { p: h.p, wi: h.wi, n: h.n, flux: h.flux.to_array() };
+            let to_photon = |h: &PhotonHit| Photon { p: h.p, n: h.n, flux: h.flux.to_array() };
             with_threads(1, || {
                 let mut tracer = PhotonTracer::default();
                 let mut out = Vec::new();

@@ -22,7 +22,7 @@ fn main() {
     let settings = PhotonSettings { photons_per_pass: photons, max_depth: 64, rr_depth: 0, seed: 1 };
     let mut tracer = PhotonTracer::default();
     let mut out = Vec::new();
-    let to_photon = |h: &PhotonHit| Photon { p: h.p, wi: h.wi, n: h.n, flux: h.flux.to_array() };
+    let to_photon = |h: &PhotonHit| Photon { p: h.p, n: h.n, flux: h.flux.to_array() };
     let (deposits, seconds) = with_threads(threads, || {
         let t = Instant::now();
         let mut deposits = 0;

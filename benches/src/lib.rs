@@ -294,7 +294,7 @@ impl PassBench {
 
     /// Traces and deposits pass `pass`'s photons; returns the deposits.
     pub fn trace_photons(&mut self, pass: u64) -> usize {
-        let to_photon = |h: &PhotonHit| Photon { p: h.p, wi: h.wi, n: h.n, flux: h.flux.to_array() };
+        let to_photon = |h: &PhotonHit| Photon { p: h.p, n: h.n, flux: h.flux.to_array() };
         self.tracer.trace(&self.scene, &self.photon_settings, pass, &mut self.photons, to_photon);
         self.photons.len()
     }

@@ -191,9 +191,19 @@ fn ppm_settings() -> PhotonMappingSettings {
 
 #[test]
 fn ppm_point_light_over_plane_matches_the_formula() {
-    // Budget: 30 passes of 1e5 photons, 32 x 32 points.
+    // Budget: 30 passes of 1e5 photons, 32 x 32 points, with the default density rule for the initial radius.
     let s = scene(&point_light_scene(TOP_CAMERA, ""));
     let out = render_with(&s, Integrator::Ppm, 30, ppm_settings(), 2);
+    assert!(all_valid(&out.image));
+    check_ppm_region(&s, &out, 0.0);
+}
+
+#[test]
+fn ppm_point_light_over_plane_matches_the_formula_with_the_footprint_rule() {
+    // The same with every initial radius two pixel footprints.
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let settings = PhotonMappingSettings { radius_rule: caustic_render::RadiusRule::Footprint, ..ppm_settings() };
+    let out = render_with(&s, Integrator::Ppm, 30, settings, 2);
     assert!(all_valid(&out.image));
     check_ppm_region(&s, &out, 0.0);
 }
@@ -306,10 +316,16 @@ fn path_tracer_white_furnace_with_glass_and_mirror_inside() {
 fn ppm_white_furnace_with_glass_and_mirror_inside() {
     // Budget: 20 passes of 1e5 photons. The radius estimate is biased only
     // where a disc reaches past the edge of a face, so the test looks at
-    // the back wall's centre, directly and through the two spheres.
+    // the back wall's centre, directly and through the two spheres. The
+    // footprint rule keeps every radius within 0.02 scene radii; the density
+    // rule would double the radii of this dimly lit room at 1e5 photons a
+    // pass, and the discs seen through the spheres would reach past more
+    // edges. This test checks the transport, not the radius rule.
     for extra in ["", FURNACE_SPHERES] {
         let s = scene(&furnace(extra));
-        let out = render_with(&s, Integrator::Ppm, 20, PhotonMappingSettings { spp: 1, ..ppm_settings() }, 2);
+        let settings =
+            PhotonMappingSettings { spp: 1, radius_rule: caustic_render::RadiusRule::Footprint, ..ppm_settings() };
+        let out = render_with(&s, Integrator::Ppm, 20, settings, 2);
         assert!(all_valid(&out.image));
         let n = out.stats.extra["mean_photon_count"].as_f64().unwrap();
         let r = out.stats.extra["mean_radius"].as_f64().unwrap();

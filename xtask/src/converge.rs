@@ -15,7 +15,7 @@
 
 use crate::common::{self, take_flag, take_value, SuiteScene};
 use anyhow::{anyhow, bail, Context, Result};
-use caustic_render::{Image, Integrator, Observer, PassReport, RenderOptions, Silent};
+use caustic_render::{Image, Integrator, Observer, PassReport, RadiusRule, RenderOptions, Silent};
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -65,7 +65,7 @@ pub fn run(args: &[String]) -> Result<()> {
         .map(|s| s.trim().to_string())
         .collect();
     for m in &methods {
-        let integrator: Integrator = m.parse().map_err(|e: String| anyhow!(e))?;
+        let (integrator, _) = parse_method(m)?;
         // The report compares methods, so each must name one.
         if integrator == Integrator::Auto {
             bail!("--methods names the methods to compare; `auto` is not one");
@@ -156,13 +156,16 @@ fn measure_scene(
     let loaded = scene.load()?;
     let mut runs = Vec::new();
     for method in methods {
-        let integrator: Integrator = method.parse().map_err(|e: String| anyhow!(e))?;
+        let (integrator, rule) = parse_method(method)?;
         eprintln!("{}: {method} for {seconds} s ...", scene.name);
         let run = if integrator == Integrator::Pm {
             measure_pm(&loaded, &reference, seconds)?
         } else {
             let mut options = RenderOptions { integrator, time: Some(seconds), seed: 1, ..Default::default() };
             options.photon_mapping.photons_per_pass = photons;
+            if let Some(rule) = rule {
+                options.photon_mapping.radius_rule = rule;
+            }
             let targets = (0..=DOUBLINGS).rev().map(|k| seconds / 2f64.powi(k)).collect();
             let mut obs = Snapshots {
                 reference: &reference,
@@ -278,6 +281,7 @@ fn register_font() -> Result<()> {
 fn colour(method: &str) -> RGBColor {
     match method {
         "ppm" => RGBColor(214, 39, 40),
+        "ppm-footprint" => RGBColor(227, 119, 194),
         "pppm" => RGBColor(255, 127, 14),
         "pm" => RGBColor(44, 160, 44),
         "pt" => RGBColor(31, 119, 180),
@@ -453,10 +457,25 @@ fn relative(path: &Path, dir: &Path) -> String {
     path.strip_prefix(&dir).map_or_else(|_| path.display().to_string(), |p| p.display().to_string())
 }
 
+/// The integrator of a method, and the radius rule when the method names one: `ppm-footprint` is ppm with the
+/// footprint rule for its initial radii, to compare with ppm's default, the density rule.
+fn parse_method(method: &str) -> Result<(Integrator, Option<RadiusRule>)> {
+    match method {
+        "ppm-footprint" => Ok((Integrator::Ppm, Some(RadiusRule::Footprint))),
+        m => Ok((m.parse().map_err(|e: String| anyhow!(e))?, None)),
+    }
+}
+
 /// What the report says of each method.
 fn describe_method(method: &str, photons: u64) -> String {
     match method {
-        "ppm" => format!("`ppm` (progressive photon mapping, alpha 0.7, {photons} photons per pass at 4 samples per pixel)"),
+        "ppm" => format!(
+            "`ppm` (progressive photon mapping, alpha 0.7, {photons} photons per pass at 4 samples per pixel, initial radii \
+             by the density rule)"
+        ),
+        "ppm-footprint" => "`ppm-footprint` (ppm with the initial radii of the footprint rule, two pixel footprints, \
+                            ppm's default before the density rule)"
+            .into(),
         "sppm" => format!(
             "`sppm` (stochastic PPM, alpha 0.7, {photons} photons per pass and one new camera path per pixel every pass)"
         ),

@@ -6,6 +6,7 @@
 //! | `refs [SCENE...]` | renders the reference image of each reference scene (long runs) |
 //! | `regress [--quick] [SCENE...]` | renders each scene with a small fixed budget and compares it with its reference |
 //! | `converge SCENE... \| --all` | error against time and photons for every method, plots and tables |
+//! | `converge --radius-sweep SCENE... \| --all` | ppm's error at equal time over initial radii, against the density rule |
 //! | `export [SCENE...]` | writes each reference scene as binary glTF beside it |
 //! | `bench [--quick] [--effects]` | every benchmark, short, in one process, into `docs/performance.md` |
 //! | `bench --ci [--compare REV \| --baseline FILE] [--threshold PCT] [--output PATH]` | instructions per ray, photon, triangle built and pass, counted by callgrind, into `target/bench-ci/bench.json` (BMF) and `bench.md`; fails when a metric grows by more than PCT percent (2) over the baseline |
@@ -15,6 +16,7 @@ mod bench;
 mod common;
 mod converge;
 mod export;
+mod radius_sweep;
 mod refs;
 mod regress;
 
@@ -29,6 +31,7 @@ tasks:
   regress [--quick] [SCENE...]    compare small renders with the references
           [--calibrate] [--seeds N] [--markdown FILE]
   converge SCENE... | --all       error against time for each method
+  converge --radius-sweep ...     ppm at equal time over initial radii
           [--methods ppm,sppm,pppm,pm,pt] [--seconds T] [--photons N]
           [--out DIR] [--report FILE]
   export [SCENE...]               write the reference scenes as glTF (scene.glb)
@@ -45,6 +48,10 @@ fn main() {
         Some("ci") => ci(),
         Some("refs") => refs::run(&args[1..]),
         Some("regress") => regress::run(&args[1..]),
+        Some("converge") if args[1..].iter().any(|a| a == "--radius-sweep") => {
+            let rest: Vec<String> = args[1..].iter().filter(|a| *a != "--radius-sweep").cloned().collect();
+            radius_sweep::run_with(&args[1..], &rest)
+        }
         Some("converge") => converge::run(&args[1..]),
         Some("export") => export::run(&args[1..]),
         Some("bench") => bench::bench(&args[1..]),

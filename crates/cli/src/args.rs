@@ -108,10 +108,21 @@ pub struct RenderArgs {
     /// Fraction of new photons kept per pass (PPM's alpha), in (0, 1).
     #[arg(long, default_value_t = 0.7, allow_negative_numbers = true)]
     pub alpha: f64,
-    /// Initial gather radius in scene units (default: two pixel footprints
-    /// at each point, within [1e-5, 0.02] of the scene radius).
+    /// Initial gather radius in scene units, the same for every point
+    /// (default: chosen per point by --radius-rule).
     #[arg(long, allow_negative_numbers = true)]
     pub radius: Option<f64>,
+    /// How ppm chooses each point's initial radius: density (from the photon
+    /// density the first pass finds around the point, the radius that holds
+    /// 512 photons of a full pass, within 1/4 to 2 times the footprint rule's)
+    /// or footprint (two pixel footprints at the point, within [1e-5, 0.02]
+    /// of the scene radius; what sppm, pppm and pm always use).
+    #[arg(long, default_value = "density")]
+    pub radius_rule: String,
+    /// Factor on the automatic initial radius, for either rule and every
+    /// photon-mapping integrator.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub radius_scale: f64,
     /// Memory for the pm photon map in bytes (accepts 512M, 1G; binary units).
     #[arg(long, value_parser = parse_bytes, default_value = "1G")]
     pub max_photon_memory: u64,

@@ -155,10 +155,16 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
     if a.radius.is_some_and(|r| !(r > 0.0 && r.is_finite())) {
         return Err(input_error("--radius must be a positive number of scene units"));
     }
+    if !(a.radius_scale > 0.0 && a.radius_scale.is_finite()) {
+        return Err(input_error(format!("--radius-scale {} must be a positive number", a.radius_scale)));
+    }
+    let radius_rule: caustic_render::RadiusRule = a.radius_rule.parse().map_err(input_error)?;
     let mut pm = caustic_render::PhotonMappingSettings {
         spp: a.spp,
         alpha: a.alpha,
         radius: a.radius,
+        radius_rule,
+        radius_scale: a.radius_scale,
         max_depth: a.max_depth,
         max_photon_memory: a.max_photon_memory,
         ..Default::default()

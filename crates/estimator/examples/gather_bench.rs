@@ -64,8 +64,7 @@ fn scene() -> Scene {
     let photons = (0..PHOTONS)
         .map(|_| {
             let p = Vec3::new(rng.next_f32(), rng.next_f32(), 0.5);
-            let wi = Vec3::new(rng.next_f32() - 0.5, rng.next_f32() - 0.5, 1.0).normalize();
-            Photon { p, wi, n: Vec3::Z, flux: [rng.next_f32(), rng.next_f32(), rng.next_f32()] }
+            Photon { p, n: Vec3::Z, flux: [rng.next_f32(), rng.next_f32(), rng.next_f32()] }
         })
         .collect();
     let factors = vec![Rgb::splat(0.8 * std::f32::consts::FRAC_1_PI); centres.len()];

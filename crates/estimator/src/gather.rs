@@ -70,13 +70,14 @@ const ABSOLUTE_PAD: f64 = 8.0 * f64::EPSILON;
 pub const MIN_NORMAL_COSINE: f32 = 1e-3;
 
 /// A photon stored at a surface hit.
+///
+/// It keeps no direction: photons are stored only on Lambertian surfaces and gathered only by points on them, whose
+/// BSDF does not depend on it, and leaving it out makes a deposit 36 bytes instead of 48.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Photon {
     /// Hit position.
     pub p: Vec3,
-    /// Unit direction from the hit toward where the photon came from.
-    pub wi: Vec3,
-    /// Geometric normal at the hit, oriented to the side the photon arrived from, so `n.dot(wi) > 0`.
+    /// Geometric normal at the hit, oriented to the side the photon arrived from.
     pub n: Vec3,
     /// Flux carried by the photon per RGB channel.
     pub flux: [f32; 3],

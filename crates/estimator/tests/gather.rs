@@ -39,9 +39,8 @@ fn random_photons(rng: &mut SplitMix64, count: usize) -> Vec<Photon> {
                 1 => Vec3::new(0.0, 0.8, 0.6),
                 _ => Vec3::Z,
             };
-            let wi = (n + 0.5 * rng.in_box(-1.0, 1.0)).normalize();
             let p = Vec3::new(rng.next_f32(), rng.next_f32(), 0.0);
-            Photon { p, wi, n, flux: [rng.next_f32(), rng.next_f32(), 10.0 * rng.next_f32()] }
+            Photon { p, n, flux: [rng.next_f32(), rng.next_f32(), 10.0 * rng.next_f32()] }
         })
         .collect()
 }
@@ -146,9 +145,9 @@ fn photons_from_the_other_side_or_a_perpendicular_wall_do_not_count() {
         let offset = Vec3::new(0.005 * k as f32, -0.003 * k as f32, 0.0);
         for c in centres {
             // A photon on the far side of the thin wall, one on a perpendicular wall through the point, one in front.
-            photons.push(Photon { p: c + offset, wi: -Vec3::Z, n: -Vec3::Z, flux: [1.0; 3] });
-            photons.push(Photon { p: c + offset, wi: Vec3::X, n: Vec3::X, flux: [1.0; 3] });
-            photons.push(Photon { p: c + offset, wi: Vec3::Z, n: Vec3::Z, flux: [1.0; 3] });
+            photons.push(Photon { p: c + offset, n: -Vec3::Z, flux: [1.0; 3] });
+            photons.push(Photon { p: c + offset, n: Vec3::X, flux: [1.0; 3] });
+            photons.push(Photon { p: c + offset, n: Vec3::Z, flux: [1.0; 3] });
         }
     }
     let mut m = [0; 2];
@@ -205,7 +204,7 @@ fn photons_at_the_exact_radius_follow_the_f64_rule() {
     let mut r2 = Vec::new();
     // The tiny points near the origin lie below any f32 shortcut's radius range.
     let tiny = [Vec3::new(1e-17, 0.0, 0.0), Vec3::new(0.0, 3e-18, 0.0), Vec3::new(0.0, 0.0, 0.0)];
-    photons.extend(tiny.iter().map(|&p| Photon { p, wi: Vec3::Z, n: Vec3::Z, flux: [1.0; 3] }));
+    photons.extend(tiny.iter().map(|&p| Photon { p, n: Vec3::Z, flux: [1.0; 3] }));
     for k in 0..600 {
         let (target, c) = if k % 10 == 0 {
             (tiny[k / 10 % 3], Vec3::new(2e-17, 1e-18, 0.0))
@@ -248,7 +247,7 @@ fn points_without_a_radius_gather_nothing() {
 #[test]
 fn no_points_and_no_photons() {
     let mut stats = ProgressiveStats::new(1.0, 0);
-    let photons = [Photon { p: Vec3::ZERO, wi: Vec3::Z, n: Vec3::Z, flux: [1.0; 3] }];
+    let photons = [Photon { p: Vec3::ZERO, n: Vec3::Z, flux: [1.0; 3] }];
     Gatherer::new().accumulate_pass(&[], &[], &[], &mut stats, &[&photons], 0.7);
     let mut stats = ProgressiveStats::new(1.0, 1);
     let none: [&[Photon]; 0] = [];
@@ -271,7 +270,7 @@ fn radii_from_micrometres_to_hectometres_agree_with_brute_force() {
         r2.push(radius * radius);
         for _ in 0..6 {
             let d = Vec3::new(rng.range(-1.5, 1.5) as f32, rng.range(-1.5, 1.5) as f32, 0.0) * radius as f32;
-            photons.push(Photon { p: c + d, wi: Vec3::Z, n: Vec3::Z, flux: [1.0, 2.0, 0.5] });
+            photons.push(Photon { p: c + d, n: Vec3::Z, flux: [1.0, 2.0, 0.5] });
         }
     }
     let count = centres.len();

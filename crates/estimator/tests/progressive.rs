@@ -16,7 +16,6 @@ fn uniform_photons(rng: &mut SplitMix64, photons: &mut Vec<Photon>, count: usize
     photons.clear();
     photons.extend((0..count).map(|_| Photon {
         p: Vec3::new(rng.next_f32(), rng.next_f32(), 0.0),
-        wi: Vec3::Z,
         n: Vec3::Z,
         flux: FLUX,
     }));

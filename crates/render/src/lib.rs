@@ -13,7 +13,8 @@ mod stats;
 pub use film::{Film, Image};
 use photon_mapping::initial_radius2;
 pub use photon_mapping::{
-    initial_radii, PhotonMappingSettings, RADIUS_FOOTPRINTS, RADIUS_MAX_FRACTION, RADIUS_MIN_FRACTION,
+    initial_radii, PhotonMappingSettings, RadiusRule, DENSITY_GROW, DENSITY_SHRINK, DENSITY_TARGET_PHOTONS,
+    PILOT_SCALE, RADIUS_FOOTPRINTS, RADIUS_MAX_FRACTION, RADIUS_MIN_FRACTION,
 };
 pub use pt::PtSettings;
 pub use stats::{peak_rss_bytes, RenderStats};

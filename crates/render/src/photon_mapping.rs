@@ -24,6 +24,55 @@ pub const RADIUS_MAX_FRACTION: f32 = 0.02;
 /// Nor falls below this fraction (it would hold no photon for a long time).
 pub const RADIUS_MIN_FRACTION: f32 = 1e-5;
 
+/// How ppm chooses the initial radius of each measurement point.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RadiusRule {
+    /// From the photon density at the point, measured by the first pass:
+    /// the radius that holds [`DENSITY_TARGET_PHOTONS`] photons of a full
+    /// pass, within [1/4, 2] times the footprint rule's radius; where the
+    /// first pass found no photon near the point, the footprint rule's.
+    Density,
+    /// [`RADIUS_FOOTPRINTS`] pixel footprints at the point.
+    Footprint,
+}
+
+impl RadiusRule {
+    pub fn name(self) -> &'static str {
+        match self {
+            RadiusRule::Density => "density",
+            RadiusRule::Footprint => "footprint",
+        }
+    }
+}
+
+impl std::str::FromStr for RadiusRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "density" => Ok(RadiusRule::Density),
+            "footprint" => Ok(RadiusRule::Footprint),
+            other => Err(format!("unknown radius rule `{other}` (expected density or footprint)")),
+        }
+    }
+}
+
+/// Photons of a full pass that the density rule's initial radius holds.
+pub const DENSITY_TARGET_PHOTONS: f64 = 512.0;
+
+/// The density rule measures the density in the first pass with this many
+/// times the footprint rule's radius, so that the pilot holds enough photons.
+pub const PILOT_SCALE: f64 = 2.0;
+
+/// The density rule's radius is at least the footprint rule's divided by
+/// this, where photons are dense (a caustic)...
+pub const DENSITY_SHRINK: f64 = 4.0;
+
+/// ... and at most the footprint rule's times this, where they are sparse:
+/// a larger radius lowers the noise of a dim region, but blurs light across
+/// the edge of a shadow or a caustic into the dark side, so it grows less
+/// than it shrinks.
+pub const DENSITY_GROW: f64 = 2.0;
+
 /// Settings shared by the photon-mapping integrators.
 #[derive(Clone, Copy, Debug)]
 pub struct PhotonMappingSettings {
@@ -32,6 +81,10 @@ pub struct PhotonMappingSettings {
     pub alpha: f64,
     /// Initial radius in scene units; `None` for the automatic rule.
     pub radius: Option<f64>,
+    /// How ppm chooses each point's initial radius when `radius` is `None`.
+    pub radius_rule: RadiusRule,
+    /// Factor on the automatic initial radius (either rule).
+    pub radius_scale: f64,
     pub max_depth: u32,
     /// Memory for the `pm` photon map in bytes.
     pub max_photon_memory: u64,
@@ -46,6 +99,8 @@ impl Default for PhotonMappingSettings {
             photons_per_pass: 1_000_000,
             alpha: 0.7,
             radius: None,
+            radius_rule: RadiusRule::Density,
+            radius_scale: 1.0,
             max_depth: 64,
             max_photon_memory: 1 << 30,
             pm_photons: 20_000_000,
@@ -62,6 +117,16 @@ pub fn initial_radii(scene: &Scene, points: &MeasurementPoints, radius: Option<f
     points.footprint.iter().map(|&fp| initial_radius2(sr, fp, radius)).collect()
 }
 
+/// [`initial_radii`] with `--radius-scale` applied to the automatic radii.
+fn scaled_radii(scene: &Scene, points: &MeasurementPoints, s: &PhotonMappingSettings) -> Vec<f64> {
+    let mut r2 = initial_radii(scene, points, s.radius);
+    if s.radius.is_none() {
+        let scale2 = s.radius_scale * s.radius_scale;
+        r2.iter_mut().for_each(|r| *r *= scale2);
+    }
+    r2
+}
+
 /// The squared initial radius of one point with pixel footprint `fp` in a
 /// scene of bounding radius `scene_radius` (see [`initial_radii`]).
 pub(crate) fn initial_radius2(scene_radius: f32, fp: f32, radius: Option<f64>) -> f64 {
@@ -76,7 +141,7 @@ pub(crate) fn initial_radius2(scene_radius: f32, fp: f32, radius: Option<f64>) -
 }
 
 fn to_photon(h: &PhotonHit) -> Photon {
-    Photon { p: h.p, wi: h.wi, n: h.n, flux: h.flux.to_array() }
+    Photon { p: h.p, n: h.n, flux: h.flux.to_array() }
 }
 
 /// State common to the three: the measurement points and the photon tracer.
@@ -190,13 +255,87 @@ pub struct Ppm<'a> {
     alpha: f64,
     /// Photons of a full pass.
     full_pass: u64,
+    /// The square of `--radius-scale`, which the density rule applies too.
+    scale2: f64,
+    /// The footprint rule's squared radii, kept until the density rule has
+    /// chosen the initial radii from the first pass.
+    pilot: Option<Vec<f64>>,
 }
 
 impl<'a> Ppm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
         let core = Core::new(scene, options, s);
-        let stats = ProgressiveStats::from_radii(initial_radii(scene, &core.points, s.radius));
-        Self { core, stats, alpha: s.alpha, full_pass: s.photons_per_pass }
+        let mut r2 = scaled_radii(scene, &core.points, s);
+        let pilot = (s.radius.is_none() && s.radius_rule == RadiusRule::Density).then(|| r2.clone());
+        if pilot.is_some() {
+            r2.iter_mut().for_each(|r| *r *= PILOT_SCALE * PILOT_SCALE);
+        }
+        let stats = ProgressiveStats::from_radii(r2);
+        let scale2 = s.radius_scale * s.radius_scale;
+        Self { core, stats, alpha: s.alpha, full_pass: s.photons_per_pass, scale2, pilot }
+    }
+
+    /// The density rule: gathers the first pass's photons at the pilot radii,
+    /// estimates the photon density per emitted photon at each point from
+    /// the photons of its pixel and the 8 around it, rho = M / (A P_pass),
+    /// and sets R^2 = K / (pi rho P_full), K =
+    /// [`DENSITY_TARGET_PHOTONS`], clamped to [1/4, 2] times the footprint
+    /// rule's radius and to [1e-5, 0.04] of the scene radius. A point whose
+    /// window holds no photon keeps the footprint rule's radius: nothing
+    /// says its density is low rather than zero beside something bright.
+    /// Counting a pixel's neighbours makes the estimate hold about 36
+    /// points' photons, so its noise is a few percent.
+    fn choose_radii(&mut self, footprint_r2: &[f64], emitted: u64) {
+        let c = &mut self.core;
+        let n = c.points.position.len();
+        let mut m = vec![0u32; n];
+        let mut phi = vec![[0.0f64; 3]; n];
+        c.gatherer.gather(
+            &c.points.position,
+            &c.points.normal,
+            &self.stats.r2,
+            &c.points.f,
+            c.tracer.chunks(),
+            &mut m,
+            &mut phi,
+        );
+        let (w, h) = (c.points.width as usize, c.points.height as usize);
+        let mut count = vec![0.0f64; w * h];
+        let mut area = vec![0.0f64; w * h];
+        for i in 0..n {
+            let px = c.points.pixel[i] as usize;
+            count[px] += f64::from(m[i]);
+            area[px] += std::f64::consts::PI * self.stats.r2[i];
+        }
+        let window = |v: &[f64], px: usize| {
+            let (x, y) = (px % w, px / w);
+            let mut sum = 0.0;
+            for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                    sum += v[yy * w + xx];
+                }
+            }
+            sum
+        };
+        let full = self.full_pass.max(1) as f64;
+        let emitted = emitted.max(1) as f64;
+        let (shrink2, grow2) = (DENSITY_SHRINK * DENSITY_SHRINK, DENSITY_GROW * DENSITY_GROW);
+        let sr = f64::from(c.scene.radius().max(1e-30));
+        let lo = (RADIUS_MIN_FRACTION as f64 * sr).powi(2);
+        let hi = (RADIUS_MAX_FRACTION as f64 * DENSITY_GROW * sr).powi(2);
+        for i in 0..n {
+            let fp = footprint_r2[i];
+            let px = c.points.pixel[i] as usize;
+            let (a, found) = (window(&area, px), window(&count, px));
+            let r2 = if a > 0.0 && fp > 0.0 && found > 0.0 {
+                let density = found / (a * emitted);
+                let r2 = self.scale2 * DENSITY_TARGET_PHOTONS / (std::f64::consts::PI * density * full);
+                r2.clamp(fp / shrink2, fp * grow2).clamp(lo.min(fp), hi.max(fp))
+            } else {
+                fp
+            };
+            self.stats.r2[i] = r2;
+        }
     }
 }
 
@@ -207,6 +346,9 @@ impl Progressive for Ppm<'_> {
     fn run_pass(&mut self, pass: u64) -> PassWork {
         let emitted = self.core.trace_pass(pass);
         let t0 = std::time::Instant::now();
+        if let Some(footprint_r2) = self.pilot.take() {
+            self.choose_radii(&footprint_r2, emitted);
+        }
         let c = &mut self.core;
         let f = &c.points.f;
         c.gatherer.accumulate_pass(
@@ -268,7 +410,7 @@ pub struct Pppm<'a> {
 impl<'a> Pppm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
         let core = Core::new(scene, options, s);
-        let mut radii = initial_radii(scene, &core.points, s.radius);
+        let mut radii = scaled_radii(scene, &core.points, s);
         let r0_2 = if radii.is_empty() {
             1.0
         } else {
@@ -356,7 +498,7 @@ impl<'a> Pm<'a> {
         // and ppm compare at the same bandwidth.
         let passes_equiv = (s.pm_photons as f64 / s.photons_per_pass.max(1) as f64).max(1.0);
         let shrink = passes_equiv.powf(s.alpha - 1.0);
-        let r2: Vec<f64> = initial_radii(scene, &core.points, s.radius).iter().map(|r| r * shrink).collect();
+        let r2: Vec<f64> = scaled_radii(scene, &core.points, s).iter().map(|r| r * shrink).collect();
         let n = r2.len();
         Self {
             core,

@@ -30,7 +30,7 @@ use caustic_tracer::{
 };
 
 fn to_photon(h: &PhotonHit) -> Photon {
-    Photon { p: h.p, wi: h.wi, n: h.n, flux: h.flux.to_array() }
+    Photon { p: h.p, n: h.n, flux: h.flux.to_array() }
 }
 
 /// Stochastic progressive photon mapping.
@@ -56,6 +56,8 @@ pub struct Sppm<'a> {
     direct: Vec<[f64; 3]>,
     alpha: f64,
     radius: Option<f64>,
+    /// The square of `--radius-scale` for the automatic radius, 1 with `radius`.
+    radius_scale2: f64,
     passes: u64,
     n_emitted: u64,
     camera_paths: u64,
@@ -87,6 +89,7 @@ impl<'a> Sppm<'a> {
             direct: vec![[0.0; 3]; n],
             alpha: s.alpha,
             radius: s.radius,
+            radius_scale2: if s.radius.is_some() { 1.0 } else { s.radius_scale * s.radius_scale },
             passes: 0,
             n_emitted: 0,
             camera_paths: 0,
@@ -107,7 +110,7 @@ impl<'a> Sppm<'a> {
                 continue;
             }
             if self.stats.n[i] == 0.0 {
-                self.stats.r2[i] = initial_radius2(sr, v.footprint[i], self.radius);
+                self.stats.r2[i] = initial_radius2(sr, v.footprint[i], self.radius) * self.radius_scale2;
             }
             self.pass_r2.r2[i] = self.stats.r2[i];
         }

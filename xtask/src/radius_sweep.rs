@@ -1,0 +1,141 @@
+//! `cargo xtask converge --radius-sweep SCENE... | --all [--seconds T] [--report FILE]`: whether the automatic
+//! initial radius of ppm needs tuning.
+//!
+//! For every reference scene that ppm renders (the scenes whose automatic integrator is ppm), it renders ppm for `T`
+//! seconds (20 by default) with the footprint rule's radius scaled by 0.25, 0.5, 1, 2 and 4, and with the density
+//! rule, the default, and tabulates the relMSE of each final image against the scene's reference.
+//! The density rule should be the best of them, or within 10% of the best, on every scene.
+//! `--all` writes `docs/convergence-radius.md`.
+
+use crate::common::{self, take_flag, take_value};
+use anyhow::{anyhow, bail, Context, Result};
+use caustic_render::{Integrator, RadiusRule, RenderOptions, Silent};
+use std::fmt::Write as _;
+use std::sync::atomic::AtomicBool;
+
+/// The factors on the footprint rule's radius that the sweep tries.
+const SCALES: [f64; 5] = [0.25, 0.5, 1.0, 2.0, 4.0];
+
+/// Runs the sweep; `typed` are the arguments as given (for the report), `args` the same without `--radius-sweep`.
+pub fn run_with(typed: &[String], args: &[String]) -> Result<()> {
+    let command = format!("cargo xtask converge {}", typed.join(" "));
+    let mut args = args.to_vec();
+    let all = take_flag(&mut args, "--all");
+    let seconds: f64 = take_value(&mut args, "--seconds")?.map(|s| s.parse()).transpose()?.unwrap_or(20.0);
+    if !(seconds > 0.0 && seconds.is_finite()) {
+        bail!("--seconds must be positive");
+    }
+    let report_file = take_value(&mut args, "--report")?.map(std::path::PathBuf::from);
+    // Extra factors on the density rule's radius, to see whether its target photon count is right.
+    let density_scales: Vec<f64> = match take_value(&mut args, "--density-scales")? {
+        Some(v) => v.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>().context("--density-scales")?,
+        None => vec![1.0],
+    };
+    common::reject_options(&args)?;
+    if all != args.is_empty() {
+        bail!("name the scenes to measure, or give --all for every reference scene");
+    }
+    let mut rows = Vec::new();
+    let mut skipped = Vec::new();
+    for scene in common::suite_scenes(&args)? {
+        let loaded = scene.load()?;
+        if Integrator::Auto.resolve(&loaded) != Integrator::Ppm {
+            skipped.push(scene.name.clone());
+            continue;
+        }
+        let reference = scene.reference()?;
+        let mut errors = Vec::new();
+        let mut settings: Vec<(String, RadiusRule, f64)> =
+            SCALES.iter().map(|&k| (format!("footprint x {k}"), RadiusRule::Footprint, k)).collect();
+        for &k in &density_scales {
+            let label = if k == 1.0 { "density".to_string() } else { format!("density x {k}") };
+            settings.push((label, RadiusRule::Density, k));
+        }
+        for (label, rule, scale) in settings {
+            let mut options =
+                RenderOptions { integrator: Integrator::Ppm, time: Some(seconds), seed: 1, ..Default::default() };
+            options.photon_mapping.radius_rule = rule;
+            options.photon_mapping.radius_scale = scale;
+            let out = caustic_render::render(&loaded, &options, &mut Silent, &AtomicBool::new(false))
+                .map_err(|e| anyhow!(e))?;
+            let e = common::relmse(&out.image, &reference)?;
+            eprintln!(
+                "{}: {label}: relMSE {e:.5} ({} passes, {:.1} s)",
+                scene.name, out.stats.passes, out.stats.seconds
+            );
+            errors.push(e);
+        }
+        rows.push((scene.name.clone(), errors));
+    }
+    let text = report(&rows, &skipped, &command, seconds, &density_scales)?;
+    print!("{text}");
+    let report_file = report_file.or_else(|| all.then(|| common::root().join("docs").join("convergence-radius.md")));
+    if let Some(path) = report_file {
+        std::fs::write(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;
+        eprintln!("report written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn report(
+    rows: &[(String, Vec<f64>)],
+    skipped: &[String],
+    command: &str,
+    seconds: f64,
+    density_scales: &[f64],
+) -> Result<String> {
+    let mut s = String::new();
+    writeln!(s, "# The initial radius of ppm")?;
+    writeln!(s)?;
+    writeln!(s, "Written by `{command}` at commit {} on {}.", common::commit(), common::now())?;
+    writeln!(s)?;
+    writeln!(
+        s,
+        "Every reference scene that ppm renders, rendered with ppm for {seconds} s (seed 1, a million photons per full pass, \
+         `--time` as `caustic` runs it, so the passes grow over the first four and the last is trimmed), with the footprint \
+         rule's initial radius (two pixel footprints at each point) scaled from 0.25 to 4, and with the density rule, the \
+         default; relMSE of each final image against the scene's reference (`docs/regression.md` defines it)."
+    )?;
+    writeln!(
+        s,
+        "The last columns give the best fixed scale's error, that scale, and the density rule's error relative to it."
+    )?;
+    writeln!(s)?;
+    write!(s, "| scene |")?;
+    for k in SCALES {
+        write!(s, " footprint x {k} |")?;
+    }
+    for &k in density_scales {
+        if k == 1.0 {
+            write!(s, " density |")?;
+        } else {
+            write!(s, " density x {k} |")?;
+        }
+    }
+    writeln!(s, " best fixed | best scale | density / best |")?;
+    writeln!(s, "|---|{}---:|---|---:|", "---:|".repeat(SCALES.len() + density_scales.len()))?;
+    for (name, errors) in rows {
+        let (best_k, best) = SCALES
+            .iter()
+            .zip(errors)
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(k, e)| (*k, *e))
+            .unwrap_or((1.0, f64::NAN));
+        write!(s, "| {name} |")?;
+        for e in errors {
+            write!(s, " {} |", common::figure(*e, 5))?;
+        }
+        let at_one = density_scales.iter().position(|&k| k == 1.0).map(|p| SCALES.len() + p);
+        let density = at_one.and_then(|p| errors.get(p)).copied().unwrap_or(f64::NAN);
+        writeln!(s, " {} | x {best_k} | {:.2} |", common::figure(best, 5), density / best)?;
+    }
+    if !skipped.is_empty() {
+        writeln!(s)?;
+        writeln!(
+            s,
+            "Not swept, since their automatic integrator is sppm, whose radius is the footprint rule's: {}.",
+            skipped.join(", ")
+        )?;
+    }
+    Ok(s)
+}
