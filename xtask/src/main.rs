@@ -48,10 +48,7 @@ fn main() {
         Some("ci") => ci(),
         Some("refs") => refs::run(&args[1..]),
         Some("regress") => regress::run(&args[1..]),
-        Some("converge") if args[1..].iter().any(|a| a == "--radius-sweep") => {
-            let rest: Vec<String> = args[1..].iter().filter(|a| *a != "--radius-sweep").cloned().collect();
-            radius_sweep::run_with(&args[1..], &rest)
-        }
+        Some("converge") if args[1..].iter().any(|a| a == "--radius-sweep") => radius_sweep::run(&args[1..]),
         Some("converge") => converge::run(&args[1..]),
         Some("export") => export::run(&args[1..]),
         Some("bench") => bench::bench(&args[1..]),

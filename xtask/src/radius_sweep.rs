@@ -16,10 +16,10 @@ use std::sync::atomic::AtomicBool;
 /// The factors on the footprint rule's radius that the sweep tries.
 const SCALES: [f64; 5] = [0.25, 0.5, 1.0, 2.0, 4.0];
 
-/// Runs the sweep; `typed` are the arguments as given (for the report), `args` the same without `--radius-sweep`.
-pub fn run_with(typed: &[String], args: &[String]) -> Result<()> {
-    let command = format!("cargo xtask converge {}", typed.join(" "));
+pub fn run(args: &[String]) -> Result<()> {
+    let command = format!("cargo xtask converge {}", args.join(" "));
     let mut args = args.to_vec();
+    take_flag(&mut args, "--radius-sweep");
     let all = take_flag(&mut args, "--all");
     let seconds: f64 = take_value(&mut args, "--seconds")?.map(|s| s.parse()).transpose()?.unwrap_or(20.0);
     if !(seconds > 0.0 && seconds.is_finite()) {

@@ -124,10 +124,6 @@ struct SortedPhotons {
 }
 
 impl SortedPhotons {
-    fn arrays(&self) -> [&Vec<f32>; 9] {
-        [&self.x, &self.y, &self.z, &self.nx, &self.ny, &self.nz, &self.fr, &self.fg, &self.fb]
-    }
-
     fn arrays_mut(&mut self) -> [&mut Vec<f32>; 9] {
         [
             &mut self.x,
@@ -236,8 +232,8 @@ impl Domain {
     /// The finest level worth keeping apart in the sort: the largest level below which at most one point in
     /// [`FINE_POINTS`] would scan; those few scan that level's larger cells instead.
     ///
-    /// The sort then orders photons only down to cells of that level, so its keys are short: 21 bits on a 512 x 512
-    /// render of `scenes/cornell-point`, where the points span eight levels, instead of 63.
+    /// The sort then orders photons only down to cells of that level, so its keys are short: 21 bits instead of 63 on
+    /// a 512 x 512 render of `scenes/cornell-point`.
     fn coarse_level(&self, centres: &[Vec3], r2: &[f64]) -> u32 {
         let histogram = centres
             .par_chunks(POINT_CHUNK)
@@ -358,7 +354,7 @@ const PREFILTER_MAX_R2: f64 = 1e30;
 /// squared distance of finite f32 coordinates plus the 5 * 2^-53 of the f64 one.
 const PREFILTER_MARGIN: f64 = 1.0 / (1u32 << 18) as f64;
 
-/// The acceptance test of one point, evaluated over runs of filed photons.
+/// The acceptance test of one point, evaluated over runs of sorted photons.
 ///
 /// The exact rule compares the f64 squared distance with R^2.
 /// Most candidates are decided by an f32 prefilter instead: the f32 squared distance d is within 5 * 2^-24 of the
@@ -592,16 +588,6 @@ impl Gatherer {
         self.pass_phi = phi;
     }
 
-    /// Bytes held by the gatherer's buffers (their capacities), for memory accounting.
-    pub fn buffer_bytes(&self) -> usize {
-        let s = &self.sorted;
-        self.order.capacity() * std::mem::size_of::<(u64, u32)>()
-            + self.top.capacity() * 4
-            + s.arrays().iter().map(|v| v.capacity() * 4).sum::<usize>()
-            + self.pass_m.capacity() * 4
-            + self.pass_phi.capacity() * 24
-    }
-
     fn clear_sorted(&mut self) {
         self.order.clear();
         for v in self.sorted.arrays_mut() {
@@ -614,7 +600,9 @@ impl Gatherer {
     /// The pairs are distinct, so the sorted order is unique and the parallel unstable sort gives it whatever the
     /// number of threads; photons outside the domain lie outside every point's box and are left out.
     fn sort_photons<P: AsRef<[Photon]> + Sync>(&mut self, domain: &Domain, photons: &[P]) {
-        self.clear_sorted();
+        // The packed arrays are only resized below: every slot is then written by the copy, so clearing them first
+        // would write them twice.
+        self.order.clear();
         let mut start = 0u32;
         let slices: Vec<(u32, &[Photon])> = photons
             .iter()

@@ -445,14 +445,13 @@ fn run_passes(
         if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() {
             break;
         }
-        let photons = full.map(|full| ramp_photons(pass, full));
         if let Some(t) = options.time {
             let remaining = t - budget_time(excluded) - observer.finishing_seconds();
-            match photons {
-                Some(planned) => match fit_pass(&model, planned, full.unwrap_or(planned), remaining) {
+            match full {
+                // `fit_pass` gives the first pass its planned size, so the first pass always runs.
+                Some(full) => match fit_pass(&model, ramp_photons(pass, full), full, remaining) {
                     Some(n) => integrator.set_pass_photons(n),
-                    None if pass > 0 => break,
-                    None => integrator.set_pass_photons(planned),
+                    None => break,
                 },
                 // The next pass is predicted to take as long as the last one.
                 None if pass > 0 && model.last_seconds() > remaining => break,

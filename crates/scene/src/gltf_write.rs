@@ -232,21 +232,27 @@ pub fn to_glb(scene: &Scene) -> Vec<u8> {
     }
     root["extensionsUsed"] = json!(used_ext);
 
-    let mut text = serde_json::to_vec(&root).expect("glTF JSON serialises");
-    while text.len() % 4 != 0 {
-        text.push(b' ');
-    }
-    let total = 12 + 8 + text.len() + 8 + bin.len();
+    glb_container(&serde_json::to_vec(&root).expect("glTF JSON serialises"), &bin)
+}
+
+/// A GLB container of a JSON chunk and a BIN chunk: the 12-byte header, the JSON padded with spaces and the BIN
+/// padded with zeros to multiples of four bytes. The bytes are written as given, whatever they hold.
+pub fn glb_container(json: &[u8], bin: &[u8]) -> Vec<u8> {
+    let (json_pad, bin_pad) = ((4 - json.len() % 4) % 4, (4 - bin.len() % 4) % 4);
+    let (json_len, bin_len) = (json.len() + json_pad, bin.len() + bin_pad);
+    let total = 12 + 8 + json_len + 8 + bin_len;
     let mut out = Vec::with_capacity(total);
     out.extend_from_slice(b"glTF");
     out.extend_from_slice(&2u32.to_le_bytes());
     out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(json_len as u32).to_le_bytes());
     out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&text);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(json);
+    out.resize(out.len() + json_pad, b' ');
+    out.extend_from_slice(&(bin_len as u32).to_le_bytes());
     out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&bin);
+    out.extend_from_slice(bin);
+    out.resize(out.len() + bin_pad, 0);
     out
 }
 

@@ -23,7 +23,7 @@ pub use camera::Camera;
 pub use coincident::Coincident;
 pub use error::SceneError;
 pub use features::SceneFeatures;
-pub use gltf_write::{to_glb, write_glb, SPHERE_LIGHT_SEGMENTS};
+pub use gltf_write::{glb_container, to_glb, write_glb, SPHERE_LIGHT_SEGMENTS};
 pub use light::{spot_falloff, EmittedPhoton, EmitterTriangle, Light, LightId, LightSample, LightSet};
 pub use scene::{Scene, SphereShape, SurfaceHit, Triangles, NO_LIGHT};
 

@@ -3,7 +3,8 @@
 //! buffers, and as .glb), and malformed files that must fail cleanly.
 
 use crate::common;
-use common::{base64, glb, load_safely_with, temp_dir};
+use caustic_scene::glb_container as glb;
+use common::{base64, load_safely_with, temp_dir};
 
 use caustic_materials::{Material, MaterialKind};
 use caustic_math::{Quat, Rgb, Vec3};

@@ -29,7 +29,8 @@
 //! count from the file was trusted. The sweeps print their case counts.
 
 use crate::alloc_meter::largest_allocation;
-use crate::common::{base64, glb};
+use crate::common::base64;
+use caustic_scene::glb_container as glb;
 use caustic_scene::{load, load_toml_str, to_glb, LoadOptions, Scene, SceneError};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
