@@ -264,7 +264,7 @@ fn write_csv(path: &Path, runs: &[MethodRun]) -> Result<()> {
 
 /// Plotters needs a font for its labels; DejaVu Sans is in Debian's
 /// `fonts-dejavu-core`.
-fn register_font() -> Result<()> {
+pub(crate) fn register_font() -> Result<()> {
     let candidates = [
         "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
         "/usr/share/fonts/dejavu/DejaVuSans.ttf",
@@ -278,7 +278,7 @@ fn register_font() -> Result<()> {
     Ok(())
 }
 
-fn colour(method: &str) -> RGBColor {
+pub(crate) fn colour(method: &str) -> RGBColor {
     match method {
         "ppm" => RGBColor(214, 39, 40),
         "ppm-footprint" => RGBColor(227, 119, 194),
@@ -290,7 +290,7 @@ fn colour(method: &str) -> RGBColor {
     }
 }
 
-fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+pub(crate) fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("cannot draw the plot: {e:?}")
 }
 

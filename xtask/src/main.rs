@@ -7,6 +7,7 @@
 //! | `regress [--quick] [SCENE...]` | renders each scene with a small fixed budget and compares it with its reference |
 //! | `converge SCENE... \| --all` | error against time and photons for every method, plots and tables |
 //! | `converge --radius-sweep SCENE... \| --all` | ppm's error at equal time over initial radii, against the density rule |
+//! | `errors SCENE... \| --all` | the estimated error against the measured one, per pass, and renders stopped at a target error, into `docs/error-estimation.md` |
 //! | `export [SCENE...]` | writes each reference scene as binary glTF beside it |
 //! | `bench [--quick] [--effects]` | every benchmark, short, in one process, into `docs/performance.md` |
 //! | `bench --ci [--compare REV \| --baseline FILE] [--threshold PCT] [--output PATH]` | instructions per ray, photon, triangle built and pass, counted by callgrind, into `target/bench-ci/bench.json` (BMF) and `bench.md`; fails when a metric grows by more than PCT percent (2) over the baseline |
@@ -15,6 +16,7 @@
 mod bench;
 mod common;
 mod converge;
+mod errors;
 mod export;
 mod radius_sweep;
 mod refs;
@@ -34,6 +36,9 @@ tasks:
   converge --radius-sweep ...     ppm at equal time over initial radii
           [--methods ppm,sppm,pppm,pm,pt] [--seconds T] [--photons N]
           [--out DIR] [--report FILE]
+  errors SCENE... | --all         estimated against measured error, per pass;
+          [--methods ppm,sppm,pppm,pt] [--seconds T] [--targets 0.01,0.003]
+          [--confidence P] [--report FILE]
   export [SCENE...]               write the reference scenes as glTF (scene.glb)
   bench [--quick] [--effects]     every benchmark, short, into docs/performance.md
   bench --ci [--compare REV | --baseline FILE] [--threshold PCT] [--output PATH]
@@ -50,6 +55,7 @@ fn main() {
         Some("regress") => regress::run(&args[1..]),
         Some("converge") if args[1..].iter().any(|a| a == "--radius-sweep") => radius_sweep::run(&args[1..]),
         Some("converge") => converge::run(&args[1..]),
+        Some("errors") => errors::run(&args[1..]),
         Some("export") => export::run(&args[1..]),
         Some("bench") => bench::bench(&args[1..]),
         Some("-h" | "--help") | None => {

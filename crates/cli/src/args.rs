@@ -132,6 +132,20 @@ pub struct RenderArgs {
     /// Write a JSON summary of the render here.
     #[arg(long)]
     pub stats: Option<PathBuf>,
+    /// Estimate the error of the image without a reference and write it here
+    /// (EXR; layers bias, stddev, error = |bias| + stddev, and bound at
+    /// --confidence, in the image's units). ppm, sppm, pppm and pt.
+    #[arg(long, value_name = "PATH.exr")]
+    pub error_output: Option<PathBuf>,
+    /// Stop when the estimated relMSE of the image (the regression suite's
+    /// measure) falls to E, after at least 4 passes; with --time or --passes,
+    /// whichever comes first. Without them the render runs until it does.
+    #[arg(long, value_name = "E", allow_negative_numbers = true)]
+    pub target_error: Option<f64>,
+    /// Probability that a pixel's error stays below the `bound` layer of
+    /// --error-output, in (0, 1).
+    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
+    pub confidence: f64,
     /// Write a numbered EXR every N passes.
     #[arg(long, value_parser = parse_count, value_name = "N", allow_negative_numbers = true)]
     pub snapshot_every: Option<u64>,

@@ -134,8 +134,22 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
             _ => return Err(input_error(format!("{}: unknown output format (use .exr or .png)", o.display()))),
         }
     }
-    for o in outputs.iter().chain(&a.stats) {
+    if let Some(e) = &a.error_output {
+        if e.is_dir() {
+            return Err(input_error(format!("{}: is a directory; name an EXR file such as error.exr", e.display())));
+        }
+        if e.extension().and_then(|x| x.to_str()).map(str::to_ascii_lowercase).as_deref() != Some("exr") {
+            return Err(input_error(format!("{}: --error-output writes EXR layers; name a .exr file", e.display())));
+        }
+    }
+    for o in outputs.iter().chain(&a.stats).chain(&a.error_output) {
         output::check_writable(o).map_err(input_error)?;
+    }
+    if a.target_error.is_some_and(|e| !(e > 0.0 && e.is_finite())) {
+        return Err(input_error("--target-error must be a positive relMSE, such as 0.01"));
+    }
+    if !(a.confidence > 0.0 && a.confidence < 1.0) {
+        return Err(input_error(format!("--confidence {} must lie strictly between 0 and 1, such as 0.9", a.confidence)));
     }
     if !a.exposure.is_finite() {
         return Err(input_error(format!("--exposure {} must be a finite number of stops", a.exposure)));
@@ -178,8 +192,16 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
     }
     check_memory(&scene, &pm, integrator)?;
     let transport: caustic_render::Transport = a.transport.parse().map_err(input_error)?;
-    let built_in_default =
-        a.scene.is_none() && a.time.is_none() && !matches!(integrator, caustic_render::Integrator::Pt);
+    let estimate = a.error_output.is_some() || a.target_error.is_some();
+    if estimate && matches!(integrator, caustic_render::Integrator::Pm) {
+        return Err(input_error(
+            "--error-output and --target-error need a progressive integrator (ppm, sppm, pppm or pt): pm's one gather at one radius cannot tell its bias from its noise",
+        ));
+    }
+    let built_in_default = a.scene.is_none()
+        && a.time.is_none()
+        && a.target_error.is_none()
+        && !matches!(integrator, caustic_render::Integrator::Pt);
     let options = RenderOptions {
         transport,
         photon_mapping: pm,
@@ -193,6 +215,8 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
         max_depth: a.max_depth,
         snapshot_every: a.snapshot_every,
         snapshot_prefix: a.snapshot_prefix.clone().unwrap_or_else(|| snapshot_prefix(&outputs)),
+        error_estimate: estimate,
+        target_error: a.target_error,
     };
     if options.snapshot_every.is_some() {
         let first = PathBuf::from(format!("{}-{:06}.exr", options.snapshot_prefix.display(), 0));
@@ -220,6 +244,21 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
     }
     observer.write(&out.image).map_err(|e| anyhow!(e))?;
     let mut out = out;
+    if let Some(path) = &a.error_output {
+        match &out.error {
+            Some(e) => {
+                let relmse = e.relmse(&out.image);
+                output::write_error_exr(path, e, a.confidence, relmse).map_err(|e| anyhow!(e))?;
+                out.stats.extra.insert("final_estimated_relmse".into(), relmse.into());
+            }
+            None => eprintln!(
+                "warning: {}: not written: the render stopped after {} passes, and an error estimate needs {}",
+                path.display(),
+                out.stats.passes,
+                caustic_render::MIN_ESTIMATE_PASSES - 1
+            ),
+        }
+    }
     if let Some(t) = observer.first_image_seconds {
         out.stats.extra.insert("first_image_seconds".into(), t.into());
     }

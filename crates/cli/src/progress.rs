@@ -38,7 +38,7 @@ impl Observer for Bar {
             (None, Some(t)) => bar.set_position(((r.elapsed * 10.0) as u64).min((t * 10.0).ceil() as u64)),
             _ => {}
         }
-        bar.set_message(format!("pass {} · {:.2e} {} · {:.1} s", r.pass, r.rate, r.rate_unit, r.elapsed));
+        bar.set_message(format!("pass {} · {:.2e} {} · {:.1} s{}", r.pass, r.rate, r.rate_unit, r.elapsed, estimate(r)));
     }
 
     fn note(&mut self, message: &str) {
@@ -46,6 +46,31 @@ impl Observer for Bar {
             Some(b) => b.println(message),
             None => eprintln!("{message}"),
         }
+    }
+}
+
+/// The estimated error and, with a target, the forecast time to it, for the bar.
+fn estimate(r: &PassReport) -> String {
+    let Some(e) = r.estimated_relmse else { return String::new() };
+    let mut s = format!(" · est. relMSE {e:.2e}");
+    if let Some(t) = r.target_error {
+        match r.forecast_seconds {
+            Some(f) if e > t => s += &format!(" -> {t:.1e} in ~{}", seconds(f)),
+            _ if e <= t => s += &format!(" (target {t:.1e} reached)"),
+            _ => s += &format!(" (target {t:.1e}: no forecast yet)"),
+        }
+    }
+    s
+}
+
+/// Seconds as a short duration: 42 s, 7.5 min, 3.2 h.
+fn seconds(s: f64) -> String {
+    if s < 120.0 {
+        format!("{s:.0} s")
+    } else if s < 7200.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
     }
 }
 

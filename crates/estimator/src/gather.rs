@@ -393,24 +393,35 @@ impl PointTest {
     /// Where the f32 prefilter decides every photon of the run, the run is summed in [`LANES`] interleaved f32
     /// partial sums (photon k into lane k mod 8) added in lane order in f64; otherwise in f64 in run order.
     /// Which of the two applies depends only on the point and the run, so either way the result is deterministic.
+    ///
+    /// With `MOMENT`, the third sum is that of flux times squared distance, for the bias estimate
+    /// ([`Gatherer::gather_moments`]); without, it is zero and costs nothing.
     #[inline]
-    fn sum_run(&self, run: Run<'_>) -> (u32, [f64; 3]) {
+    fn sum_run<const MOMENT: bool>(&self, run: Run<'_>) -> (u32, [f64; 3], [f64; 3]) {
         if self.prefilter {
-            if let Some(sums) = self.sum_run_prefiltered(run) {
+            if let Some(sums) = self.sum_run_prefiltered::<MOMENT>(run) {
                 return sums;
             }
         }
         let mut count = 0;
         let mut sum = [0.0f64; 3];
+        let mut moment = [0.0f64; 3];
         for k in 0..run.x.len() {
             if accepts_at(self.c, self.n, self.r2, run.p(k), run.n(k)) {
                 count += 1;
-                sum[0] += f64::from(run.fr[k]);
-                sum[1] += f64::from(run.fg[k]);
-                sum[2] += f64::from(run.fb[k]);
+                let f = [f64::from(run.fr[k]), f64::from(run.fg[k]), f64::from(run.fb[k])];
+                for a in 0..3 {
+                    sum[a] += f[a];
+                }
+                if MOMENT {
+                    let d2 = (run.p(k).as_dvec3() - self.c.as_dvec3()).length_squared();
+                    for a in 0..3 {
+                        moment[a] += f[a] * d2;
+                    }
+                }
             }
         }
-        (count, sum)
+        (count, sum, moment)
     }
 
     /// The sums of [`PointTest::sum_run`] by the f32 prefilter alone, or `None` when some photon of the run lies in
@@ -419,7 +430,7 @@ impl PointTest {
     /// The loop has no branches, reads only contiguous f32 arrays and keeps its sums in lanes, so the compiler
     /// evaluates several photons at a time; an accepted photon adds its flux times one, a rejected one adds zero.
     #[inline]
-    fn sum_run_prefiltered(&self, run: Run<'_>) -> Option<(u32, [f64; 3])> {
+    fn sum_run_prefiltered<const MOMENT: bool>(&self, run: Run<'_>) -> Option<(u32, [f64; 3], [f64; 3])> {
         let l = run.x.len();
         let (x, y, z) = (&run.x[..l], &run.y[..l], &run.z[..l]);
         let (nx, ny, nz) = (&run.nx[..l], &run.ny[..l], &run.nz[..l]);
@@ -427,6 +438,7 @@ impl PointTest {
         let (c, n) = (self.c, self.n);
         let mut count = [0.0f32; LANES];
         let mut sum = [[0.0f32; LANES]; 3];
+        let mut moment = [[0.0f32; LANES]; 3];
         let mut borderline = [0u32; LANES];
         let (inside, outside) = (self.inside, self.outside);
         let blocks = l / LANES;
@@ -444,6 +456,12 @@ impl PointTest {
                 sum[0][lane] += fr[lane] * w;
                 sum[1][lane] += fg[lane] * w;
                 sum[2][lane] += fb[lane] * w;
+                if MOMENT {
+                    let wd = w * d2;
+                    moment[0][lane] += fr[lane] * wd;
+                    moment[1][lane] += fg[lane] * wd;
+                    moment[2][lane] += fb[lane] * wd;
+                }
                 borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside));
             }
         }
@@ -457,13 +475,23 @@ impl PointTest {
             sum[0][lane] += fr[k] * w;
             sum[1][lane] += fg[k] * w;
             sum[2][lane] += fb[k] * w;
+            if MOMENT {
+                let wd = w * d2;
+                moment[0][lane] += fr[k] * wd;
+                moment[1][lane] += fg[k] * wd;
+                moment[2][lane] += fb[k] * wd;
+            }
             borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside));
         }
         if borderline.iter().any(|&b| b != 0) {
             return None;
         }
         let total = |lanes: &[f32; LANES]| lanes.iter().fold(0.0f64, |s, &v| s + f64::from(v));
-        Some((total(&count) as u32, [total(&sum[0]), total(&sum[1]), total(&sum[2])]))
+        Some((
+            total(&count) as u32,
+            [total(&sum[0]), total(&sum[1]), total(&sum[2])],
+            [total(&moment[0]), total(&moment[1]), total(&moment[2])],
+        ))
     }
 }
 
@@ -518,6 +546,8 @@ pub struct Gatherer {
     pass_m: Vec<u32>,
     /// Flux sums of the last [`Gatherer::accumulate_pass`].
     pass_phi: Vec<[f64; 3]>,
+    /// Moment sums of the last [`Gatherer::accumulate_pass_moments`].
+    pass_moment: Vec<[f64; 3]>,
 }
 
 impl Gatherer {
@@ -562,7 +592,40 @@ impl Gatherer {
             return;
         };
         self.sort_photons(&domain, photons);
-        self.gather_points(&domain, centres, normals, r2, factors, out_m, out_phi);
+        self.gather_points::<false>(&domain, centres, normals, r2, factors, out_m, out_phi, &mut []);
+    }
+
+    /// [`Gatherer::gather`], and also `out_moment[i]` = `factors[i]` * (sum over the accepted photons of flux times
+    /// |p_j - c_i|^2), from which the error estimate takes the Laplacian of the radiance (`docs/photon-mapping.md`,
+    /// "Error estimates"). M and Phi are exactly those of [`Gatherer::gather`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn gather_moments<P: AsRef<[Photon]> + Sync>(
+        &mut self,
+        centres: &[Vec3],
+        normals: &[Vec3],
+        r2: &[f64],
+        factors: &[Rgb],
+        photons: &[P],
+        out_m: &mut [u32],
+        out_phi: &mut [[f64; 3]],
+        out_moment: &mut [[f64; 3]],
+    ) {
+        let count = centres.len();
+        assert!(normals.len() == count && r2.len() == count, "one normal and one radius per point are required");
+        assert!(factors.len() == count, "one factor per point is required");
+        assert!(out_m.len() == count && out_phi.len() == count, "one output slot per point is required");
+        assert!(out_moment.len() == count, "one moment slot per point is required");
+        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
+        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
+        let Some(domain) = Domain::of_points(centres, r2) else {
+            out_m.fill(0);
+            out_phi.fill([0.0; 3]);
+            out_moment.fill([0.0; 3]);
+            self.clear_sorted();
+            return;
+        };
+        self.sort_photons(&domain, photons);
+        self.gather_points::<true>(&domain, centres, normals, r2, factors, out_m, out_phi, out_moment);
     }
 
     /// Runs one full progressive pass: gathers `photons` at the current radii and applies
@@ -586,6 +649,40 @@ impl Gatherer {
         stats.update_all(&m, &phi, alpha);
         self.pass_m = m;
         self.pass_phi = phi;
+    }
+
+    /// [`Gatherer::accumulate_pass`] that also keeps each point's moment sum of [`Gatherer::gather_moments`],
+    /// returned with the counts and sums by [`Gatherer::last_pass`] and [`Gatherer::last_moments`].
+    pub fn accumulate_pass_moments<P: AsRef<[Photon]> + Sync>(
+        &mut self,
+        centres: &[Vec3],
+        normals: &[Vec3],
+        factors: &[Rgb],
+        stats: &mut ProgressiveStats,
+        photons: &[P],
+        alpha: f64,
+    ) {
+        let mut m = std::mem::take(&mut self.pass_m);
+        let mut phi = std::mem::take(&mut self.pass_phi);
+        let mut moment = std::mem::take(&mut self.pass_moment);
+        m.resize(centres.len(), 0);
+        phi.resize(centres.len(), [0.0; 3]);
+        moment.resize(centres.len(), [0.0; 3]);
+        self.gather_moments(centres, normals, &stats.r2, factors, photons, &mut m, &mut phi, &mut moment);
+        stats.update_all(&m, &phi, alpha);
+        self.pass_m = m;
+        self.pass_phi = phi;
+        self.pass_moment = moment;
+    }
+
+    /// The moment sums of the last [`Gatherer::accumulate_pass_moments`].
+    pub fn last_moments(&self) -> &[[f64; 3]] {
+        &self.pass_moment
+    }
+
+    /// The photon counts M and flux sums Phi of every point in the last [`Gatherer::accumulate_pass`].
+    pub fn last_pass(&self) -> (&[u32], &[[f64; 3]]) {
+        (&self.pass_m, &self.pass_phi)
     }
 
     fn clear_sorted(&mut self) {
@@ -697,7 +794,7 @@ impl Gatherer {
     /// A photon that point i accepts lies in its box, so in one of those cells; the cells are distinct and their runs
     /// disjoint, so no photon counts twice.
     #[allow(clippy::too_many_arguments)]
-    fn gather_points(
+    fn gather_points<const MOMENT: bool>(
         &self,
         domain: &Domain,
         centres: &[Vec3],
@@ -706,28 +803,45 @@ impl Gatherer {
         factors: &[Rgb],
         out_m: &mut [u32],
         out_phi: &mut [[f64; 3]],
+        out_moment: &mut [[f64; 3]],
     ) {
         let sorted = &self.sorted;
-        out_m.par_chunks_mut(POINT_CHUNK).zip(out_phi.par_chunks_mut(POINT_CHUNK)).enumerate().for_each(
-            |(chunk, (m, phi))| {
+        // Without moments there is no moment slot per point, and every chunk gets `None`.
+        let chunks = out_m.len().div_ceil(POINT_CHUNK);
+        let mut moment_chunks: Vec<Option<&mut [[f64; 3]]>> = if MOMENT {
+            out_moment.chunks_mut(POINT_CHUNK).map(Some).collect()
+        } else {
+            (0..chunks).map(|_| None).collect()
+        };
+        out_m
+            .par_chunks_mut(POINT_CHUNK)
+            .zip(out_phi.par_chunks_mut(POINT_CHUNK))
+            .zip(moment_chunks.par_iter_mut())
+            .enumerate()
+            .for_each(
+            |(chunk, ((m, phi), mom))| {
                 let first = chunk * POINT_CHUNK;
                 for k in 0..m.len() {
                     let i = first + k;
                     let (c, r2) = (centres[i], r2[i]);
-                    let (mut count, mut sum) = (0u32, [0.0f64; 3]);
+                    let (mut count, mut sum, mut moment) = (0u32, [0.0f64; 3], [0.0f64; 3]);
                     if let Some(radius) = padded_radius(c, r2) {
                         let test = PointTest::new(c, normals[i], r2);
                         for (start, end) in self.runs_of_box(domain, c, radius).iter().flatten() {
-                            let (n, s) = test.sum_run(sorted.run(*start, *end));
+                            let (n, s, q) = test.sum_run::<MOMENT>(sorted.run(*start, *end));
                             count += n;
                             for a in 0..3 {
                                 sum[a] += s[a];
+                                moment[a] += q[a];
                             }
                         }
                     }
-                    let f = factors[i];
+                    let f = [f64::from(factors[i].r), f64::from(factors[i].g), f64::from(factors[i].b)];
                     m[k] = count;
-                    phi[k] = [sum[0] * f64::from(f.r), sum[1] * f64::from(f.g), sum[2] * f64::from(f.b)];
+                    phi[k] = [sum[0] * f[0], sum[1] * f[1], sum[2] * f[2]];
+                    if let Some(mom) = mom.as_mut() {
+                        mom[k] = [moment[0] * f[0], moment[1] * f[1], moment[2] * f[2]];
+                    }
                 }
             },
         );

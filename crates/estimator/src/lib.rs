@@ -13,14 +13,19 @@
 //! - [`pppm_radius2`] and [`PppmSchedule`] give the global radius schedule of probabilistic PPM (Knaus and Zwicker
 //!   2011), and [`pppm_pass_radiance`] its per-pass estimate.
 //!
+//! - [`PassSeries`] estimates, per pixel and without a reference, the bias and the noise of a progressive estimate
+//!   from its passes (`docs/photon-mapping.md`, "Error estimates").
+//!
 //! A render loop builds the measurement points once, then per pass traces photons and calls
 //! [`Gatherer::accumulate_pass`] (or [`Gatherer::gather`] and [`ProgressiveStats::update_all`] separately); the image is [`ProgressiveStats::radiance`] with the total number of photons emitted so far.
 //! All buffers are reused from pass to pass, so the steady state does not allocate.
 
+mod error;
 mod gather;
 mod pppm;
 mod stats;
 
+pub use error::{normal_quantile, PassSample, PassSeries, PixelError};
 pub use gather::{accepts, Gatherer, Photon, MIN_NORMAL_COSINE, PHOTON_CHUNK};
 pub use pppm::{pppm_pass_radiance, pppm_radius2, PppmSchedule};
 pub use stats::{update_point, ProgressiveStats};

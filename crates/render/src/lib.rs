@@ -3,6 +3,7 @@
 //! image of all completed passes is available, so a render can stop on a
 //! budget, a deadline or a Ctrl-C without losing finished work.
 
+pub mod error;
 mod film;
 pub mod output;
 mod photon_mapping;
@@ -10,6 +11,7 @@ mod pt;
 mod sppm;
 mod stats;
 
+pub use error::{forecast_seconds, ErrorImage, MIN_ESTIMATE_PASSES};
 pub use film::{Film, Image};
 use photon_mapping::initial_radius2;
 pub use photon_mapping::{
@@ -161,6 +163,12 @@ pub struct RenderOptions {
     pub first_pass: u64,
     /// What the paths carry; `Auto` by default.
     pub transport: Transport,
+    /// Estimate the error of the image after every pass ([`RenderOutput::error`],
+    /// [`RenderStats::estimated_relmse`]); costs nothing when off.
+    pub error_estimate: bool,
+    /// Stop once the estimated relMSE has fallen to this, after at least
+    /// [`MIN_ESTIMATE_PASSES`] passes; needs `error_estimate`.
+    pub target_error: Option<f64>,
 }
 
 impl Default for RenderOptions {
@@ -170,6 +178,8 @@ impl Default for RenderOptions {
             photon_mapping: PhotonMappingSettings::default(),
             first_pass: 0,
             transport: Transport::Auto,
+            error_estimate: false,
+            target_error: None,
             passes: None,
             time: None,
             started: None,
@@ -294,6 +304,11 @@ pub struct PassReport {
     /// Photons emitted and camera paths traced so far.
     pub photons: u64,
     pub paths: u64,
+    /// The estimated relMSE of the image so far, when the render estimates its error and has enough passes.
+    pub estimated_relmse: Option<f64>,
+    /// The target of `--target-error`, and the forecast seconds until the estimate reaches it.
+    pub target_error: Option<f64>,
+    pub forecast_seconds: Option<f64>,
 }
 
 /// Receives progress; the command line draws a bar with it.
@@ -336,6 +351,8 @@ impl Observer for Silent {
 pub struct RenderOutput {
     pub image: Image,
     pub stats: RenderStats,
+    /// The estimated error of `image`, when the render estimated it.
+    pub error: Option<ErrorImage>,
 }
 
 /// One progressive algorithm: passes, and the image of the passes so far.
@@ -361,6 +378,16 @@ trait Progressive {
     /// Sets the photons of the next pass, for an integrator with
     /// [`Progressive::sized_passes`].
     fn set_pass_photons(&mut self, _photons: u64) {}
+    /// The estimated error of [`Progressive::image`], when the integrator was
+    /// asked to estimate it and has passes enough; see [`error`].
+    fn error_estimate(&self) -> Option<ErrorImage> {
+        None
+    }
+}
+
+/// The integrators that estimate their error.
+pub fn estimates_error(integrator: Integrator) -> bool {
+    !matches!(integrator, Integrator::Pm)
 }
 
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
@@ -389,6 +416,16 @@ pub fn render(
         ..options.clone()
     };
     let options = &resolved;
+    if options.error_estimate && !estimates_error(options.integrator) {
+        return Err(format!(
+            "the {} integrator has no error estimate: its one gather at one radius cannot tell its bias from its noise \
+             (use ppm, sppm, pppm or pt)",
+            options.integrator.name()
+        ));
+    }
+    if options.target_error.is_some() && !options.error_estimate {
+        return Err("a target error needs the error estimate (RenderOptions::error_estimate)".into());
+    }
     pool.install(|| {
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
@@ -412,7 +449,8 @@ fn run_passes(
     start: Instant,
 ) -> Result<RenderOutput, String> {
     let total = match (options.passes, options.time) {
-        (None, None) => Some(default_passes(options.integrator)),
+        // A target error alone runs until it is reached.
+        (None, None) if options.target_error.is_none() => Some(default_passes(options.integrator)),
         (p, _) => p,
     };
     let mut stats = RenderStats {
@@ -441,8 +479,11 @@ fn run_passes(
     };
     let full = integrator.sized_passes().filter(|_| options.time.is_some());
     let mut model = PassModel::default();
+    // (seconds, estimated relMSE) after every pass with an estimate.
+    let mut history: Vec<(f64, f64)> = Vec::new();
+    let mut reached_target = false;
     loop {
-        if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() {
+        if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() || reached_target {
             break;
         }
         if let Some(t) = options.time {
@@ -460,6 +501,16 @@ fn run_passes(
         }
         let t0 = Instant::now();
         let work = integrator.run_pass(options.first_pass + pass);
+        // The estimate counts as part of the pass: it is work the render does every pass.
+        let mut estimated = None;
+        let mut image = None;
+        if options.error_estimate {
+            if let Some(e) = integrator.error_estimate() {
+                let im = integrator.image();
+                estimated = Some(e.relmse(&im));
+                image = Some(im);
+            }
+        }
         let seconds = t0.elapsed().as_secs_f64();
         model.add(work.photons, seconds);
         stats.paths_traced += work.paths;
@@ -469,6 +520,17 @@ fn run_passes(
         stats.passes = pass;
         let elapsed = render_time(excluded);
         let traced = if integrator.rate_unit() == "photons/s" { stats.photons_emitted } else { stats.paths_traced };
+        if options.error_estimate {
+            stats.estimated_relmse.push(estimated);
+        }
+        let mut forecast = None;
+        if let Some(e) = estimated.filter(|_| pass >= MIN_ESTIMATE_PASSES) {
+            history.push((elapsed, e));
+            if let Some(target) = options.target_error {
+                reached_target = e <= target;
+                forecast = forecast_seconds(&history, target);
+            }
+        }
         let report = PassReport {
             pass,
             total_passes: total,
@@ -478,11 +540,14 @@ fn run_passes(
             rate_unit: integrator.rate_unit(),
             photons: stats.photons_emitted,
             paths: stats.paths_traced,
+            estimated_relmse: estimated,
+            target_error: options.target_error,
+            forecast_seconds: forecast,
         };
         observer.pass_done(&report);
         if observer.wants_image(&report) {
             let t0 = Instant::now();
-            let image = integrator.image();
+            let image = image.take().unwrap_or_else(|| integrator.image());
             observer.image(&report, &image);
             excluded += t0.elapsed();
         }
@@ -495,10 +560,15 @@ fn run_passes(
         }
     }
     integrator.finish();
+    // `None` when the render had too few passes to estimate its error.
+    let error = if options.error_estimate { integrator.error_estimate() } else { None };
     stats.seconds = render_time(excluded);
     integrator.finish_stats(&mut stats);
+    if reached_target {
+        stats.extra.insert("stopped_at_target_error".into(), true.into());
+    }
     stats.peak_rss_bytes = peak_rss_bytes();
-    Ok(RenderOutput { image: integrator.image(), stats })
+    Ok(RenderOutput { image: integrator.image(), stats, error })
 }
 
 /// Path tracing as a progressive algorithm: one sample per pixel per pass.
@@ -509,6 +579,8 @@ struct PtRender<'a> {
     seed: u64,
     passes: u64,
     nonfinite: u64,
+    /// Per pixel, the series of samples, and this pass's samples, for the error estimate.
+    errors: Option<(caustic_estimator::PassSeries, Vec<[f64; 3]>)>,
 }
 
 impl<'a> PtRender<'a> {
@@ -521,6 +593,10 @@ impl<'a> PtRender<'a> {
             seed: options.seed,
             passes: 0,
             nonfinite: 0,
+            errors: options.error_estimate.then(|| {
+                let n = (c.width * c.height) as usize;
+                (caustic_estimator::PassSeries::new(n, false), vec![[0.0; 3]; n])
+            }),
         }
     }
 }
@@ -531,30 +607,48 @@ impl Progressive for PtRender<'_> {
     /// of the thread count.
     fn run_pass(&mut self, pass: u64) -> PassWork {
         let (scene, settings, seed) = (self.scene, self.settings, self.seed);
-        let width = self.film.width;
+        let width = self.film.width as usize;
+        let mut no_samples = Vec::new();
+        let samples = self.errors.as_mut().map_or(&mut no_samples, |e| &mut e.1);
+        let height = self.film.height as usize;
+        let mut rows_of_samples: Vec<Option<&mut [[f64; 3]]>> = if samples.is_empty() {
+            (0..height).map(|_| None).collect()
+        } else {
+            samples.chunks_mut(width).map(Some).collect()
+        };
         let dropped: u64 = self
             .film
             .sum
-            .par_chunks_mut(width as usize)
+            .par_chunks_mut(width)
+            .zip(rows_of_samples.par_iter_mut())
             .enumerate()
-            .map(|(y, row)| {
+            .map(|(y, (row, kept))| {
                 let mut dropped = 0;
                 for (x, acc) in row.iter_mut().enumerate() {
-                    let index = y as u64 * width as u64 + x as u64;
+                    let index = (y * width + x) as u64;
                     let mut rng = PathRng::new(seed, pass, index);
                     let ray = pt::camera_ray(scene, x as u32, y as u32, &mut rng);
                     let l = pt::radiance(scene, ray, &settings, &mut rng);
-                    if l.is_valid() {
-                        acc[0] += l.r as f64;
-                        acc[1] += l.g as f64;
-                        acc[2] += l.b as f64;
+                    let v = if l.is_valid() {
+                        [l.r as f64, l.g as f64, l.b as f64]
                     } else {
                         dropped += 1;
+                        [0.0; 3]
+                    };
+                    acc[0] += v[0];
+                    acc[1] += v[1];
+                    acc[2] += v[2];
+                    if let Some(k) = kept.as_mut() {
+                        k[x] = v;
                     }
                 }
                 dropped
             })
             .sum();
+        if let Some((series, samples)) = &mut self.errors {
+            let samples = &*samples;
+            series.add_pass(1.0, |i| caustic_estimator::PassSample { x: samples[i], r2: 0.0, u: 1.0 });
+        }
         self.nonfinite += dropped;
         self.passes += 1;
         PassWork { paths: (self.film.width * self.film.height) as u64, photons: 0 }
@@ -570,5 +664,10 @@ impl Progressive for PtRender<'_> {
 
     fn rate_unit(&self) -> &'static str {
         "paths/s"
+    }
+
+    fn error_estimate(&self) -> Option<ErrorImage> {
+        let (series, _) = self.errors.as_ref()?;
+        sppm::series_error_image(series, self.film.width, self.film.height)
     }
 }

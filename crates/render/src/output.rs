@@ -20,6 +20,47 @@ pub fn write_exr(path: &Path, image: &Image) -> Result<(), String> {
     write_file_atomically(path, bytes.get_ref())
 }
 
+/// Writes the error estimate of an image as one EXR part with twelve 32-bit
+/// float channels in four layers, in the image's units: `bias` (the estimated
+/// bias, signed: estimate minus truth), `stddev` (the estimated standard
+/// deviation), `error` (|bias| + stddev) and `bound` (|bias| + z sqrt(stddev^2
+/// + Var(bias)), which the error stays below with probability `confidence`),
+/// each as `.R`, `.G`, `.B`. The header carries `confidence` and
+/// `estimatedRelMSE`.
+pub fn write_error_exr(
+    path: &Path,
+    error: &crate::ErrorImage,
+    confidence: f64,
+    estimated_relmse: f64,
+) -> Result<(), String> {
+    use exr::prelude::*;
+    let layers: [(&str, Vec<Rgb>); 4] = [
+        ("bias", error.bias_image()),
+        ("stddev", error.stddev()),
+        ("error", error.error()),
+        ("bound", error.bound(confidence)),
+    ];
+    let mut channels = Vec::new();
+    for (name, pixels) in &layers {
+        for (c, suffix) in ["R", "G", "B"].iter().enumerate() {
+            let samples: Vec<f32> = pixels.iter().map(|p| p.to_array()[c]).collect();
+            channels.push(AnyChannel::new(format!("{name}.{suffix}").as_str(), FlatSamples::F32(samples)));
+        }
+    }
+    let mut attributes = LayerAttributes::default();
+    attributes.other.insert(Text::from("confidence"), AttributeValue::F32(confidence as f32));
+    attributes.other.insert(Text::from("estimatedRelMSE"), AttributeValue::F32(estimated_relmse as f32));
+    let layer = Layer::new(
+        (error.width as usize, error.height as usize),
+        attributes,
+        in_order(Encoding::FAST_LOSSLESS),
+        AnyChannels::sort(SmallVec::from_vec(channels)),
+    );
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    exr::image::Image::from_layer(layer).write().to_buffered(&mut bytes).map_err(|e| exr_error(path, e))?;
+    write_file_atomically(path, bytes.get_ref())
+}
+
 /// Writes a linear RGB EXR with 16-bit half-float channels, compressed
 /// (for references kept in the repository).
 pub fn write_exr_half(path: &Path, image: &Image) -> Result<(), String> {

@@ -9,8 +9,10 @@
 //! - `pm`: standard photon mapping; one photon map of all photons, as many
 //!   as the memory cap allows, gathered once with a fixed radius.
 
-use crate::{Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
-use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, Photon, ProgressiveStats};
+use crate::{ErrorImage, Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
+use caustic_estimator::{
+    pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, ProgressiveStats,
+};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
 use caustic_tracer::{
@@ -167,7 +169,12 @@ struct Core<'a> {
 
 impl<'a> Core<'a> {
     fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
-        let eye = EyeSettings { spp: s.spp, max_depth: s.max_depth, seed: options.seed };
+        let eye = EyeSettings {
+            spp: s.spp,
+            max_depth: s.max_depth,
+            seed: options.seed,
+            keep_sample_direct: options.error_estimate,
+        };
         let (mut points, eye_stats) = trace_measurement_points(scene, &eye);
         points.sort_spatially();
         let photon_settings = PhotonSettings {
@@ -236,6 +243,71 @@ impl<'a> Core<'a> {
         }
     }
 
+    /// Per pixel, one pass's estimate sum_j w_j l_j over the pixel's points and its bias estimate sum_j w_j b_j,
+    /// from each point's `sample(j)` = (l_j, b_j), and the pixel's squared radius, the mean of its points' `r2(j)`
+    /// weighted by their throughput.
+    fn pass_samples(
+        &self,
+        out: &mut PixelPass,
+        sample: impl Fn(usize) -> ([f64; 3], [f64; 3]),
+        r2: impl Fn(usize) -> f64,
+    ) {
+        let p = &self.points;
+        let n = p.direct.len();
+        for v in [&mut out.x, &mut out.beta] {
+            v.clear();
+            v.resize(n, [0.0; 3]);
+        }
+        for v in [&mut out.r2w, &mut out.lw] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        for j in 0..p.position.len() {
+            let px = p.pixel[j] as usize;
+            let w = p.weight[j];
+            let w = [w.r as f64, w.g as f64, w.b as f64];
+            let (l, b) = sample(j);
+            for c in 0..3 {
+                out.x[px][c] += w[c] * l[c];
+                out.beta[px][c] += w[c] * b[c];
+            }
+            let lw = w[0] + w[1] + w[2];
+            out.r2w[px] += lw * r2(j);
+            out.lw[px] += lw;
+        }
+    }
+
+    /// The error image of ppm and pppm: the pass series' bias and noise, plus the spread of each pixel's fixed
+    /// camera samples, sum_s (Y_s - mean Y)^2 / (S (S - 1)) over its S samples, Y_s = S times the sample's
+    /// emission plus its points' w_j L_j (zero with one sample per pixel: the spread is then unknown).
+    fn error_image(&self, errors: &PointErrors, radiance: impl Fn(usize) -> [f64; 3]) -> Option<ErrorImage> {
+        let p = &self.points;
+        let mut e = crate::sppm::series_error_image(&errors.noise, p.width, p.height)?;
+        crate::sppm::set_bias(&mut e, &errors.bias);
+        let spp = p.spp as usize;
+        if spp >= 2 && p.sample_direct.len() == p.direct.len() * spp {
+            let mut y: Vec<[f64; 3]> = p.sample_direct.iter().map(|d| [d.r as f64, d.g as f64, d.b as f64]).collect();
+            for j in 0..p.position.len() {
+                let l = radiance(j);
+                let w = p.weight[j];
+                let s = &mut y[p.pixel[j] as usize * spp + (p.sample[j] as usize % spp)];
+                s[0] += w.r as f64 * l[0];
+                s[1] += w.g as f64 * l[1];
+                s[2] += w.b as f64 * l[2];
+            }
+            let k = spp as f64;
+            for (i, v) in e.variance.iter_mut().enumerate() {
+                let samples = &y[i * spp..(i + 1) * spp];
+                for c in 0..3 {
+                    let mean = samples.iter().map(|s| s[c]).sum::<f64>() / k;
+                    let ss: f64 = samples.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
+                    v[c] += (ss / (k * (k - 1.0))) as f32;
+                }
+            }
+        }
+        Some(e)
+    }
+
     fn finish_stats(&self, stats: &mut RenderStats) {
         stats.photons_emitted = self.n_emitted;
         stats.nonfinite_samples = self.nonfinite;
@@ -245,6 +317,62 @@ impl<'a> Core<'a> {
         stats.extra.insert("dropped_eye_branches".into(), self.dropped_branches.into());
         stats.extra.insert("photon_trace_seconds".into(), self.trace_seconds.into());
         stats.extra.insert("estimate_seconds".into(), self.estimate_seconds.into());
+    }
+}
+
+/// Per-pixel scratch of one pass's estimates, for the error estimate.
+#[derive(Clone, Debug, Default)]
+struct PixelPass {
+    x: Vec<[f64; 3]>,
+    /// The pass's bias estimate.
+    beta: Vec<[f64; 3]>,
+    /// Throughput-weighted sum of the points' squared radii, and the sum of the weights.
+    r2w: Vec<f64>,
+    lw: Vec<f64>,
+}
+
+impl PixelPass {
+    /// The pixel's pass estimate and bias estimate, each with weight u = R^2 M (the photons its discs collect,
+    /// to which both variances are inversely proportional).
+    fn samples(&self, i: usize, photons: f64) -> (PassSample, PassSample) {
+        let r2 = if self.lw[i] > 0.0 { self.r2w[i] / self.lw[i] } else { 0.0 };
+        let u = r2 * photons;
+        (PassSample { x: self.x[i], r2, u }, PassSample { x: self.beta[i], r2: 0.0, u })
+    }
+}
+
+/// The bias of one point's pass estimate l = Phi / (pi R^2 M), to leading order R^2 / 8 times the Laplacian of the
+/// radiance, estimated from the same photons: E[sum flux (d^2 - R^2 / 2)] = (pi R^6 / 48) M Laplacian, so
+/// b = 6 / (pi R^4 M) (S2 - R^2 Phi / 2), S2 the factor times the sum of flux times squared distance.
+pub(crate) fn pass_bias(phi: [f64; 3], moment: [f64; 3], r2: f64, photons: u64) -> [f64; 3] {
+    if !(r2 > 0.0) || photons == 0 {
+        return [0.0; 3];
+    }
+    let k = 6.0 / (std::f64::consts::PI * r2 * r2 * photons as f64);
+    [0, 1, 2].map(|c| k * (moment[c] - 0.5 * r2 * phi[c]))
+}
+
+/// What ppm and pppm keep for the error estimate: per pixel the series of pass estimates, for the noise, and of
+/// pass bias estimates, for the bias.
+struct PointErrors {
+    noise: PassSeries,
+    bias: PassSeries,
+    scratch: PixelPass,
+    /// The radii of the pass being gathered (ppm updates them in place).
+    r2_before: Vec<f64>,
+    /// Per point, this pass's moment sums (pppm).
+    moment: Vec<[f64; 3]>,
+}
+
+impl PointErrors {
+    fn new(pixels: usize) -> Self {
+        Self {
+            noise: PassSeries::new(pixels, true),
+            bias: PassSeries::new(pixels, false),
+            scratch: PixelPass::default(),
+            r2_before: Vec::new(),
+            moment: Vec::new(),
+        }
     }
 }
 
@@ -260,6 +388,7 @@ pub struct Ppm<'a> {
     /// The footprint rule's squared radii, kept until the density rule has
     /// chosen the initial radii from the first pass.
     pilot: Option<Vec<f64>>,
+    errors: Option<PointErrors>,
 }
 
 impl<'a> Ppm<'a> {
@@ -272,7 +401,8 @@ impl<'a> Ppm<'a> {
         }
         let stats = ProgressiveStats::from_radii(r2);
         let scale2 = s.radius_scale * s.radius_scale;
-        Self { core, stats, alpha: s.alpha, full_pass: s.photons_per_pass, scale2, pilot }
+        let errors = options.error_estimate.then(|| PointErrors::new(core.points.direct.len()));
+        Self { core, stats, alpha: s.alpha, full_pass: s.photons_per_pass, scale2, pilot, errors }
     }
 
     /// The density rule: gathers the first pass's photons at the pilot radii,
@@ -351,14 +481,47 @@ impl Progressive for Ppm<'_> {
         }
         let c = &mut self.core;
         let f = &c.points.f;
-        c.gatherer.accumulate_pass(
-            &c.points.position,
-            &c.points.normal,
-            f,
-            &mut self.stats,
-            c.tracer.chunks(),
-            self.alpha,
-        );
+        match &mut self.errors {
+            None => c.gatherer.accumulate_pass(
+                &c.points.position,
+                &c.points.normal,
+                f,
+                &mut self.stats,
+                c.tracer.chunks(),
+                self.alpha,
+            ),
+            Some(e) => {
+                e.r2_before.clone_from(&self.stats.r2);
+                c.gatherer.accumulate_pass_moments(
+                    &c.points.position,
+                    &c.points.normal,
+                    f,
+                    &mut self.stats,
+                    c.tracer.chunks(),
+                    self.alpha,
+                );
+                // This pass's estimate at each point, l = Phi / (pi R^2 M), at the radius it gathered with, and
+                // its bias; ppm's estimate is the photon-weighted mean of these (caustic_estimator's `error`).
+                let (_, phi) = c.gatherer.last_pass();
+                let moment = c.gatherer.last_moments();
+                let r2 = &e.r2_before;
+                let k = 1.0 / (std::f64::consts::PI * emitted.max(1) as f64);
+                let sample = |j: usize| {
+                    let l = if r2[j] > 0.0 { phi[j].map(|v| v * k / r2[j]) } else { [0.0; 3] };
+                    (l, pass_bias(phi[j], moment[j], r2[j], emitted))
+                };
+                c.pass_samples(&mut e.scratch, sample, |j| r2[j]);
+                let (scratch, m) = (&e.scratch, emitted as f64);
+                e.bias.add_pass(m, |i| scratch.samples(i, m).1);
+                if emitted == self.full_pass {
+                    e.noise.add_pass(m, |i| scratch.samples(i, m).0);
+                } else {
+                    // A pass of a time budget's ramp, or one trimmed to the time left: fitted beside the full
+                    // passes it biases the fit of the noise, so it counts in the estimate, not in the fit.
+                    e.noise.add_unfitted(m);
+                }
+            }
+        }
         c.estimate_seconds += t0.elapsed().as_secs_f64();
         PassWork { paths: 0, photons: emitted }
     }
@@ -391,6 +554,11 @@ impl Progressive for Ppm<'_> {
     fn set_pass_photons(&mut self, photons: u64) {
         self.core.photon_settings.photons_per_pass = photons;
     }
+
+    fn error_estimate(&self) -> Option<ErrorImage> {
+        let e = self.errors.as_ref()?;
+        self.core.error_image(e, |i| self.stats.radiance(i, self.core.n_emitted))
+    }
 }
 
 /// Probabilistic progressive photon mapping.
@@ -405,6 +573,7 @@ pub struct Pppm<'a> {
     m: Vec<u32>,
     phi: Vec<[f64; 3]>,
     passes: u64,
+    errors: Option<PointErrors>,
 }
 
 impl<'a> Pppm<'a> {
@@ -427,6 +596,7 @@ impl<'a> Pppm<'a> {
             m: vec![0; n],
             phi: vec![[0.0; 3]; n],
             passes: 0,
+            errors: options.error_estimate.then(|| PointErrors::new((scene.camera.width * scene.camera.height) as usize)),
         }
     }
 }
@@ -441,20 +611,29 @@ impl Progressive for Pppm<'_> {
         self.pass_stats.r2.iter_mut().for_each(|x| *x = r2);
         let c = &mut self.core;
         let f = &c.points.f;
-        c.gatherer.gather(
-            &c.points.position,
-            &c.points.normal,
-            &self.pass_stats.r2,
-            f,
-            c.tracer.chunks(),
-            &mut self.m,
-            &mut self.phi,
-        );
+        let (centres, normals, r2s) = (&c.points.position, &c.points.normal, &self.pass_stats.r2);
+        match &mut self.errors {
+            None => c.gatherer.gather(centres, normals, r2s, f, c.tracer.chunks(), &mut self.m, &mut self.phi),
+            Some(e) => {
+                e.moment.resize(centres.len(), [0.0; 3]);
+                let chunks = c.tracer.chunks();
+                c.gatherer.gather_moments(centres, normals, r2s, f, chunks, &mut self.m, &mut self.phi, &mut e.moment);
+            }
+        }
         for (s, phi) in self.sum.iter_mut().zip(&self.phi) {
             let l = pppm_pass_radiance(*phi, r2, emitted);
             s[0] += l[0];
             s[1] += l[1];
             s[2] += l[2];
+        }
+        if let Some(e) = &mut self.errors {
+            // The image is the plain mean of the pass images: every pass weighs 1.
+            let (phi, moment) = (&self.phi, &e.moment);
+            let sample = |j: usize| (pppm_pass_radiance(phi[j], r2, emitted), pass_bias(phi[j], moment[j], r2, emitted));
+            c.pass_samples(&mut e.scratch, sample, |_| r2);
+            let (scratch, m) = (&e.scratch, emitted as f64);
+            e.noise.add_pass(1.0, |i| scratch.samples(i, m).0);
+            e.bias.add_pass(1.0, |i| scratch.samples(i, m).1);
         }
         self.passes += 1;
         PassWork { paths: 0, photons: emitted }
@@ -463,6 +642,12 @@ impl Progressive for Pppm<'_> {
     fn image(&self) -> Image {
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
         self.core.image(|i| self.sum[i].map(|v| v * inv))
+    }
+
+    fn error_estimate(&self) -> Option<ErrorImage> {
+        let e = self.errors.as_ref()?;
+        let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
+        self.core.error_image(e, |i| self.sum[i].map(|v| v * inv))
     }
 
     fn finish_stats(&self, stats: &mut RenderStats) {

@@ -19,9 +19,10 @@
 //! `L = L_direct / passes + tau / (pi R^2 N_emitted)`.
 
 use crate::{
-    initial_radius2, Image, PassWork, PhotonMappingSettings, Progressive, RenderOptions, RenderStats, Transport,
+    initial_radius2, ErrorImage, Image, PassWork, PhotonMappingSettings, Progressive, RenderOptions, RenderStats,
+    Transport,
 };
-use caustic_estimator::{Gatherer, Photon, ProgressiveStats};
+use caustic_estimator::{Gatherer, PassSample, PassSeries, Photon, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
 use caustic_tracer::{
@@ -63,6 +64,11 @@ pub struct Sppm<'a> {
     camera_paths: u64,
     deposited: u64,
     nonfinite: u64,
+    /// For the error estimate, per pixel: the series of pass estimates x_k = direct_k + Phi_k / (pi R_k^2 M_k),
+    /// whose spread is the pixel's noise, and the series of the passes' bias estimates.
+    errors: Option<(PassSeries, PassSeries)>,
+    /// This pass's moment sums per pixel, for the bias estimate.
+    moment: Option<Vec<[f64; 3]>>,
 }
 
 impl<'a> Sppm<'a> {
@@ -95,6 +101,8 @@ impl<'a> Sppm<'a> {
             camera_paths: 0,
             deposited: 0,
             nonfinite: 0,
+            errors: options.error_estimate.then(|| (PassSeries::new(n, false), PassSeries::new(n, false))),
+            moment: options.error_estimate.then(Vec::new),
         }
     }
 
@@ -144,15 +152,37 @@ impl Progressive for Sppm<'_> {
         self.nonfinite += st.nonfinite;
         let v = &self.visible;
         let wf = &v.weight_f;
-        self.gatherer.gather(
-            &v.position,
-            &v.normal,
-            &self.pass_r2.r2,
-            wf,
-            std::slice::from_ref(&self.photons),
-            &mut self.m,
-            &mut self.phi,
-        );
+        let photons = std::slice::from_ref(&self.photons);
+        match &mut self.moment {
+            None => self.gatherer.gather(&v.position, &v.normal, &self.pass_r2.r2, wf, photons, &mut self.m, &mut self.phi),
+            Some(moment) => {
+                moment.resize(v.position.len(), [0.0; 3]);
+                let r2 = &self.pass_r2.r2;
+                self.gatherer.gather_moments(&v.position, &v.normal, r2, wf, photons, &mut self.m, &mut self.phi, moment);
+            }
+        }
+        if let (Some((noise, bias)), Some(moment)) = (&mut self.errors, &self.moment) {
+            // sppm's pixel is the mean of these pass estimates (its passes have equal photons), each from a new
+            // camera sample, so the series' spread holds the pixel's sampling too; passes weigh alike (u = 1).
+            let (v, phi, pass_r2) = (&self.visible, &self.phi, &self.pass_r2.r2);
+            let k = 1.0 / (std::f64::consts::PI * st.emitted.max(1) as f64);
+            noise.add_pass(1.0, |i| {
+                let d = v.direct[i];
+                let mut x = [d.r as f64, d.g as f64, d.b as f64];
+                if pass_r2[i] > 0.0 {
+                    for c in 0..3 {
+                        x[c] += phi[i][c] * k / pass_r2[i];
+                    }
+                }
+                PassSample { x, r2: 0.0, u: 1.0 }
+            });
+            // A pass without a visible point adds no bias; its zero counts in the mean like its estimate does.
+            bias.add_pass(1.0, |i| PassSample {
+                x: crate::photon_mapping::pass_bias(phi[i], moment[i], pass_r2[i], st.emitted),
+                r2: 0.0,
+                u: 1.0,
+            });
+        }
         // Pixels without a visible point gathered M = 0, which leaves their
         // statistics alone.
         self.stats.update_all(&self.m, &self.phi, self.alpha);
@@ -192,4 +222,42 @@ impl Progressive for Sppm<'_> {
     fn rate_unit(&self) -> &'static str {
         "photons/s"
     }
+
+    fn error_estimate(&self) -> Option<ErrorImage> {
+        let (noise, bias) = self.errors.as_ref()?;
+        let mut e = series_error_image(noise, self.scene.camera.width, self.scene.camera.height)?;
+        set_bias(&mut e, bias);
+        Some(e)
+    }
+}
+
+/// Sets the bias of `e` from a series of per-pass bias estimates: the bias is their mean, weighted as the image's
+/// estimate weighs its passes, and its variance that of the mean.
+pub(crate) fn set_bias(e: &mut ErrorImage, bias: &PassSeries) {
+    for i in 0..bias.len() {
+        if let Some(pe) = bias.pixel(i) {
+            for c in 0..3 {
+                e.bias[i][c] = pe.mean[c] as f32;
+                e.bias_variance[i][c] = pe.variance[c] as f32;
+            }
+        }
+    }
+}
+
+/// The error image of a per-pixel pass series alone (sppm, pt).
+pub(crate) fn series_error_image(series: &PassSeries, width: u32, height: u32) -> Option<ErrorImage> {
+    if series.fitted_passes() < 3 {
+        return None;
+    }
+    let mut e = ErrorImage::zero(width, height);
+    for i in 0..series.len() {
+        if let Some(pe) = series.pixel(i) {
+            for c in 0..3 {
+                e.bias[i][c] = pe.bias[c] as f32;
+                e.variance[i][c] = pe.variance[c] as f32;
+                e.bias_variance[i][c] = pe.bias_variance[c] as f32;
+            }
+        }
+    }
+    Some(e)
 }

@@ -19,6 +19,10 @@ pub struct RenderStats {
     pub height: u32,
     pub seed: u64,
     pub threads: usize,
+    /// With an error estimate, per pass the estimated relMSE of the image
+    /// (`null` before the estimate has passes enough).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub estimated_relmse: Vec<Option<f64>>,
     /// Integrator-specific figures (measurement points, radii, ...).
     #[serde(skip_serializing_if = "serde_json::Map::is_empty")]
     pub extra: serde_json::Map<String, serde_json::Value>,

@@ -31,6 +31,8 @@ pub struct EyeSettings {
     /// Longest specular chain followed.
     pub max_depth: u32,
     pub seed: u64,
+    /// Keep the emission each camera sample saw ([`MeasurementPoints::sample_direct`]), for error estimates.
+    pub keep_sample_direct: bool,
 }
 
 /// Measurement points in structure-of-arrays form, grouped by pixel in
@@ -45,11 +47,18 @@ pub struct MeasurementPoints {
     /// BSDF value at the point; Lambertian, so the same for every photon direction.
     pub f: Vec<Rgb>,
     pub pixel: Vec<u32>,
+    /// Index of the camera sample within its pixel that the point's path started from (modulo 2^16).
+    pub sample: Vec<u16>,
     /// World size of one pixel's footprint at the point (for the initial radius).
     pub footprint: Vec<f32>,
     /// Per pixel, emission seen directly or through specular chains (already
     /// divided by the samples per pixel).
     pub direct: Vec<Rgb>,
+    /// With [`EyeSettings::keep_sample_direct`], per pixel and sample (`pixel * spp + sample`), the emission that
+    /// sample saw, divided by the samples per pixel like `direct`; empty otherwise.
+    pub sample_direct: Vec<Rgb>,
+    /// Camera samples per pixel.
+    pub spp: u32,
     pub width: u32,
     pub height: u32,
 }
@@ -101,6 +110,7 @@ impl MeasurementPoints {
         permute(&mut self.weight, &order);
         permute(&mut self.f, &order);
         permute(&mut self.pixel, &order);
+        permute(&mut self.sample, &order);
         permute(&mut self.footprint, &order);
     }
 }
@@ -137,9 +147,14 @@ fn trace_row(scene: &Scene, s: &EyeSettings, y: u32, out: &mut MeasurementPoints
             let ray = scene.camera.generate_ray(film, rng.next_2d());
             stack.push(Branch { ray, beta: Rgb::splat(inv_spp), depth: 0, distance: 0.0 });
             stats.camera_paths += 1;
+            let mut seen = Rgb::BLACK;
             while let Some(b) = stack.pop() {
-                trace_branch(scene, s, b, pixel, &mut rng, &mut stack, out, &mut direct, stats);
+                trace_branch(scene, s, b, (pixel, k as u16), &mut rng, &mut stack, out, &mut seen, stats);
             }
+            if s.keep_sample_direct {
+                out.sample_direct.push(if seen.is_valid() { seen } else { Rgb::BLACK });
+            }
+            direct += seen;
         }
         if direct.is_valid() {
             out.direct.push(direct);
@@ -157,7 +172,7 @@ fn trace_branch(
     scene: &Scene,
     s: &EyeSettings,
     b: Branch,
-    pixel: u32,
+    (pixel, sample): (u32, u16),
     rng: &mut PathRng,
     stack: &mut Vec<Branch>,
     out: &mut MeasurementPoints,
@@ -210,6 +225,7 @@ fn trace_branch(
             out.weight.push(b.beta);
             out.f.push(f);
             out.pixel.push(pixel);
+            out.sample.push(sample);
             out.footprint.push(scene.camera.pixel_footprint(distance));
         }
         Bsdf::Mirror(m) => {
@@ -279,12 +295,13 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
         })
         .collect();
     let total: usize = rows.iter().map(|r| r.0.position.len()).sum();
-    let mut all = MeasurementPoints { width: w, height: h, ..Default::default() };
+    let mut all = MeasurementPoints { width: w, height: h, spp: settings.spp, ..Default::default() };
     all.position.reserve_exact(total);
     all.normal.reserve_exact(total);
     all.weight.reserve_exact(total);
     all.f.reserve_exact(total);
     all.pixel.reserve_exact(total);
+    all.sample.reserve_exact(total);
     all.footprint.reserve_exact(total);
     all.direct.reserve_exact((w * h) as usize);
     let mut stats = EyePassStats::default();
@@ -294,6 +311,8 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
         all.weight.extend(r.weight);
         all.f.extend(r.f);
         all.pixel.extend(r.pixel);
+        all.sample.extend(r.sample);
+        all.sample_direct.extend(r.sample_direct);
         all.footprint.extend(r.footprint);
         all.direct.extend(r.direct);
         stats.camera_paths += s.camera_paths;

@@ -1,0 +1,401 @@
+//! Error estimates without a reference: the noise (and a bias trend) of a progressive estimate, from its own passes.
+//!
+//! Every progressive integrator's pixel is a weighted mean of per-pass estimates.
+//! For ppm this is exact: with tau' = (tau + Phi) R'^2 / R^2, tau_n / R_n^2 = sum_k Phi_k / R_k^2, so
+//! L = tau_n / (pi R_n^2 N_e) = sum_k (M_k / N_e) l_k with l_k = Phi_k / (pi R_k^2 M_k), the density estimate of pass
+//! k alone at that pass's radius R_k from its M_k photons.
+//! pppm averages its pass images, sppm its passes' estimates at new camera samples, pt its samples.
+//!
+//! [`PassSeries`] keeps, per pixel, the sums that fit the model
+//!
+//! ```text
+//! x_k = L + c r_k + e_k,    Var(e_k) = sigma^2 / u_k
+//! ```
+//!
+//! to the pass estimates x_k, by least squares weighted by u_k: r_k is the squared radius of pass k (0 for a series
+//! without a trend), so c r_k is the leading term of the bias of a density estimate with a uniform kernel over a
+//! disc of radius R, R^2 / 8 times the Laplacian of the radiance; u_k is proportional to the inverse variance of pass
+//! k, the photons the disc collects (R_k^2 M_k) for ppm and pppm, one for a method whose passes are alike.
+//! From the fit, the estimate L_hat = sum w_k x_k / sum w_k has
+//!
+//! ```text
+//! bias      = c_hat r_bar,                          r_bar = sum w_k r_k / sum w_k
+//! variance  = sigma_hat^2 sum (w_k^2 / u_k) / (sum w_k)^2
+//! ```
+//!
+//! and the bias estimate itself has the variance Var(c_hat) r_bar^2, which [`PixelError::bias_variance`] reports so
+//! that a squared bias can be estimated without its noise (c_hat^2 - Var(c_hat) is unbiased for c^2).
+//! The renderer uses the fit of the trend only to keep it out of the noise estimate: one pixel's passes span too
+//! narrow a range of radii to tell c from noise (Var(c_hat) r_bar^2 came out tens of times the variance of L), so
+//! it estimates the bias of every pass from that pass's own photons instead and averages those estimates in a
+//! second series without a trend, whose mean is the bias and whose variance is the bias estimate's noise.
+//! The sums are f64; twelve per channel triple and five scalars per pixel.
+
+use rayon::prelude::*;
+
+/// Pixels per parallel work item of [`PassSeries::add_pass`].
+const ADD_CHUNK: usize = 4096;
+
+/// One pass's estimate at one pixel, for [`PassSeries::add_pass`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PassSample {
+    /// The pass's estimate of the pixel, per channel.
+    pub x: [f64; 3],
+    /// The squared radius of the pass at the pixel (ignored by an unbiased series).
+    pub r2: f64,
+    /// The pass's weight in the variance model, proportional to its inverse variance; a sample with u <= 0 is left
+    /// out.
+    pub u: f64,
+}
+
+/// The estimated error of one pixel, per channel.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PixelError {
+    /// The progressive estimate of the series, sum w_k x_k / sum w_k (the passes the pixel received count).
+    pub mean: [f64; 3],
+    /// Estimated bias of the pixel's progressive estimate (signed: estimate minus truth).
+    pub bias: [f64; 3],
+    /// Estimated variance of the progressive estimate.
+    pub variance: [f64; 3],
+    /// Variance of the bias estimate.
+    pub bias_variance: [f64; 3],
+}
+
+impl PixelError {
+    /// An unbiased estimate of the expected squared error of channel `c`, bias^2 + variance, with the bias
+    /// estimate's own noise taken out of its square; negative values are possible and average out over pixels.
+    pub fn squared_error(&self, c: usize) -> f64 {
+        self.bias[c] * self.bias[c] - self.bias_variance[c] + self.variance[c]
+    }
+}
+
+/// Per-pixel sums of a series of pass estimates; see the module documentation.
+#[derive(Clone, Debug, Default)]
+pub struct PassSeries {
+    biased: bool,
+    passes: u64,
+    fitted: u64,
+    /// Sum over passes of the estimate's weights w_k.
+    sum_w: f64,
+    /// Per pixel: sum u, sum u r, sum u r^2, sum w r, sum w^2 / u, and the passes it received.
+    scalars: Vec<[f64; 5]>,
+    count: Vec<u32>,
+    /// Per pixel and channel: sum u x, sum u r x, sum u x^2, sum w x.
+    moments: Vec<[[f64; 3]; 4]>,
+}
+
+impl PassSeries {
+    /// A series over `pixels` pixels. `biased` fits the bias term c r; an unbiased series (path tracing) fits the
+    /// mean alone and reports no bias.
+    pub fn new(pixels: usize, biased: bool) -> Self {
+        Self {
+            biased,
+            passes: 0,
+            fitted: 0,
+            sum_w: 0.0,
+            scalars: vec![[0.0; 5]; pixels],
+            count: vec![0; pixels],
+            moments: vec![[[0.0; 3]; 4]; pixels],
+        }
+    }
+
+    /// Number of pixels.
+    pub fn len(&self) -> usize {
+        self.count.len()
+    }
+
+    /// True when the series has no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.count.is_empty()
+    }
+
+    /// Passes added so far.
+    pub fn passes(&self) -> u64 {
+        self.passes
+    }
+
+    /// Passes added by [`PassSeries::add_pass`], which the fit sees.
+    pub fn fitted_passes(&self) -> u64 {
+        self.fitted
+    }
+
+    /// Bytes of the per-pixel sums.
+    pub fn bytes(&self) -> usize {
+        self.len() * (std::mem::size_of::<[f64; 5]>() + 4 + std::mem::size_of::<[[f64; 3]; 4]>())
+    }
+
+    /// Adds one pass whose estimate carries the weight `w` in the progressive estimate (the pass's photons for ppm,
+    /// one for a plain average), with `sample(i)` the pass's estimate at pixel i.
+    /// Pixels are independent, so the result does not depend on the thread count.
+    pub fn add_pass(&mut self, w: f64, sample: impl Fn(usize) -> PassSample + Sync) {
+        let biased = self.biased;
+        self.scalars
+            .par_chunks_mut(ADD_CHUNK)
+            .zip(self.moments.par_chunks_mut(ADD_CHUNK))
+            .zip(self.count.par_chunks_mut(ADD_CHUNK))
+            .enumerate()
+            .for_each(|(chunk, ((scalars, moments), count))| {
+                for k in 0..scalars.len() {
+                    let s = sample(chunk * ADD_CHUNK + k);
+                    let r = if biased { s.r2 } else { 0.0 };
+                    if !(s.u > 0.0 && s.u.is_finite() && r.is_finite() && s.x.iter().all(|v| v.is_finite())) {
+                        continue;
+                    }
+                    let a = &mut scalars[k];
+                    a[0] += s.u;
+                    a[1] += s.u * r;
+                    a[2] += s.u * r * r;
+                    a[3] += w * r;
+                    a[4] += w * w / s.u;
+                    count[k] += 1;
+                    let m = &mut moments[k];
+                    for c in 0..3 {
+                        m[0][c] += s.u * s.x[c];
+                        m[1][c] += s.u * r * s.x[c];
+                        m[2][c] += s.u * s.x[c] * s.x[c];
+                        m[3][c] += w * s.x[c];
+                    }
+                }
+            });
+        self.sum_w += w;
+        self.passes += 1;
+        self.fitted += 1;
+    }
+
+    /// Counts a pass of weight `w` in the estimate without fitting it, for a pass that does not follow the model
+    /// (ppm's smaller passes at the start of a time budget). Its noise and bias are left out.
+    pub fn add_unfitted(&mut self, w: f64) {
+        self.sum_w += w;
+        self.passes += 1;
+    }
+
+    /// The estimated error of pixel `i`, or `None` while its passes cannot tell the noise from the signal (fewer
+    /// than two passes, or three for a biased series).
+    ///
+    /// A biased series whose radii did not change (a fixed radius) cannot separate the bias from the mean; its bias
+    /// is then reported as zero and only the noise is estimated.
+    pub fn pixel(&self, i: usize) -> Option<PixelError> {
+        let [su, sur, surr, swr, sww_u] = self.scalars[i];
+        let n = self.count[i] as f64;
+        let m = &self.moments[i];
+        if !(su > 0.0) || self.sum_w <= 0.0 {
+            return None;
+        }
+        // The radii's weighted spread; a relative spread below 1e-9 is a fixed radius up to rounding.
+        let d = su * surr - sur * sur;
+        let fit_slope = self.biased && n >= 3.0 && d > 1e-9 * su * surr;
+        if n < 2.0 || (self.biased && n < 3.0) {
+            return None;
+        }
+        let r_bar = swr / self.sum_w;
+        let var_factor = sww_u / (self.sum_w * self.sum_w);
+        let mut e = PixelError::default();
+        for c in 0..3 {
+            e.mean[c] = m[3][c] / self.sum_w;
+            let (sx, srx, sxx) = (m[0][c], m[1][c], m[2][c]);
+            if fit_slope {
+                let slope = (su * srx - sur * sx) / d;
+                let intercept = (surr * sx - sur * srx) / d;
+                let rss = (sxx - intercept * sx - slope * srx).max(0.0);
+                let sigma2 = rss / (n - 2.0);
+                e.bias[c] = slope * r_bar;
+                e.bias_variance[c] = sigma2 * su / d * r_bar * r_bar;
+                e.variance[c] = sigma2 * var_factor;
+            } else {
+                let rss = (sxx - sx * sx / su).max(0.0);
+                e.variance[c] = rss / (n - 1.0) * var_factor;
+            }
+        }
+        Some(e)
+    }
+}
+
+/// The quantile of the standard normal distribution at probability `p` in (0, 1), by the rational approximation of
+/// Acklam (relative error below 1.2e-9); infinite at 0 and 1.
+pub fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383577518672690e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] =
+        [-5.447609879822406e1, 1.615858368580409e2, -1.556989798598866e2, 6.680131188771972e1, -1.328068155288572e1];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [7.784695709041462e-3, 3.224671290700398e-1, 2.445134137142996, 3.754408661907416];
+    if p <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if p >= 1.0 {
+        return f64::INFINITY;
+    }
+    let tail = |q: f64| {
+        let t = (-2.0 * q.ln()).sqrt();
+        (((((C[0] * t + C[1]) * t + C[2]) * t + C[3]) * t + C[4]) * t + C[5])
+            / ((((D[0] * t + D[1]) * t + D[2]) * t + D[3]) * t + 1.0)
+    };
+    const LOW: f64 = 0.02425;
+    if p < LOW {
+        tail(p)
+    } else if p > 1.0 - LOW {
+        -tail(1.0 - p)
+    } else {
+        let q = p - 0.5;
+        let t = q * q;
+        (((((A[0] * t + A[1]) * t + A[2]) * t + A[3]) * t + A[4]) * t + A[5]) * q
+            / (((((B[0] * t + B[1]) * t + B[2]) * t + B[3]) * t + B[4]) * t + 1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_match_tabulated_values() {
+        assert!((normal_quantile(0.5)).abs() < 1e-12);
+        assert!((normal_quantile(0.95) - 1.6448536269514722).abs() < 1e-8);
+        assert!((normal_quantile(0.975) - 1.959963984540054).abs() < 1e-8);
+        assert!((normal_quantile(0.001) + 3.090232306167813).abs() < 1e-8);
+        assert!((normal_quantile(1e-10) + 6.361340902404056).abs() < 1e-7);
+    }
+
+    #[test]
+    fn too_few_passes_give_no_estimate() {
+        let mut s = PassSeries::new(1, true);
+        s.add_pass(1.0, |_| PassSample { x: [1.0; 3], r2: 1.0, u: 1.0 });
+        s.add_pass(1.0, |_| PassSample { x: [2.0; 3], r2: 0.5, u: 1.0 });
+        assert!(s.pixel(0).is_none());
+        s.add_pass(1.0, |_| PassSample { x: [2.0; 3], r2: 0.25, u: 1.0 });
+        assert!(s.pixel(0).is_some());
+    }
+
+    #[test]
+    fn an_exact_line_has_its_bias_and_no_noise() {
+        // x = 2 + 3 r exactly: the bias of the weighted mean is 3 r_bar, the noise zero.
+        let mut s = PassSeries::new(1, true);
+        let radii = [1.0, 0.7, 0.55, 0.46, 0.4];
+        for (k, r) in radii.iter().enumerate() {
+            s.add_pass(1.0 + k as f64, |_| PassSample { x: [2.0 + 3.0 * r; 3], r2: *r, u: r * (1.0 + k as f64) });
+        }
+        let w: f64 = (1..=5).map(f64::from).sum();
+        let r_bar: f64 = radii.iter().enumerate().map(|(k, r)| (1.0 + k as f64) * r).sum::<f64>() / w;
+        let e = s.pixel(0).unwrap();
+        for c in 0..3 {
+            assert!((e.mean[c] - (2.0 + 3.0 * r_bar)).abs() < 1e-12, "{e:?}");
+            assert!((e.bias[c] - 3.0 * r_bar).abs() < 1e-12, "{e:?}");
+            assert!(e.variance[c].abs() < 1e-20 && e.bias_variance[c].abs() < 1e-20, "{e:?}");
+        }
+    }
+
+    /// A generator of standard normal numbers, fixed-seeded.
+    struct Normal(u64);
+
+    impl Normal {
+        fn uniform(&mut self) -> f64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+        fn next(&mut self) -> f64 {
+            let (a, b) = (self.uniform(), self.uniform());
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        }
+    }
+
+    /// Many independent pixels with the model's noise: the estimated variance, bias and squared error agree with the
+    /// true ones on average, within the sampling error of that average.
+    #[test]
+    fn estimates_agree_with_the_model_on_average() {
+        let (pixels, passes) = (20_000usize, 12usize);
+        let (truth, c, sigma2) = (1.0, -0.8, 0.05);
+        // A ppm-like schedule: r shrinks like k^(-1/3), the passes grow then stay.
+        let r: Vec<f64> = (0..passes).map(|k| 0.5 * (1.0 + k as f64).powf(-1.0 / 3.0)).collect();
+        let m: Vec<f64> = (0..passes).map(|k| [0.125, 0.25, 0.5].get(k).copied().unwrap_or(1.0)).collect();
+        let u: Vec<f64> = (0..passes).map(|k| r[k] * m[k]).collect();
+        let mut rng = Normal(0x9e37_79b9_7f4a_7c15);
+        let noise: Vec<Vec<f64>> =
+            (0..passes).map(|k| (0..pixels).map(|_| rng.next() * (sigma2 / u[k]).sqrt()).collect()).collect();
+        let mut s = PassSeries::new(pixels, true);
+        for k in 0..passes {
+            s.add_pass(m[k], |i| PassSample { x: [truth + c * r[k] + noise[k][i]; 3], r2: r[k], u: u[k] });
+        }
+        let sw: f64 = m.iter().sum();
+        let r_bar = m.iter().zip(&r).map(|(w, r)| w * r).sum::<f64>() / sw;
+        let true_var = sigma2 * m.iter().zip(&u).map(|(w, u)| w * w / u).sum::<f64>() / (sw * sw);
+        let true_bias = c * r_bar;
+        let (su, sur, surr) = u.iter().zip(&r).fold((0.0, 0.0, 0.0), |a, (u, r)| (a.0 + u, a.1 + u * r, a.2 + u * r * r));
+        let true_bias_var = sigma2 * su / (su * surr - sur * sur) * r_bar * r_bar;
+        let (mut bias, mut var, mut sq_est, mut sq_est2, mut sq_true, mut sq_true2) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for i in 0..pixels {
+            let e = s.pixel(i).unwrap();
+            bias += e.bias[0];
+            var += e.variance[0];
+            sq_est += e.squared_error(0);
+            sq_est2 += e.squared_error(0).powi(2);
+            let estimate = (0..passes).map(|k| m[k] * (truth + c * r[k] + noise[k][i])).sum::<f64>() / sw;
+            let d = (estimate - truth).powi(2);
+            sq_true += d;
+            sq_true2 += d * d;
+        }
+        let p = pixels as f64;
+        let dof = (passes - 2) as f64;
+        // The variance estimate is sigma^2 chi^2_dof / dof: relative standard deviation sqrt(2 / dof) per pixel.
+        let var_tol = 5.0 * (2.0 / dof / p).sqrt();
+        assert!((var / p / true_var - 1.0).abs() < var_tol, "variance {} vs {true_var}", var / p);
+        // The bias estimate's standard deviation is sqrt(Var(c_hat)) r_bar.
+        let bias_sd = (true_bias_var / p).sqrt();
+        assert!((bias / p - true_bias).abs() < 5.0 * bias_sd, "bias {} vs {true_bias}", bias / p);
+        // The mean squared error: the true one's sampling error from its own second moment.
+        let (mean_true, sd_true) = (sq_true / p, ((sq_true2 / p - (sq_true / p).powi(2)) / p).sqrt());
+        let expected = true_bias * true_bias + true_var;
+        assert!((mean_true - expected).abs() < 5.0 * sd_true, "model check {mean_true} vs {expected}");
+        // The estimated squared error, within the sampling errors of both means.
+        let sd_est = ((sq_est2 / p - (sq_est / p).powi(2)) / p).sqrt();
+        let tol = 5.0 * (sd_est * sd_est + sd_true * sd_true).sqrt();
+        assert!((sq_est / p - mean_true).abs() < tol, "{} vs {mean_true} (model {expected})", sq_est / p);
+    }
+
+    #[test]
+    fn an_unbiased_series_reports_the_variance_of_the_mean() {
+        let (pixels, passes) = (20_000usize, 8usize);
+        let mut rng = Normal(12345);
+        let noise: Vec<Vec<f64>> = (0..passes).map(|_| (0..pixels).map(|_| 0.3 * rng.next()).collect()).collect();
+        let mut s = PassSeries::new(pixels, false);
+        for k in 0..passes {
+            s.add_pass(1.0, |i| PassSample { x: [5.0 + noise[k][i], 1.0, 0.0], r2: 1.0 / (k + 1) as f64, u: 1.0 });
+        }
+        let mut var = 0.0;
+        for i in 0..pixels {
+            let e = s.pixel(i).unwrap();
+            assert_eq!(e.bias, [0.0; 3]);
+            assert_eq!(e.variance[1], 0.0);
+            var += e.variance[0];
+        }
+        let expected = 0.09 / passes as f64;
+        let tol = 5.0 * (2.0 / (passes - 1) as f64 / pixels as f64).sqrt();
+        assert!((var / pixels as f64 / expected - 1.0).abs() < tol);
+    }
+
+    #[test]
+    fn a_fixed_radius_reports_noise_only() {
+        let mut s = PassSeries::new(1, true);
+        for k in 0..5 {
+            s.add_pass(1.0, |_| PassSample { x: [k as f64; 3], r2: 0.3, u: 1.0 });
+        }
+        let e = s.pixel(0).unwrap();
+        assert_eq!(e.bias, [0.0; 3]);
+        // The sample variance of 0..5 is 2.5, that of the mean of 5 passes 0.5.
+        assert!((e.variance[0] - 0.5).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,128 @@
+//! The error estimate of an image: per pixel, the estimated bias and variance of every channel, and from them the
+//! estimated relMSE of the image in the regression suite's definition (`docs/regression.md`), without a reference.
+//! The estimator is documented in `docs/photon-mapping.md`, "Error estimates".
+
+use crate::Image;
+use caustic_estimator::normal_quantile;
+use caustic_math::Rgb;
+
+/// Passes a render runs before its error estimate counts: the bias fit needs three, and a fourth gives its noise
+/// estimate a second degree of freedom. `--target-error` does not stop a render before.
+pub const MIN_ESTIMATE_PASSES: u64 = 4;
+
+/// The per-pixel error estimate of an image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ErrorImage {
+    pub width: u32,
+    pub height: u32,
+    /// Estimated bias (estimate minus truth) per pixel and channel.
+    pub bias: Vec<[f32; 3]>,
+    /// Estimated variance per pixel and channel: the noise of the photon or sample passes, plus, for the fixed
+    /// measurement points of ppm and pppm, the spread of the pixel's camera samples.
+    pub variance: Vec<[f32; 3]>,
+    /// Variance of the bias estimate itself.
+    pub bias_variance: Vec<[f32; 3]>,
+}
+
+/// Fraction of pixels, those with the largest estimated errors, that [`ErrorImage::relmse`] leaves out, as the
+/// suite's measured relMSE does.
+pub const TRIM_FRACTION: f64 = 0.001;
+
+impl ErrorImage {
+    /// An estimate of zero error everywhere.
+    pub fn zero(width: u32, height: u32) -> Self {
+        let n = (width * height) as usize;
+        Self { width, height, bias: vec![[0.0; 3]; n], variance: vec![[0.0; 3]; n], bias_variance: vec![[0.0; 3]; n] }
+    }
+
+    /// The estimated relMSE of `image`: per pixel, the mean over channels of (bias^2 - Var(bias) + variance) /
+    /// (L^2 + 0.01), L the pixel's value (the reference is unknown), averaged over the pixels but the 0.1% with the
+    /// largest estimates. `bias^2 - Var(bias)` is an unbiased estimate of the squared bias; it can be negative in a
+    /// pixel, which is kept so that the mean stays unbiased, and the result is clamped at zero.
+    pub fn relmse(&self, image: &Image) -> f64 {
+        // Per pixel (rank, estimate): ranked by bias^2 + variance, which is never negative, so that trimming
+        // drops the pixels that are likely worst rather than keeping every one whose noisy bias term came out
+        // negative; the mean is taken of the unbiased estimate.
+        let mut e: Vec<(f64, f64)> = (0..self.bias.len())
+            .map(|i| {
+                let l = image.pixels[i].to_array();
+                let (mut rank, mut estimate) = (0.0, 0.0);
+                for c in 0..3 {
+                    let (b, bv, v) = (self.bias[i][c] as f64, self.bias_variance[i][c] as f64, self.variance[i][c] as f64);
+                    let d = 3.0 * ((l[c] as f64).powi(2) + 0.01);
+                    rank += (b * b + v) / d;
+                    estimate += (b * b - bv + v) / d;
+                }
+                (rank, estimate)
+            })
+            .collect();
+        if e.is_empty() {
+            return 0.0;
+        }
+        let keep = e.len() - ((e.len() as f64 * TRIM_FRACTION).floor() as usize);
+        if keep < e.len() {
+            e.select_nth_unstable_by(keep, |a, b| a.0.total_cmp(&b.0));
+            e.truncate(keep);
+        }
+        (e.iter().map(|x| x.1).sum::<f64>() / keep.max(1) as f64).max(0.0)
+    }
+
+    /// Per pixel the standard deviation of the estimate.
+    pub fn stddev(&self) -> Vec<Rgb> {
+        self.variance.iter().map(|v| Rgb::new(v[0].max(0.0).sqrt(), v[1].max(0.0).sqrt(), v[2].max(0.0).sqrt())).collect()
+    }
+
+    /// Per pixel |bias| + standard deviation, the "error" layer of `--error-output`.
+    pub fn error(&self) -> Vec<Rgb> {
+        let sd = self.stddev();
+        self.bias.iter().zip(sd).map(|(b, s)| Rgb::new(b[0].abs() + s.r, b[1].abs() + s.g, b[2].abs() + s.b)).collect()
+    }
+
+    /// Per pixel a bound that the error stays below with probability `confidence`, per channel:
+    /// |bias| + z sqrt(variance + Var(bias)), z the two-sided normal quantile of `confidence`.
+    pub fn bound(&self, confidence: f64) -> Vec<Rgb> {
+        let z = normal_quantile(0.5 + 0.5 * confidence) as f32;
+        (0..self.bias.len())
+            .map(|i| {
+                let c = |k: usize| {
+                    self.bias[i][k].abs() + z * (self.variance[i][k] + self.bias_variance[i][k]).max(0.0).sqrt()
+                };
+                Rgb::new(c(0), c(1), c(2))
+            })
+            .collect()
+    }
+
+    /// The bias as an image.
+    pub fn bias_image(&self) -> Vec<Rgb> {
+        self.bias.iter().map(|b| Rgb::new(b[0], b[1], b[2])).collect()
+    }
+}
+
+/// A forecast of the seconds until the estimated error falls to `target`, from the estimates so far as (seconds,
+/// estimated relMSE): a line fitted to log error against log seconds over the later half of the estimates (at least
+/// three). `None` when the error does not fall or there are too few estimates.
+pub fn forecast_seconds(history: &[(f64, f64)], target: f64) -> Option<f64> {
+    let points: Vec<(f64, f64)> =
+        history.iter().filter(|(t, e)| *t > 0.0 && *e > 0.0).map(|(t, e)| (t.ln(), e.ln())).collect();
+    if points.len() < 3 || !(target > 0.0) {
+        return None;
+    }
+    let tail = &points[points.len() - (points.len() / 2).max(3)..];
+    let n = tail.len() as f64;
+    let (mx, my) = (tail.iter().map(|p| p.0).sum::<f64>() / n, tail.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxx: f64 = tail.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = tail.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    if !(sxx > 0.0) {
+        return None;
+    }
+    let slope = sxy / sxx;
+    if !(slope < 0.0) {
+        return None;
+    }
+    let (t_now, e_now) = (history.last()?.0, history.last()?.1);
+    if e_now <= target {
+        return Some(0.0);
+    }
+    let t = (mx + (target.ln() - my) / slope).exp();
+    (t.is_finite()).then(|| (t - t_now).max(0.0))
+}

@@ -1,0 +1,389 @@
+//! `cargo xtask errors [SCENE... | --all] [--methods ppm,sppm,pppm,pt]
+//! [--seconds T] [--targets 0.01,0.003] [--confidence P] [--report FILE]`:
+//! how well the renderer knows its own error.
+//!
+//! For every reference scene and method it renders for T seconds with the
+//! error estimate on, and after every pass compares the estimated relMSE
+//! with the one measured against the scene's reference; at the end it
+//! counts the pixels whose error stays below the per-pixel bound at
+//! confidence P. Then it renders each scene with its default integrator
+//! and `--target-error` at each target (capped at 4 T) and measures the
+//! error where the render stopped. It plots both errors against time per
+//! scene and writes the tables to `docs/error-estimation.md` (with `--all`)
+//! or `--report FILE`.
+
+use crate::common::{self, take_flag, take_value, SuiteScene};
+use crate::converge::{colour, plot_err, register_font};
+use anyhow::{anyhow, bail, Context, Result};
+use caustic_render::{Image, Integrator, Observer, PassReport, RenderOptions, MIN_ESTIMATE_PASSES};
+use plotters::prelude::*;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// The accepted range of estimated / measured relMSE.
+const RATIO_RANGE: (f64, f64) = (0.5, 2.0);
+/// The most a render stopped by a target may measure, as a multiple of the target.
+const TARGET_SLACK: f64 = 1.5;
+
+#[derive(Clone, Copy, Debug)]
+struct Point {
+    seconds: f64,
+    passes: u64,
+    estimated: f64,
+    measured: f64,
+}
+
+struct MethodRun {
+    method: String,
+    points: Vec<Point>,
+    /// Fraction of pixel channels whose error is within the bound, at the end.
+    coverage: Option<f64>,
+    pixels: usize,
+}
+
+struct TargetRun {
+    target: f64,
+    method: String,
+    reached: bool,
+    seconds: f64,
+    passes: u64,
+    estimated: f64,
+    measured: f64,
+}
+
+struct SceneResult {
+    name: String,
+    runs: Vec<MethodRun>,
+    targets: Vec<TargetRun>,
+    plot: PathBuf,
+}
+
+/// Compares the estimate with the reference after every pass that has one.
+struct Compare<'a> {
+    reference: &'a Image,
+    points: Vec<Point>,
+}
+
+impl Observer for Compare<'_> {
+    fn pass_done(&mut self, _report: &PassReport) {}
+
+    fn wants_image(&mut self, r: &PassReport) -> bool {
+        r.estimated_relmse.is_some() && r.pass >= MIN_ESTIMATE_PASSES
+    }
+
+    fn image(&mut self, r: &PassReport, image: &Image) {
+        if let (Some(e), Ok(m)) = (r.estimated_relmse, common::relmse(image, self.reference)) {
+            self.points.push(Point { seconds: r.elapsed, passes: r.pass, estimated: e, measured: m });
+        }
+    }
+}
+
+pub fn run(args: &[String]) -> Result<()> {
+    let command = format!("cargo xtask errors {}", args.join(" "));
+    let mut args = args.to_vec();
+    let all = take_flag(&mut args, "--all");
+    let methods: Vec<String> = take_value(&mut args, "--methods")?
+        .unwrap_or_else(|| "ppm,sppm,pppm,pt".into())
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .collect();
+    for m in &methods {
+        let i: Integrator = m.parse().map_err(|e: String| anyhow!(e))?;
+        if !caustic_render::estimates_error(i) || i == Integrator::Auto {
+            bail!("--methods: `{m}` has no error estimate of its own (use ppm, sppm, pppm or pt)");
+        }
+    }
+    let seconds: f64 = take_value(&mut args, "--seconds")?.map(|s| s.parse()).transpose()?.unwrap_or(60.0);
+    if !(seconds > 0.0 && seconds.is_finite()) {
+        bail!("--seconds must be positive");
+    }
+    let targets: Vec<f64> = take_value(&mut args, "--targets")?
+        .unwrap_or_else(|| "0.01,0.003".into())
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.trim().parse::<f64>().map_err(|e| anyhow!("--targets: `{s}`: {e}")))
+        .collect::<Result<_>>()?;
+    let confidence: f64 = take_value(&mut args, "--confidence")?.map(|s| s.parse()).transpose()?.unwrap_or(0.9);
+    if !(confidence > 0.0 && confidence < 1.0) {
+        bail!("--confidence must lie in (0, 1)");
+    }
+    let report_path = take_value(&mut args, "--report")?.map(PathBuf::from);
+    let out = common::root().join("docs/error-estimation");
+    common::reject_options(&args)?;
+    if all && !args.is_empty() {
+        bail!("give scene names or --all, not both");
+    }
+    if !all && args.is_empty() {
+        bail!("name the scenes to measure, or pass --all");
+    }
+    let scenes: Vec<SuiteScene> = common::suite_scenes(&args)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    register_font()?;
+    let mut results = Vec::new();
+    for scene in &scenes {
+        results.push(measure_scene(scene, &methods, seconds, &targets, confidence, &out)?);
+    }
+    let path = match report_path {
+        Some(p) => p,
+        None if all => common::root().join("docs/error-estimation.md"),
+        None => common::root().join("target/error-estimation.md"),
+    };
+    let text = report(&results, &command, seconds, confidence, &path)?;
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+fn measure_scene(
+    scene: &SuiteScene,
+    methods: &[String],
+    seconds: f64,
+    targets: &[f64],
+    confidence: f64,
+    out: &Path,
+) -> Result<SceneResult> {
+    let reference = scene.reference()?;
+    let loaded = scene.load()?;
+    let mut runs = Vec::new();
+    for method in methods {
+        let integrator: Integrator = method.parse().map_err(|e: String| anyhow!(e))?;
+        eprintln!("{}: {method} for {seconds} s ...", scene.name);
+        let options =
+            RenderOptions { integrator, time: Some(seconds), seed: 1, error_estimate: true, ..Default::default() };
+        let mut obs = Compare { reference: &reference, points: Vec::new() };
+        let result =
+            caustic_render::render(&loaded, &options, &mut obs, &AtomicBool::new(false)).map_err(|e| anyhow!(e))?;
+        let coverage = result.error.as_ref().map(|e| {
+            let bound = e.bound(confidence);
+            let mut inside = 0usize;
+            for ((a, b), k) in result.image.pixels.iter().zip(&reference.pixels).zip(&bound) {
+                for (x, (y, k)) in a.to_array().iter().zip(b.to_array().iter().zip(k.to_array())) {
+                    inside += usize::from((x - y).abs() <= k);
+                }
+            }
+            inside as f64 / (3 * bound.len()).max(1) as f64
+        });
+        if let Some(p) = obs.points.last() {
+            eprintln!(
+                "  {method}: {} passes, estimated {:.3e}, measured {:.3e}, bound holds in {:.1}%",
+                p.passes,
+                p.estimated,
+                p.measured,
+                100.0 * coverage.unwrap_or(f64::NAN)
+            );
+        }
+        runs.push(MethodRun { method: method.clone(), points: obs.points, coverage, pixels: reference.pixels.len() });
+    }
+    let mut target_runs = Vec::new();
+    for &target in targets {
+        let options = RenderOptions {
+            time: Some(4.0 * seconds),
+            seed: 2,
+            error_estimate: true,
+            target_error: Some(target),
+            ..Default::default()
+        };
+        let method = options.integrator.resolve(&loaded).name().to_string();
+        eprintln!("{}: {method} to an estimated relMSE of {target} ...", scene.name);
+        let result = caustic_render::render(&loaded, &options, &mut caustic_render::Silent, &AtomicBool::new(false))
+            .map_err(|e| anyhow!(e))?;
+        let measured = common::relmse(&result.image, &reference)?;
+        let estimated = result.stats.estimated_relmse.last().copied().flatten().unwrap_or(f64::NAN);
+        let reached = result.stats.extra.get("stopped_at_target_error").is_some();
+        eprintln!(
+            "  stopped after {:.1} s ({} passes, {}): estimated {estimated:.3e}, measured {measured:.3e}",
+            result.stats.seconds,
+            result.stats.passes,
+            if reached { "target reached" } else { "time cap" }
+        );
+        target_runs.push(TargetRun {
+            target,
+            method,
+            reached,
+            seconds: result.stats.seconds,
+            passes: result.stats.passes,
+            estimated,
+            measured,
+        });
+    }
+    let plot = out.join(format!("{}.png", scene.name));
+    plot_scene(&plot, &scene.name, &runs)?;
+    Ok(SceneResult { name: scene.name.clone(), runs, targets: target_runs, plot })
+}
+
+fn plot_scene(path: &Path, name: &str, runs: &[MethodRun]) -> Result<()> {
+    let all = || runs.iter().flat_map(|r| r.points.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, 0.0f64, f64::MAX, 0.0f64);
+    for p in all() {
+        for v in [p.estimated, p.measured] {
+            if v > 0.0 {
+                y0 = y0.min(v);
+                y1 = y1.max(v);
+            }
+        }
+        x0 = x0.min(p.seconds);
+        x1 = x1.max(p.seconds);
+    }
+    if x0 == f64::MAX || y0 == f64::MAX {
+        bail!("{name}: no estimates to plot");
+    }
+    let (x0, x1, y0, y1) = (x0 / 1.2, x1 * 1.2, y0 / 1.5, y1 * 1.5);
+    let (w, h) = (900u32, 560u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{name}: estimated (dashed) and measured relMSE"), ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("seconds (2 threads)")
+            .y_desc("relMSE")
+            .x_labels(8)
+            .y_labels(8)
+            .label_style(("sans-serif", 15))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(plot_err)?;
+        for r in runs {
+            let c = colour(&r.method);
+            let measured: Vec<(f64, f64)> =
+                r.points.iter().filter(|p| p.measured > 0.0).map(|p| (p.seconds, p.measured)).collect();
+            let estimated: Vec<(f64, f64)> =
+                r.points.iter().filter(|p| p.estimated > 0.0).map(|p| (p.seconds, p.estimated)).collect();
+            chart
+                .draw_series(LineSeries::new(measured, c.stroke_width(2)))
+                .map_err(plot_err)?
+                .label(r.method.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+            chart.draw_series(DashedLineSeries::new(estimated, 6, 4, c.stroke_width(2))).map_err(plot_err)?;
+        }
+        chart
+            .configure_series_labels()
+            .label_font(("sans-serif", 16))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(plot_err)?;
+        root.present().map_err(plot_err)?;
+    }
+    image::save_buffer(path, &buf, w, h, image::ExtendedColorType::Rgb8)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The smallest and largest ratio estimated / measured over the points from pass `MIN_ESTIMATE_PASSES` on.
+fn ratio_range(points: &[Point]) -> Option<(f64, f64)> {
+    let ratios: Vec<f64> =
+        points.iter().filter(|p| p.measured > 0.0).map(|p| p.estimated / p.measured).filter(|r| r.is_finite()).collect();
+    if ratios.is_empty() {
+        return None;
+    }
+    Some((ratios.iter().copied().fold(f64::INFINITY, f64::min), ratios.iter().copied().fold(0.0, f64::max)))
+}
+
+fn report(results: &[SceneResult], command: &str, seconds: f64, confidence: f64, path: &Path) -> Result<String> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut s = String::new();
+    writeln!(s, "# How well Caustic knows its own error\n")?;
+    writeln!(
+        s,
+        "Made by `{}` at commit {}, {}, on this project's 2-core build machine (2 threads).",
+        command.trim_end(),
+        common::commit(),
+        common::now()
+    )?;
+    writeln!(
+        s,
+        "Each method renders each reference scene for {seconds} s with its error estimate on (`--error-output`); after every pass from the {MIN_ESTIMATE_PASSES}th the estimated relMSE is compared with the relMSE measured against the scene's reference (`docs/regression.md`)."
+    )?;
+    writeln!(s, "The estimator is described in `docs/photon-mapping.md`, \"Error estimates\".")?;
+    writeln!(
+        s,
+        "The references have noise of their own, which the measured relMSE includes and the estimate does not: where the measured error nears the reference's own (listed in `docs/convergence.md`), the ratio falls below 1 for that reason alone.\n"
+    )?;
+    writeln!(s, "## Estimated against measured relMSE\n")?;
+    writeln!(
+        s,
+        "Ratio: estimated / measured, its smallest and largest value over the passes; accepted within [{}, {}].",
+        RATIO_RANGE.0, RATIO_RANGE.1
+    )?;
+    writeln!(
+        s,
+        "Bound: the fraction of pixel channels of the final image whose error against the reference stays below the per-pixel bound at confidence {confidence} (the `bound` layer).\n"
+    )?;
+    writeln!(s, "| scene | method | passes | estimated | measured | ratio min | ratio max | bound holds | verdict |")?;
+    writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---|")?;
+    for r in results {
+        for m in &r.runs {
+            let last = m.points.last();
+            let range = ratio_range(&m.points);
+            // The binomial spread of the coverage if pixels were independent; neighbours are not, so this is a floor.
+            let spread = 3.0 * (confidence * (1.0 - confidence) / (3 * m.pixels).max(1) as f64).sqrt();
+            let ratio_ok = range.is_some_and(|(lo, hi)| lo >= RATIO_RANGE.0 && hi <= RATIO_RANGE.1);
+            let bound_ok = m.coverage.is_some_and(|c| c >= confidence - spread);
+            let verdict = match (ratio_ok, bound_ok) {
+                (true, true) => "ok",
+                (false, true) => "ratio out of range",
+                (true, false) => "bound too tight",
+                (false, false) => "ratio out of range, bound too tight",
+            };
+            writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {verdict} |",
+                r.name,
+                m.method,
+                last.map_or("-".into(), |p| p.passes.to_string()),
+                last.map_or("-".into(), |p| format!("{:.2e}", p.estimated)),
+                last.map_or("-".into(), |p| format!("{:.2e}", p.measured)),
+                range.map_or("-".into(), |r| format!("{:.2}", r.0)),
+                range.map_or("-".into(), |r| format!("{:.2}", r.1)),
+                m.coverage.map_or("-".into(), |c| format!("{:.1}%", 100.0 * c)),
+            )?;
+        }
+    }
+    writeln!(s, "\n## Stopping at a target error\n")?;
+    writeln!(
+        s,
+        "Each scene with its default integrator and `--target-error E`, capped at {} s; accepted when the measured relMSE where it stopped is at most {TARGET_SLACK} E.\n",
+        4.0 * seconds
+    )?;
+    writeln!(s, "| scene | method | target | stopped | seconds | passes | estimated | measured | measured / target | verdict |")?;
+    writeln!(s, "|---|---|---:|---|---:|---:|---:|---:|---:|---|")?;
+    for r in results {
+        for t in &r.targets {
+            let verdict = if !t.reached {
+                "not reached in time"
+            } else if t.measured <= TARGET_SLACK * t.target {
+                "ok"
+            } else {
+                "error above target"
+            };
+            writeln!(
+                s,
+                "| {} | {} | {} | {} | {:.1} | {} | {:.2e} | {:.2e} | {:.2} | {verdict} |",
+                r.name,
+                t.method,
+                t.target,
+                if t.reached { "at target" } else { "at time cap" },
+                t.seconds,
+                t.passes,
+                t.estimated,
+                t.measured,
+                t.measured / t.target
+            )?;
+        }
+    }
+    writeln!(s, "\n## Plots\n")?;
+    for r in results {
+        let rel = r.plot.strip_prefix(dir).unwrap_or(&r.plot).display().to_string();
+        writeln!(s, "![{}: estimated and measured relMSE against time]({rel})\n", r.name)?;
+    }
+    Ok(s)
+}
