@@ -72,7 +72,9 @@ fn eye(c: &mut Criterion) {
     g.throughput(Throughput::Elements(128 * 128 * 4));
     g.sample_size(10);
     g.bench_function("128x128_spp4", |b| {
-        b.iter(|| trace_measurement_points(&scene, &EyeSettings { spp: 4, max_depth: 64, seed: 1, keep_sample_direct: false }))
+        b.iter(|| {
+            trace_measurement_points(&scene, &EyeSettings { spp: 4, max_depth: 64, seed: 1, keep_sample_direct: false })
+        })
     });
     g.finish();
 }

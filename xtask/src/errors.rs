@@ -39,6 +39,8 @@ struct MethodRun {
     points: Vec<Point>,
     /// Fraction of pixel channels whose error is within the bound, at the end.
     coverage: Option<f64>,
+    /// The estimate's camera-sample part at the end, which the reference has about as much of.
+    sampling: Option<f64>,
     pixels: usize,
 }
 
@@ -50,6 +52,64 @@ struct TargetRun {
     passes: u64,
     estimated: f64,
     measured: f64,
+    sampling: Option<f64>,
+}
+
+/// The cost of the estimate on one scene: the median pass with it off and on, over interleaved renders.
+struct Cost {
+    scene: String,
+    off: f64,
+    on: f64,
+    passes: u64,
+    reps: usize,
+}
+
+/// Scenes on which the cost of the estimate is measured.
+const COST_SCENES: [&str; 2] = ["cornell-area", "torus-glass-cube"];
+
+/// Full ppm passes per render of the cost measurement, and renders per setting.
+const COST_PASSES: u64 = 9;
+const COST_REPS: usize = 3;
+
+/// Renders ppm with the estimate off and on, alternating, and takes the median of every render's passes after the
+/// first: the same passes, so the difference is what the estimate costs.
+fn measure_cost(scene: &SuiteScene) -> Result<Cost> {
+    let loaded = scene.load()?;
+    let (mut off, mut on) = (Vec::new(), Vec::new());
+    for rep in 0..COST_REPS {
+        for estimate in [false, true] {
+            eprintln!(
+                "{}: cost, render {} of {}, estimate {}",
+                scene.name,
+                rep + 1,
+                COST_REPS,
+                if estimate { "on" } else { "off" }
+            );
+            let options = RenderOptions {
+                integrator: Integrator::Ppm,
+                passes: Some(COST_PASSES),
+                seed: 1,
+                error_estimate: estimate,
+                ..Default::default()
+            };
+            let result =
+                caustic_render::render(&loaded, &options, &mut caustic_render::Silent, &AtomicBool::new(false))
+                    .map_err(|e| anyhow!(e))?;
+            let target = if estimate { &mut on } else { &mut off };
+            target.extend_from_slice(&result.stats.pass_seconds[1..]);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Ok(Cost {
+        scene: scene.name.clone(),
+        off: median(&mut off),
+        on: median(&mut on),
+        passes: COST_PASSES,
+        reps: COST_REPS,
+    })
 }
 
 struct SceneResult {
@@ -109,13 +169,32 @@ pub fn run(args: &[String]) -> Result<()> {
         bail!("--confidence must lie in (0, 1)");
     }
     let report_path = take_value(&mut args, "--report")?.map(PathBuf::from);
+    let cost_only = take_flag(&mut args, "--cost");
     let out = common::root().join("docs/error-estimation");
     common::reject_options(&args)?;
     if all && !args.is_empty() {
         bail!("give scene names or --all, not both");
     }
-    if !all && args.is_empty() {
+    if !all && args.is_empty() && !cost_only {
         bail!("name the scenes to measure, or pass --all");
+    }
+    let mut costs = Vec::new();
+    if all || cost_only {
+        for s in common::suite_scenes(&COST_SCENES.map(String::from))? {
+            costs.push(measure_cost(&s)?);
+        }
+        for c in &costs {
+            eprintln!(
+                "{}: median pass {:.3} s without the estimate, {:.3} s with it ({:+.1}%)",
+                c.scene,
+                c.off,
+                c.on,
+                100.0 * (c.on / c.off - 1.0)
+            );
+        }
+        if cost_only {
+            return Ok(());
+        }
     }
     let scenes: Vec<SuiteScene> = common::suite_scenes(&args)?;
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -129,7 +208,7 @@ pub fn run(args: &[String]) -> Result<()> {
         None if all => common::root().join("docs/error-estimation.md"),
         None => common::root().join("target/error-estimation.md"),
     };
-    let text = report(&results, &command, seconds, confidence, &path)?;
+    let text = report(&results, &costs, &command, seconds, confidence, &path)?;
     std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
     eprintln!("wrote {}", path.display());
     Ok(())
@@ -164,6 +243,7 @@ fn measure_scene(
             }
             inside as f64 / (3 * bound.len()).max(1) as f64
         });
+        let sampling = result.error.as_ref().map(|e| e.sampling_relmse(&result.image));
         if let Some(p) = obs.points.last() {
             eprintln!(
                 "  {method}: {} passes, estimated {:.3e}, measured {:.3e}, bound holds in {:.1}%",
@@ -173,7 +253,13 @@ fn measure_scene(
                 100.0 * coverage.unwrap_or(f64::NAN)
             );
         }
-        runs.push(MethodRun { method: method.clone(), points: obs.points, coverage, pixels: reference.pixels.len() });
+        runs.push(MethodRun {
+            method: method.clone(),
+            points: obs.points,
+            coverage,
+            sampling,
+            pixels: reference.pixels.len(),
+        });
     }
     let mut target_runs = Vec::new();
     for &target in targets {
@@ -197,6 +283,7 @@ fn measure_scene(
             result.stats.passes,
             if reached { "target reached" } else { "time cap" }
         );
+        let sampling = result.error.as_ref().map(|e| e.sampling_relmse(&result.image));
         target_runs.push(TargetRun {
             target,
             method,
@@ -205,6 +292,7 @@ fn measure_scene(
             passes: result.stats.passes,
             estimated,
             measured,
+            sampling,
         });
     }
     let plot = out.join(format!("{}.png", scene.name));
@@ -280,15 +368,26 @@ fn plot_scene(path: &Path, name: &str, runs: &[MethodRun]) -> Result<()> {
 
 /// The smallest and largest ratio estimated / measured over the points from pass `MIN_ESTIMATE_PASSES` on.
 fn ratio_range(points: &[Point]) -> Option<(f64, f64)> {
-    let ratios: Vec<f64> =
-        points.iter().filter(|p| p.measured > 0.0).map(|p| p.estimated / p.measured).filter(|r| r.is_finite()).collect();
+    let ratios: Vec<f64> = points
+        .iter()
+        .filter(|p| p.measured > 0.0)
+        .map(|p| p.estimated / p.measured)
+        .filter(|r| r.is_finite())
+        .collect();
     if ratios.is_empty() {
         return None;
     }
     Some((ratios.iter().copied().fold(f64::INFINITY, f64::min), ratios.iter().copied().fold(0.0, f64::max)))
 }
 
-fn report(results: &[SceneResult], command: &str, seconds: f64, confidence: f64, path: &Path) -> Result<String> {
+fn report(
+    results: &[SceneResult],
+    costs: &[Cost],
+    command: &str,
+    seconds: f64,
+    confidence: f64,
+    path: &Path,
+) -> Result<String> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut s = String::new();
     writeln!(s, "# How well Caustic knows its own error\n")?;
@@ -316,10 +415,17 @@ fn report(results: &[SceneResult], command: &str, seconds: f64, confidence: f64,
     )?;
     writeln!(
         s,
+        "Camera samples: the part of the final estimate that is the spread of ppm's and pppm's fixed camera samples; the references are ppm renders with as many samples per pixel, so their own error holds about as much, which the measured relMSE adds to the render's. The last column divides the final estimate by the measured relMSE less that part.\n"
+    )?;
+    writeln!(
+        s,
         "Bound: the fraction of pixel channels of the final image whose error against the reference stays below the per-pixel bound at confidence {confidence} (the `bound` layer).\n"
     )?;
-    writeln!(s, "| scene | method | passes | estimated | measured | ratio min | ratio max | bound holds | verdict |")?;
-    writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---|")?;
+    writeln!(
+        s,
+        "| scene | method | passes | estimated | measured | ratio min | ratio max | bound holds | verdict | camera samples | ratio, less the reference's samples |"
+    )?;
+    writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|")?;
     for r in results {
         for m in &r.runs {
             let last = m.points.last();
@@ -334,9 +440,13 @@ fn report(results: &[SceneResult], command: &str, seconds: f64, confidence: f64,
                 (true, false) => "bound too tight",
                 (false, false) => "ratio out of range, bound too tight",
             };
+            let corrected = match (last, m.sampling) {
+                (Some(p), Some(a)) if a > 0.0 && p.measured > a => format!("{:.2}", p.estimated / (p.measured - a)),
+                _ => "-".into(),
+            };
             writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {verdict} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {verdict} | {} | {corrected} |",
                 r.name,
                 m.method,
                 last.map_or("-".into(), |p| p.passes.to_string()),
@@ -345,6 +455,7 @@ fn report(results: &[SceneResult], command: &str, seconds: f64, confidence: f64,
                 range.map_or("-".into(), |r| format!("{:.2}", r.0)),
                 range.map_or("-".into(), |r| format!("{:.2}", r.1)),
                 m.coverage.map_or("-".into(), |c| format!("{:.1}%", 100.0 * c)),
+                m.sampling.map_or("-".into(), |a| format!("{a:.2e}")),
             )?;
         }
     }
@@ -354,8 +465,11 @@ fn report(results: &[SceneResult], command: &str, seconds: f64, confidence: f64,
         "Each scene with its default integrator and `--target-error E`, capped at {} s; accepted when the measured relMSE where it stopped is at most {TARGET_SLACK} E.\n",
         4.0 * seconds
     )?;
-    writeln!(s, "| scene | method | target | stopped | seconds | passes | estimated | measured | measured / target | verdict |")?;
-    writeln!(s, "|---|---|---:|---|---:|---:|---:|---:|---:|---|")?;
+    writeln!(
+        s,
+        "| scene | method | target | stopped | seconds | passes | estimated | measured | measured / target | verdict | measured less the reference's samples, / target |"
+    )?;
+    writeln!(s, "|---|---|---:|---|---:|---:|---:|---:|---:|---|---:|")?;
     for r in results {
         for t in &r.targets {
             let verdict = if !t.reached {
@@ -365,9 +479,13 @@ fn report(results: &[SceneResult], command: &str, seconds: f64, confidence: f64,
             } else {
                 "error above target"
             };
+            let corrected = t
+                .sampling
+                .filter(|a| t.measured > *a)
+                .map_or("-".into(), |a| format!("{:.2}", (t.measured - a) / t.target));
             writeln!(
                 s,
-                "| {} | {} | {} | {} | {:.1} | {} | {:.2e} | {:.2e} | {:.2} | {verdict} |",
+                "| {} | {} | {} | {} | {:.1} | {} | {:.2e} | {:.2e} | {:.2} | {verdict} | {corrected} |",
                 r.name,
                 t.method,
                 t.target,
@@ -378,6 +496,19 @@ fn report(results: &[SceneResult], command: &str, seconds: f64, confidence: f64,
                 t.measured,
                 t.measured / t.target
             )?;
+        }
+    }
+    if !costs.is_empty() {
+        writeln!(s, "\n## What the estimate costs\n")?;
+        writeln!(
+            s,
+            "ppm with its default settings, {} full passes per render, renders with the estimate off and on alternating ({} of each); the median of all their passes but the first, side by side in one run.\n",
+            costs[0].passes, costs[0].reps
+        )?;
+        writeln!(s, "| scene | pass without | pass with | cost |")?;
+        writeln!(s, "|---|---:|---:|---:|")?;
+        for c in costs {
+            writeln!(s, "| {} | {:.3} s | {:.3} s | {:+.1}% |", c.scene, c.off, c.on, 100.0 * (c.on / c.off - 1.0))?;
         }
     }
     writeln!(s, "\n## Plots\n")?;

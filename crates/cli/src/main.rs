@@ -149,7 +149,10 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
         return Err(input_error("--target-error must be a positive relMSE, such as 0.01"));
     }
     if !(a.confidence > 0.0 && a.confidence < 1.0) {
-        return Err(input_error(format!("--confidence {} must lie strictly between 0 and 1, such as 0.9", a.confidence)));
+        return Err(input_error(format!(
+            "--confidence {} must lie strictly between 0 and 1, such as 0.9",
+            a.confidence
+        )));
     }
     if !a.exposure.is_finite() {
         return Err(input_error(format!("--exposure {} must be a finite number of stops", a.exposure)));

@@ -38,7 +38,14 @@ impl Observer for Bar {
             (None, Some(t)) => bar.set_position(((r.elapsed * 10.0) as u64).min((t * 10.0).ceil() as u64)),
             _ => {}
         }
-        bar.set_message(format!("pass {} · {:.2e} {} · {:.1} s{}", r.pass, r.rate, r.rate_unit, r.elapsed, estimate(r)));
+        bar.set_message(format!(
+            "pass {} · {:.2e} {} · {:.1} s{}",
+            r.pass,
+            r.rate,
+            r.rate_unit,
+            r.elapsed,
+            estimate(r)
+        ));
     }
 
     fn note(&mut self, message: &str) {

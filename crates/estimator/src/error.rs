@@ -163,8 +163,27 @@ impl PassSeries {
     }
 
     /// Counts a pass of weight `w` in the estimate without fitting it, for a pass that does not follow the model
-    /// (ppm's smaller passes at the start of a time budget). Its noise and bias are left out.
-    pub fn add_unfitted(&mut self, w: f64) {
+    /// closely enough to be fitted beside the others (ppm's smaller passes at the start of a time budget): its
+    /// sample still counts in the mean, and its variance, sigma^2 / u by the model, in the variance of the
+    /// estimate, but not in the estimate of sigma^2 or of the trend.
+    pub fn add_unfitted(&mut self, w: f64, sample: impl Fn(usize) -> PassSample + Sync) {
+        let biased = self.biased;
+        self.scalars.par_chunks_mut(ADD_CHUNK).zip(self.moments.par_chunks_mut(ADD_CHUNK)).enumerate().for_each(
+            |(chunk, (scalars, moments))| {
+                for k in 0..scalars.len() {
+                    let s = sample(chunk * ADD_CHUNK + k);
+                    let r = if biased { s.r2 } else { 0.0 };
+                    if !(s.u > 0.0 && s.u.is_finite() && r.is_finite() && s.x.iter().all(|v| v.is_finite())) {
+                        continue;
+                    }
+                    scalars[k][3] += w * r;
+                    scalars[k][4] += w * w / s.u;
+                    for c in 0..3 {
+                        moments[k][3][c] += w * s.x[c];
+                    }
+                }
+            },
+        );
         self.sum_w += w;
         self.passes += 1;
     }
@@ -178,7 +197,7 @@ impl PassSeries {
         let [su, sur, surr, swr, sww_u] = self.scalars[i];
         let n = self.count[i] as f64;
         let m = &self.moments[i];
-        if !(su > 0.0) || self.sum_w <= 0.0 {
+        if su.is_nan() || su <= 0.0 || self.sum_w <= 0.0 {
             return None;
         }
         // The radii's weighted spread; a relative spread below 1e-9 is a fixed radius up to rounding.
@@ -334,7 +353,8 @@ mod tests {
         let r_bar = m.iter().zip(&r).map(|(w, r)| w * r).sum::<f64>() / sw;
         let true_var = sigma2 * m.iter().zip(&u).map(|(w, u)| w * w / u).sum::<f64>() / (sw * sw);
         let true_bias = c * r_bar;
-        let (su, sur, surr) = u.iter().zip(&r).fold((0.0, 0.0, 0.0), |a, (u, r)| (a.0 + u, a.1 + u * r, a.2 + u * r * r));
+        let (su, sur, surr) =
+            u.iter().zip(&r).fold((0.0, 0.0, 0.0), |a, (u, r)| (a.0 + u, a.1 + u * r, a.2 + u * r * r));
         let true_bias_var = sigma2 * su / (su * surr - sur * sur) * r_bar * r_bar;
         let (mut bias, mut var, mut sq_est, mut sq_est2, mut sq_true, mut sq_true2) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         for i in 0..pixels {

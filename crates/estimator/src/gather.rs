@@ -395,7 +395,10 @@ impl PointTest {
     /// Which of the two applies depends only on the point and the run, so either way the result is deterministic.
     ///
     /// With `MOMENT`, the third sum is that of flux times squared distance, for the bias estimate
-    /// ([`Gatherer::gather_moments`]); without, it is zero and costs nothing.
+    /// ([`Gatherer::gather_moments`]); without, it is zero and costs nothing. The squared distances are summed
+    /// unweighted, and each channel's moment is their mean times the channel's summed flux: exact where the photons'
+    /// flux does not vary with their distance from the point (photons of one light, which carry nearly equal flux),
+    /// and one multiply-add per photon in the loop that decides most photons instead of the three of a weighted sum.
     #[inline]
     fn sum_run<const MOMENT: bool>(&self, run: Run<'_>) -> (u32, [f64; 3], [f64; 3]) {
         if self.prefilter {
@@ -405,7 +408,7 @@ impl PointTest {
         }
         let mut count = 0;
         let mut sum = [0.0f64; 3];
-        let mut moment = [0.0f64; 3];
+        let mut power_moment = 0.0f64;
         for k in 0..run.x.len() {
             if accepts_at(self.c, self.n, self.r2, run.p(k), run.n(k)) {
                 count += 1;
@@ -415,13 +418,11 @@ impl PointTest {
                 }
                 if MOMENT {
                     let d2 = (run.p(k).as_dvec3() - self.c.as_dvec3()).length_squared();
-                    for a in 0..3 {
-                        moment[a] += f[a] * d2;
-                    }
+                    power_moment += d2;
                 }
             }
         }
-        (count, sum, moment)
+        (count, sum, share_moment(power_moment, count, sum))
     }
 
     /// The sums of [`PointTest::sum_run`] by the f32 prefilter alone, or `None` when some photon of the run lies in
@@ -438,7 +439,7 @@ impl PointTest {
         let (c, n) = (self.c, self.n);
         let mut count = [0.0f32; LANES];
         let mut sum = [[0.0f32; LANES]; 3];
-        let mut moment = [[0.0f32; LANES]; 3];
+        let mut moment = [0.0f32; LANES];
         let mut borderline = [0u32; LANES];
         let (inside, outside) = (self.inside, self.outside);
         let blocks = l / LANES;
@@ -457,10 +458,7 @@ impl PointTest {
                 sum[1][lane] += fg[lane] * w;
                 sum[2][lane] += fb[lane] * w;
                 if MOMENT {
-                    let wd = w * d2;
-                    moment[0][lane] += fr[lane] * wd;
-                    moment[1][lane] += fg[lane] * wd;
-                    moment[2][lane] += fb[lane] * wd;
+                    moment[lane] += w * d2;
                 }
                 borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside));
             }
@@ -476,10 +474,7 @@ impl PointTest {
             sum[1][lane] += fg[k] * w;
             sum[2][lane] += fb[k] * w;
             if MOMENT {
-                let wd = w * d2;
-                moment[0][lane] += fr[k] * wd;
-                moment[1][lane] += fg[k] * wd;
-                moment[2][lane] += fb[k] * wd;
+                moment[lane] += w * d2;
             }
             borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside));
         }
@@ -487,11 +482,21 @@ impl PointTest {
             return None;
         }
         let total = |lanes: &[f32; LANES]| lanes.iter().fold(0.0f64, |s, &v| s + f64::from(v));
-        Some((
-            total(&count) as u32,
-            [total(&sum[0]), total(&sum[1]), total(&sum[2])],
-            [total(&moment[0]), total(&moment[1]), total(&moment[2])],
-        ))
+        let sum = [total(&sum[0]), total(&sum[1]), total(&sum[2])];
+        let count = total(&count) as u32;
+        Some((count, sum, share_moment(total(&moment), count, sum)))
+    }
+}
+
+/// The flux moments from the sum `q` of the squared distances of `count` photons and their summed flux `sum`:
+/// the mean squared distance times each channel's flux.
+#[inline]
+fn share_moment(q: f64, count: u32, sum: [f64; 3]) -> [f64; 3] {
+    if count > 0 {
+        let mean = q / f64::from(count);
+        sum.map(|s| s * mean)
+    } else {
+        [0.0; 3]
     }
 }
 
@@ -595,9 +600,10 @@ impl Gatherer {
         self.gather_points::<false>(&domain, centres, normals, r2, factors, out_m, out_phi, &mut []);
     }
 
-    /// [`Gatherer::gather`], and also `out_moment[i]` = `factors[i]` * (sum over the accepted photons of flux times
-    /// |p_j - c_i|^2), from which the error estimate takes the Laplacian of the radiance (`docs/photon-mapping.md`,
-    /// "Error estimates"). M and Phi are exactly those of [`Gatherer::gather`].
+    /// [`Gatherer::gather`], and also `out_moment[i]` = Phi_i times the mean of |p_j - c_i|^2 over the accepted
+    /// photons, an estimate of `factors[i]` * (sum of flux times squared distance) that is exact when the photons
+    /// near the point carry equal flux; the error estimate takes the Laplacian of the radiance from it
+    /// (`docs/photon-mapping.md`, "Error estimates"). M and Phi are exactly those of [`Gatherer::gather`].
     #[allow(clippy::too_many_arguments)]
     pub fn gather_moments<P: AsRef<[Photon]> + Sync>(
         &mut self,
@@ -818,8 +824,7 @@ impl Gatherer {
             .zip(out_phi.par_chunks_mut(POINT_CHUNK))
             .zip(moment_chunks.par_iter_mut())
             .enumerate()
-            .for_each(
-            |(chunk, ((m, phi), mom))| {
+            .for_each(|(chunk, ((m, phi), mom))| {
                 let first = chunk * POINT_CHUNK;
                 for k in 0..m.len() {
                     let i = first + k;
@@ -843,8 +848,7 @@ impl Gatherer {
                         mom[k] = [moment[0] * f[0], moment[1] * f[1], moment[2] * f[2]];
                     }
                 }
-            },
-        );
+            });
     }
 
     /// The sorted runs of the at most eight cells, at the smallest level whose cells the box c +- radius overlaps at

@@ -22,6 +22,10 @@ pub struct ErrorImage {
     pub variance: Vec<[f32; 3]>,
     /// Variance of the bias estimate itself.
     pub bias_variance: Vec<[f32; 3]>,
+    /// The part of `variance` that is the spread of the fixed camera samples of ppm and pppm (zero for sppm and
+    /// pt, whose passes sample the pixel anew): a reference rendered with as many camera samples has about as
+    /// much error of its own.
+    pub sampling_variance: Vec<[f32; 3]>,
 }
 
 /// Fraction of pixels, those with the largest estimated errors, that [`ErrorImage::relmse`] leaves out, as the
@@ -32,7 +36,14 @@ impl ErrorImage {
     /// An estimate of zero error everywhere.
     pub fn zero(width: u32, height: u32) -> Self {
         let n = (width * height) as usize;
-        Self { width, height, bias: vec![[0.0; 3]; n], variance: vec![[0.0; 3]; n], bias_variance: vec![[0.0; 3]; n] }
+        Self {
+            width,
+            height,
+            bias: vec![[0.0; 3]; n],
+            variance: vec![[0.0; 3]; n],
+            bias_variance: vec![[0.0; 3]; n],
+            sampling_variance: vec![[0.0; 3]; n],
+        }
     }
 
     /// The estimated relMSE of `image`: per pixel, the mean over channels of (bias^2 - Var(bias) + variance) /
@@ -43,12 +54,15 @@ impl ErrorImage {
         // Per pixel (rank, estimate): ranked by bias^2 + variance, which is never negative, so that trimming
         // drops the pixels that are likely worst rather than keeping every one whose noisy bias term came out
         // negative; the mean is taken of the unbiased estimate.
+        use rayon::prelude::*;
         let mut e: Vec<(f64, f64)> = (0..self.bias.len())
+            .into_par_iter()
             .map(|i| {
                 let l = image.pixels[i].to_array();
                 let (mut rank, mut estimate) = (0.0, 0.0);
                 for c in 0..3 {
-                    let (b, bv, v) = (self.bias[i][c] as f64, self.bias_variance[i][c] as f64, self.variance[i][c] as f64);
+                    let (b, bv, v) =
+                        (self.bias[i][c] as f64, self.bias_variance[i][c] as f64, self.variance[i][c] as f64);
                     let d = 3.0 * ((l[c] as f64).powi(2) + 0.01);
                     rank += (b * b + v) / d;
                     estimate += (b * b - bv + v) / d;
@@ -67,9 +81,24 @@ impl ErrorImage {
         (e.iter().map(|x| x.1).sum::<f64>() / keep.max(1) as f64).max(0.0)
     }
 
+    /// The part of [`ErrorImage::relmse`] that the spread of the fixed camera samples contributes, untrimmed.
+    pub fn sampling_relmse(&self, image: &Image) -> f64 {
+        let mut sum = 0.0;
+        for (v, l) in self.sampling_variance.iter().zip(&image.pixels) {
+            let l = l.to_array();
+            for c in 0..3 {
+                sum += v[c] as f64 / (3.0 * ((l[c] as f64).powi(2) + 0.01));
+            }
+        }
+        sum / self.sampling_variance.len().max(1) as f64
+    }
+
     /// Per pixel the standard deviation of the estimate.
     pub fn stddev(&self) -> Vec<Rgb> {
-        self.variance.iter().map(|v| Rgb::new(v[0].max(0.0).sqrt(), v[1].max(0.0).sqrt(), v[2].max(0.0).sqrt())).collect()
+        self.variance
+            .iter()
+            .map(|v| Rgb::new(v[0].max(0.0).sqrt(), v[1].max(0.0).sqrt(), v[2].max(0.0).sqrt()))
+            .collect()
     }
 
     /// Per pixel |bias| + standard deviation, the "error" layer of `--error-output`.
@@ -104,7 +133,7 @@ impl ErrorImage {
 pub fn forecast_seconds(history: &[(f64, f64)], target: f64) -> Option<f64> {
     let points: Vec<(f64, f64)> =
         history.iter().filter(|(t, e)| *t > 0.0 && *e > 0.0).map(|(t, e)| (t.ln(), e.ln())).collect();
-    if points.len() < 3 || !(target > 0.0) {
+    if points.len() < 3 || target.is_nan() || target <= 0.0 {
         return None;
     }
     let tail = &points[points.len() - (points.len() / 2).max(3)..];
@@ -112,11 +141,11 @@ pub fn forecast_seconds(history: &[(f64, f64)], target: f64) -> Option<f64> {
     let (mx, my) = (tail.iter().map(|p| p.0).sum::<f64>() / n, tail.iter().map(|p| p.1).sum::<f64>() / n);
     let sxx: f64 = tail.iter().map(|p| (p.0 - mx).powi(2)).sum();
     let sxy: f64 = tail.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    if !(sxx > 0.0) {
+    if sxx.is_nan() || sxx <= 0.0 {
         return None;
     }
     let slope = sxy / sxx;
-    if !(slope < 0.0) {
+    if slope.is_nan() || slope >= 0.0 {
         return None;
     }
     let (t_now, e_now) = (history.last()?.0, history.last()?.1);

@@ -21,12 +21,12 @@ pub fn write_exr(path: &Path, image: &Image) -> Result<(), String> {
 }
 
 /// Writes the error estimate of an image as one EXR part with twelve 32-bit
-/// float channels in four layers, in the image's units: `bias` (the estimated
-/// bias, signed: estimate minus truth), `stddev` (the estimated standard
-/// deviation), `error` (|bias| + stddev) and `bound` (|bias| + z sqrt(stddev^2
-/// + Var(bias)), which the error stays below with probability `confidence`),
-/// each as `.R`, `.G`, `.B`. The header carries `confidence` and
-/// `estimatedRelMSE`.
+/// float channels in four layers, in the image's units, each as `.R`, `.G`
+/// and `.B`: `bias` (the estimated bias, signed: estimate minus truth),
+/// `stddev` (the estimated standard deviation), `error` (|bias| plus stddev)
+/// and `bound` (|bias| plus z times the square root of stddev^2 and the bias
+/// estimate's own variance, which the error stays below with probability
+/// `confidence`). The header carries `confidence` and `estimatedRelMSE`.
 pub fn write_error_exr(
     path: &Path,
     error: &crate::ErrorImage,

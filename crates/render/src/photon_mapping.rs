@@ -10,14 +10,13 @@
 //!   as the memory cap allows, gathered once with a fixed radius.
 
 use crate::{ErrorImage, Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
-use caustic_estimator::{
-    pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, ProgressiveStats,
-};
+use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
 use caustic_tracer::{
     trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer, Spectral,
 };
+use rayon::prelude::*;
 
 /// Default initial radius in pixel footprints at the point.
 pub const RADIUS_FOOTPRINTS: f32 = 2.0;
@@ -296,12 +295,16 @@ impl<'a> Core<'a> {
                 s[2] += w.b as f64 * l[2];
             }
             let k = spp as f64;
-            for (i, v) in e.variance.iter_mut().enumerate() {
-                let samples = &y[i * spp..(i + 1) * spp];
+            e.sampling_variance.par_iter_mut().zip(y.par_chunks(spp)).for_each(|(v, samples)| {
                 for c in 0..3 {
                     let mean = samples.iter().map(|s| s[c]).sum::<f64>() / k;
                     let ss: f64 = samples.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
-                    v[c] += (ss / (k * (k - 1.0))) as f32;
+                    v[c] = (ss / (k * (k - 1.0))) as f32;
+                }
+            });
+            for (v, s) in e.variance.iter_mut().zip(&e.sampling_variance) {
+                for c in 0..3 {
+                    v[c] += s[c];
                 }
             }
         }
@@ -343,9 +346,10 @@ impl PixelPass {
 
 /// The bias of one point's pass estimate l = Phi / (pi R^2 M), to leading order R^2 / 8 times the Laplacian of the
 /// radiance, estimated from the same photons: E[sum flux (d^2 - R^2 / 2)] = (pi R^6 / 48) M Laplacian, so
-/// b = 6 / (pi R^4 M) (S2 - R^2 Phi / 2), S2 the factor times the sum of flux times squared distance.
+/// b = 6 / (pi R^4 M) (S2 - R^2 Phi / 2), S2 the moment of [`caustic_estimator::Gatherer::gather_moments`]
+/// (Phi times the photons' mean squared distance from the point).
 pub(crate) fn pass_bias(phi: [f64; 3], moment: [f64; 3], r2: f64, photons: u64) -> [f64; 3] {
-    if !(r2 > 0.0) || photons == 0 {
+    if r2.is_nan() || r2 <= 0.0 || photons == 0 {
         return [0.0; 3];
     }
     let k = 6.0 / (std::f64::consts::PI * r2 * r2 * photons as f64);
@@ -517,8 +521,9 @@ impl Progressive for Ppm<'_> {
                     e.noise.add_pass(m, |i| scratch.samples(i, m).0);
                 } else {
                     // A pass of a time budget's ramp, or one trimmed to the time left: fitted beside the full
-                    // passes it biases the fit of the noise, so it counts in the estimate, not in the fit.
-                    e.noise.add_unfitted(m);
+                    // passes it biased the fit (the pixel's mean radius follows its points' radii poorly while
+                    // some of them still find no photon in a small pass), so its noise is taken from the model.
+                    e.noise.add_unfitted(m, |i| scratch.samples(i, m).0);
                 }
             }
         }
@@ -596,7 +601,9 @@ impl<'a> Pppm<'a> {
             m: vec![0; n],
             phi: vec![[0.0; 3]; n],
             passes: 0,
-            errors: options.error_estimate.then(|| PointErrors::new((scene.camera.width * scene.camera.height) as usize)),
+            errors: options
+                .error_estimate
+                .then(|| PointErrors::new((scene.camera.width * scene.camera.height) as usize)),
         }
     }
 }
@@ -629,7 +636,8 @@ impl Progressive for Pppm<'_> {
         if let Some(e) = &mut self.errors {
             // The image is the plain mean of the pass images: every pass weighs 1.
             let (phi, moment) = (&self.phi, &e.moment);
-            let sample = |j: usize| (pppm_pass_radiance(phi[j], r2, emitted), pass_bias(phi[j], moment[j], r2, emitted));
+            let sample =
+                |j: usize| (pppm_pass_radiance(phi[j], r2, emitted), pass_bias(phi[j], moment[j], r2, emitted));
             c.pass_samples(&mut e.scratch, sample, |_| r2);
             let (scratch, m) = (&e.scratch, emitted as f64);
             e.noise.add_pass(1.0, |i| scratch.samples(i, m).0);

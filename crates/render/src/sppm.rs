@@ -154,11 +154,22 @@ impl Progressive for Sppm<'_> {
         let wf = &v.weight_f;
         let photons = std::slice::from_ref(&self.photons);
         match &mut self.moment {
-            None => self.gatherer.gather(&v.position, &v.normal, &self.pass_r2.r2, wf, photons, &mut self.m, &mut self.phi),
+            None => {
+                self.gatherer.gather(&v.position, &v.normal, &self.pass_r2.r2, wf, photons, &mut self.m, &mut self.phi)
+            }
             Some(moment) => {
                 moment.resize(v.position.len(), [0.0; 3]);
                 let r2 = &self.pass_r2.r2;
-                self.gatherer.gather_moments(&v.position, &v.normal, r2, wf, photons, &mut self.m, &mut self.phi, moment);
+                self.gatherer.gather_moments(
+                    &v.position,
+                    &v.normal,
+                    r2,
+                    wf,
+                    photons,
+                    &mut self.m,
+                    &mut self.phi,
+                    moment,
+                );
             }
         }
         if let (Some((noise, bias)), Some(moment)) = (&mut self.errors, &self.moment) {
@@ -234,30 +245,31 @@ impl Progressive for Sppm<'_> {
 /// Sets the bias of `e` from a series of per-pass bias estimates: the bias is their mean, weighted as the image's
 /// estimate weighs its passes, and its variance that of the mean.
 pub(crate) fn set_bias(e: &mut ErrorImage, bias: &PassSeries) {
-    for i in 0..bias.len() {
+    use rayon::prelude::*;
+    e.bias.par_iter_mut().zip(e.bias_variance.par_iter_mut()).enumerate().for_each(|(i, (b, bv))| {
         if let Some(pe) = bias.pixel(i) {
-            for c in 0..3 {
-                e.bias[i][c] = pe.mean[c] as f32;
-                e.bias_variance[i][c] = pe.variance[c] as f32;
-            }
+            *b = pe.mean.map(|v| v as f32);
+            *bv = pe.variance.map(|v| v as f32);
         }
-    }
+    });
 }
 
 /// The error image of a per-pixel pass series alone (sppm, pt).
 pub(crate) fn series_error_image(series: &PassSeries, width: u32, height: u32) -> Option<ErrorImage> {
+    use rayon::prelude::*;
     if series.fitted_passes() < 3 {
         return None;
     }
     let mut e = ErrorImage::zero(width, height);
-    for i in 0..series.len() {
-        if let Some(pe) = series.pixel(i) {
-            for c in 0..3 {
-                e.bias[i][c] = pe.bias[c] as f32;
-                e.variance[i][c] = pe.variance[c] as f32;
-                e.bias_variance[i][c] = pe.bias_variance[c] as f32;
+    (e.bias.par_iter_mut(), e.variance.par_iter_mut(), e.bias_variance.par_iter_mut())
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(i, (b, v, bv))| {
+            if let Some(pe) = series.pixel(i) {
+                *b = pe.bias.map(|x| x as f32);
+                *v = pe.variance.map(|x| x as f32);
+                *bv = pe.bias_variance.map(|x| x as f32);
             }
-        }
-    }
+        });
     Some(e)
 }
