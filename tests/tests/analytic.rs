@@ -512,3 +512,112 @@ fn sppm_spectral_white_furnace_with_dispersive_glass_inside() {
         assert!((mean - FURNACE_L).abs() < tol, "columns {x0}..{x1}: {mean}, tolerance {tol}");
     }
 }
+
+/// relMSE of `image` against the exact pixel means, by the suite's definition
+/// without trimming (every pixel of the top camera sees the plane).
+fn exact_relmse(s: &caustic_scene::Scene, image: &caustic_render::Image) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for y in 0..image.height {
+        for x in 0..image.width {
+            let (mean, _, _) = exact_pixel(s, x, y, 0.0).expect("the top camera sees the plane everywhere");
+            for v in image.get(x, y).to_array() {
+                sum += (v as f64 - mean).powi(2) / (mean * mean + 0.01);
+                n += 1;
+            }
+        }
+    }
+    sum / n as f64
+}
+
+/// The estimated relMSE against the error measured with the formula, over
+/// `seeds` renders of `passes` passes: the means over the seeds must agree
+/// within four standard errors of their difference, estimated from the
+/// spread of the seeds' measured and estimated errors.
+fn estimate_matches_measured(integrator: Integrator, passes: u64, pm: PhotonMappingSettings) {
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let seeds = 6u64;
+    let (mut est, mut meas) = (Vec::new(), Vec::new());
+    for seed in 0..seeds {
+        let options = caustic_render::RenderOptions {
+            integrator,
+            passes: Some(passes),
+            seed: 100 + seed,
+            threads: 2,
+            photon_mapping: pm,
+            error_estimate: true,
+            ..Default::default()
+        };
+        let out = caustic_render::render(&s, &options, &mut caustic_render::Silent, &Default::default()).unwrap();
+        let e = out.error.as_ref().expect("an error estimate");
+        est.push(e.relmse(&out.image));
+        meas.push(exact_relmse(&s, &out.image));
+        assert_eq!(out.stats.estimated_relmse.len() as u64, passes);
+        assert!(out.stats.estimated_relmse[..2].iter().all(Option::is_none));
+        assert!(out.stats.estimated_relmse[3..].iter().all(|v| v.is_some_and(|v| v.is_finite() && v >= 0.0)));
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let diff: Vec<f64> = est.iter().zip(&meas).map(|(e, m)| e - m).collect();
+    let d = mean(&diff);
+    let sd = (diff.iter().map(|x| (x - d).powi(2)).sum::<f64>() / (seeds - 1) as f64).sqrt();
+    let se = sd / (seeds as f64).sqrt();
+    eprintln!("{}: estimated {est:?}, measured {meas:?}", integrator.name());
+    assert!(
+        d.abs() < 4.0 * se,
+        "estimated {} against measured {} (difference {d}, standard error {se})",
+        mean(&est),
+        mean(&meas)
+    );
+}
+
+#[test]
+fn ppm_error_estimate_matches_the_formula() {
+    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, ..Default::default() };
+    estimate_matches_measured(Integrator::Ppm, 12, pm);
+}
+
+#[test]
+fn pppm_error_estimate_matches_the_formula() {
+    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, ..Default::default() };
+    estimate_matches_measured(Integrator::Pppm, 12, pm);
+}
+
+#[test]
+fn sppm_error_estimate_matches_the_formula() {
+    let pm = PhotonMappingSettings { photons_per_pass: 20_000, ..Default::default() };
+    estimate_matches_measured(Integrator::Sppm, 12, pm);
+}
+
+#[test]
+fn path_tracer_error_estimate_matches_the_formula() {
+    // With next-event estimation of the point light the only noise is the position in the pixel.
+    estimate_matches_measured(Integrator::Pt, 8, PhotonMappingSettings::default());
+}
+
+#[test]
+fn a_target_error_stops_the_render_and_a_smaller_one_runs_longer() {
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let run = |target: f64| {
+        let options = caustic_render::RenderOptions {
+            integrator: Integrator::Ppm,
+            passes: Some(200),
+            seed: 3,
+            threads: 2,
+            photon_mapping: PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, ..Default::default() },
+            error_estimate: true,
+            target_error: Some(target),
+            ..Default::default()
+        };
+        caustic_render::render(&s, &options, &mut caustic_render::Silent, &Default::default()).unwrap()
+    };
+    // 12 passes measure about 1.3e-3 (the tests above).
+    let loose = run(2e-3);
+    let tight = run(8e-4);
+    for out in [&loose, &tight] {
+        assert!(out.stats.passes >= caustic_render::MIN_ESTIMATE_PASSES && out.stats.passes < 200);
+        assert_eq!(out.stats.extra["stopped_at_target_error"], true);
+    }
+    assert!(loose.stats.estimated_relmse.last().unwrap().unwrap() <= 2e-3);
+    assert!(tight.stats.estimated_relmse.last().unwrap().unwrap() <= 8e-4);
+    assert!(tight.stats.passes > loose.stats.passes, "{} vs {} passes", tight.stats.passes, loose.stats.passes);
+}

@@ -52,3 +52,23 @@ fn a_pass_is_trimmed_to_the_time_left_and_skipped_when_too_little_is_left() {
     assert_eq!(fit_pass(&model, full, full, 0.2 + 1e-6 * 15_000.0), None);
     assert_eq!(fit_pass(&model, full, full, -1.0), None);
 }
+
+#[test]
+fn the_forecast_extends_the_fall_of_the_error_to_the_target() {
+    use caustic_render::forecast_seconds;
+    // Error falling as 1 / t: from 0.01 at 10 s, 0.001 comes at 100 s, 90 s after the last estimate.
+    let history: Vec<(f64, f64)> = (1..=10).map(|k| (k as f64, 0.1 / k as f64)).collect();
+    let f = forecast_seconds(&history, 0.001).unwrap();
+    assert!((f - 90.0).abs() < 1e-6, "{f}");
+    // Reached already: no time left.
+    assert_eq!(forecast_seconds(&history, 0.05), Some(0.0));
+    // An error that does not fall, or too few estimates, gives no forecast.
+    let flat: Vec<(f64, f64)> = (1..=10).map(|k| (k as f64, 0.01)).collect();
+    assert_eq!(forecast_seconds(&flat, 0.001), None);
+    assert_eq!(forecast_seconds(&history[..2], 0.001), None);
+    // A noisy fall still gives a finite, positive forecast of the right size.
+    let noisy: Vec<(f64, f64)> =
+        (1..=20).map(|k| (k as f64, 0.1 / k as f64 * if k % 2 == 0 { 1.2 } else { 0.8 })).collect();
+    let f = forecast_seconds(&noisy, 0.001).unwrap();
+    assert!(f > 40.0 && f < 200.0, "{f}");
+}

@@ -36,6 +36,8 @@ struct Sample {
     paths: u64,
     passes: u64,
     relmse: f64,
+    /// The render's own estimate of its relMSE (`--error-output`), where it has one.
+    estimated: Option<f64>,
 }
 
 struct MethodRun {
@@ -136,6 +138,7 @@ impl Observer for Snapshots<'_> {
             paths: r.paths,
             passes: r.pass,
             relmse,
+            estimated: r.estimated_relmse,
         });
         if r.elapsed <= self.limit * 1.05 || self.last.is_none() {
             self.last = Some(image.clone());
@@ -161,7 +164,14 @@ fn measure_scene(
         let run = if integrator == Integrator::Pm {
             measure_pm(&loaded, &reference, seconds)?
         } else {
-            let mut options = RenderOptions { integrator, time: Some(seconds), seed: 1, ..Default::default() };
+            // Every method but pm estimates its own error too, so that it can be set beside the measured one.
+            let mut options = RenderOptions {
+                integrator,
+                time: Some(seconds),
+                seed: 1,
+                error_estimate: caustic_render::estimates_error(integrator),
+                ..Default::default()
+            };
             options.photon_mapping.photons_per_pass = photons;
             if let Some(rule) = rule {
                 options.photon_mapping.radius_rule = rule;
@@ -190,6 +200,7 @@ fn measure_scene(
                     paths: result.stats.paths_traced,
                     passes: result.stats.passes,
                     relmse: common::relmse(&result.image, &reference)?,
+                    estimated: result.error.as_ref().map(|e| e.relmse(&result.image)),
                 });
             }
             let (image, image_seconds) = match obs.last.take() {
@@ -198,8 +209,12 @@ fn measure_scene(
             };
             MethodRun { method: method.clone(), samples: obs.samples, image, image_seconds }
         };
-        if let Some(s) = run.samples.last() {
-            eprintln!("  {method}: relMSE {:.5} after {:.1} s", s.relmse, s.seconds);
+        for s in &run.samples {
+            let estimated = s.estimated.map_or("-".into(), |e| format!("{e:.5}"));
+            eprintln!(
+                "  {method}: {:.1} s, {} passes: relMSE {:.5}, estimated {estimated}",
+                s.seconds, s.passes, s.relmse
+            );
         }
         runs.push(run);
     }
@@ -233,6 +248,7 @@ fn measure_pm(scene: &caustic_scene::Scene, reference: &Image, seconds: f64) -> 
             paths: s.paths_traced,
             passes: s.passes,
             relmse: common::relmse(&result.image, reference)?,
+            estimated: None,
         });
         if s.seconds <= seconds * 1.05 || best.is_none() {
             best = Some((result.image.clone(), s.seconds));
@@ -249,12 +265,13 @@ fn measure_pm(scene: &caustic_scene::Scene, reference: &Image, seconds: f64) -> 
 }
 
 fn write_csv(path: &Path, runs: &[MethodRun]) -> Result<()> {
-    let mut s = String::from("method,seconds,cpu_seconds,photons,paths,passes,relmse\n");
+    let mut s = String::from("method,seconds,cpu_seconds,photons,paths,passes,relmse,estimated_relmse\n");
     for r in runs {
         for x in &r.samples {
+            let estimated = x.estimated.map_or(String::new(), |e| format!("{e:.6e}"));
             writeln!(
                 s,
-                "{},{:.3},{:.3},{},{},{},{:.6e}",
+                "{},{:.3},{:.3},{},{},{},{:.6e},{estimated}",
                 r.method, x.seconds, x.cpu_seconds, x.photons, x.paths, x.passes, x.relmse
             )?;
         }

@@ -270,3 +270,48 @@ fn the_same_seed_writes_the_same_bytes_at_one_and_two_threads() {
     assert!(files[0].0 == files[1].0, "the EXR files differ");
     assert!(files[0].1 == files[1].1, "the PNG files differ");
 }
+
+#[test]
+fn the_error_output_has_its_four_layers_and_the_stats_the_estimates() {
+    let (exr, err, stats) = (tmp("estimated.exr"), tmp("estimated-error.exr"), tmp("estimated.json"));
+    let o = caustic()
+        .args(["--passes", "6", "--photons", "20k", "--resolution", "32x24", "-q", "-o"])
+        .arg(&exr)
+        .arg("--error-output")
+        .arg(&err)
+        .arg("--stats")
+        .arg(&stats)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let image = exr::prelude::read_all_flat_layers_from_file(&err).unwrap();
+    let layer = &image.layer_data[0];
+    let names: Vec<String> = layer.channel_data.list.iter().map(|c| c.name.to_string()).collect();
+    for layer_name in ["bias", "stddev", "error", "bound"] {
+        for c in ["R", "G", "B"] {
+            assert!(names.contains(&format!("{layer_name}.{c}")), "{names:?}");
+        }
+    }
+    let sd = layer.channel_data.list.iter().find(|c| c.name.to_string() == "stddev.G").unwrap();
+    let values: Vec<f32> = sd.sample_data.values_as_f32().collect();
+    assert_eq!(values.len(), 32 * 24);
+    assert!(values.iter().all(|v| v.is_finite() && *v >= 0.0) && values.iter().any(|v| *v > 0.0));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let estimates = json["estimated_relmse"].as_array().unwrap();
+    assert_eq!(estimates.len(), 6);
+    assert!(estimates[0].is_null() && estimates[5].as_f64().is_some_and(|v| v > 0.0));
+}
+
+#[test]
+fn error_options_reject_bad_values_and_pm() {
+    let err = tmp("rejected-error.exr");
+    let o = caustic().args(["--passes", "1", "-q", "--integrator", "pm", "--error-output"]).arg(&err).output().unwrap();
+    assert_input_error(&o, "pm");
+    let o = caustic().args(["--passes", "1", "-q", "--target-error", "-1"]).output().unwrap();
+    assert_input_error(&o, "--target-error");
+    let o = caustic().args(["--passes", "1", "-q", "--confidence", "1.5", "--target-error", "0.01"]).output().unwrap();
+    assert_input_error(&o, "--confidence");
+    let o = caustic().args(["--passes", "1", "-q", "--error-output"]).arg(tmp("error.png")).output().unwrap();
+    assert_input_error(&o, ".exr");
+    assert!(!err.exists());
+}

@@ -396,9 +396,10 @@ impl PointTest {
     ///
     /// With `MOMENT`, the third sum is that of flux times squared distance, for the bias estimate
     /// ([`Gatherer::gather_moments`]); without, it is zero and costs nothing. The squared distances are summed
-    /// unweighted, and each channel's moment is their mean times the channel's summed flux: exact where the photons'
-    /// flux does not vary with their distance from the point (photons of one light, which carry nearly equal flux),
-    /// and one multiply-add per photon in the loop that decides most photons instead of the three of a weighted sum.
+    /// unweighted, and each channel's moment is their mean over the run times the run's summed flux in that channel:
+    /// exact where the photons' flux does not vary with their distance from the point (photons of one light, which
+    /// carry nearly equal flux), and one multiply-add per photon in the loop that decides most photons instead of
+    /// the three of a weighted sum.
     #[inline]
     fn sum_run<const MOMENT: bool>(&self, run: Run<'_>) -> (u32, [f64; 3], [f64; 3]) {
         if self.prefilter {
@@ -600,10 +601,11 @@ impl Gatherer {
         self.gather_points::<false>(&domain, centres, normals, r2, factors, out_m, out_phi, &mut []);
     }
 
-    /// [`Gatherer::gather`], and also `out_moment[i]` = Phi_i times the mean of |p_j - c_i|^2 over the accepted
-    /// photons, an estimate of `factors[i]` * (sum of flux times squared distance) that is exact when the photons
-    /// near the point carry equal flux; the error estimate takes the Laplacian of the radiance from it
-    /// (`docs/photon-mapping.md`, "Error estimates"). M and Phi are exactly those of [`Gatherer::gather`].
+    /// [`Gatherer::gather`], and also `out_moment[i]`, an estimate of `factors[i]` * (sum over the accepted photons
+    /// of flux times |p_j - c_i|^2): over each sorted run (the photons of one grid cell) the run's flux times the mean
+    /// squared distance of its accepted photons, which is exact when the photons near the point carry equal flux.
+    /// The error estimate takes the Laplacian of the radiance from it (`docs/photon-mapping.md`, "Error
+    /// estimates"). M and Phi are exactly those of [`Gatherer::gather`].
     #[allow(clippy::too_many_arguments)]
     pub fn gather_moments<P: AsRef<[Photon]> + Sync>(
         &mut self,

@@ -305,3 +305,61 @@ fn an_extreme_spread_of_radii_agrees_with_brute_force() {
     assert!(m[0] >= 1, "a point on a photon must accept it");
     assert!(m.iter().any(|&m| m as usize > photons.len() / 2), "the huge points must accept most photons");
 }
+
+#[test]
+fn moments_are_the_flux_weighted_squared_distances_and_leave_the_sums_alone() {
+    let mut rng = SplitMix64::new(0x6d6f_6d65);
+    let points = random_points(&mut rng, 800);
+    let mut photons = random_photons(&mut rng, 2 * PHOTON_CHUNK + 77);
+    let count = points.centres.len();
+    let moments = |photons: &[Photon]| {
+        let (mut m, mut phi, mut moment) = (vec![0; count], vec![[0.0; 3]; count], vec![[0.0; 3]; count]);
+        let mut gatherer = Gatherer::new();
+        let (c, n, f) = (&points.centres, &points.normals, &points.factors);
+        let slices: Vec<&[Photon]> = photons.chunks(PHOTON_CHUNK).collect();
+        gatherer.gather_moments(c, n, &points.stats.r2, f, &slices, &mut m, &mut phi, &mut moment);
+        (m, phi, moment)
+    };
+    // With random flux: the counts and sums are the gather's, and each moment lies between the flux times the
+    // smallest and the largest squared distance of the photons accepted.
+    let (m_ref, phi_ref) = gather_with_threads(2, &points, &photons);
+    let (m, phi, moment) = moments(&photons);
+    assert_eq!(m, m_ref);
+    assert_eq!(bits(&phi), bits(&phi_ref));
+    let distances = |photons: &[Photon], i: usize| -> Vec<f64> {
+        let (c, n, r2) = (points.centres[i], points.normals[i], points.stats.r2[i]);
+        photons
+            .iter()
+            .filter(|p| accepts(c, n, r2, p))
+            .map(|p| (p.p.as_dvec3() - c.as_dvec3()).length_squared())
+            .collect()
+    };
+    // The squared distances are summed in f32 lanes: m 2^-24 relative, plus the f32 distance's few ulps.
+    let slack = |m: u32| 1.0 + f64::from(m) * 2f64.powi(-24) + 2f64.powi(-20);
+    for i in 0..count {
+        let d2 = distances(&photons, i);
+        let (lo, hi) = d2.iter().fold((f64::MAX, 0.0f64), |(lo, hi), &d| (lo.min(d), hi.max(d)));
+        for k in 0..3 {
+            let q = moment[i][k];
+            assert!(q >= phi[i][k] * lo / slack(m[i]) - 1e-300 && q <= phi[i][k] * hi * slack(m[i]), "point {i}: {q}");
+        }
+        // Every accepted photon lies inside the disc.
+        assert!(hi < points.stats.r2[i]);
+    }
+    // With equal flux the moment is exact: the flux times the sum of the squared distances.
+    for p in &mut photons {
+        p.flux = [0.25, 0.5, 2.0];
+    }
+    let (m, phi, moment) = moments(&photons);
+    for i in 0..count {
+        let sum_d2: f64 = distances(&photons, i).iter().sum();
+        for k in 0..3 {
+            let expected = phi[i][k] * sum_d2 / f64::from(m[i].max(1));
+            let q = moment[i][k];
+            assert!(
+                (q - expected).abs() <= (slack(m[i]) - 1.0) * expected + 1e-300,
+                "point {i}: {q} against {expected}"
+            );
+        }
+    }
+}
