@@ -552,9 +552,15 @@ fn estimate_matches_measured(integrator: Integrator, passes: u64, pm: PhotonMapp
         let e = out.error.as_ref().expect("an error estimate");
         est.push(e.relmse(&out.image));
         meas.push(exact_relmse(&s, &out.image));
-        assert_eq!(out.stats.estimated_relmse.len() as u64, passes);
-        assert!(out.stats.estimated_relmse[..2].iter().all(Option::is_none));
-        assert!(out.stats.estimated_relmse[3..].iter().all(|v| v.is_some_and(|v| v.is_finite() && v >= 0.0)));
+        let per_pass = &out.stats.estimated_relmse;
+        assert_eq!(per_pass.len() as u64, passes);
+        let valid = |v: &Option<f64>| v.is_some_and(|v| v.is_finite() && v >= 0.0);
+        if integrator == Integrator::Pm {
+            // pm has an image, and an estimate, once its last batch is traced and the map gathered.
+            assert!(per_pass[..per_pass.len() - 1].iter().all(Option::is_none) && valid(per_pass.last().unwrap()));
+        } else {
+            assert!(per_pass[..2].iter().all(Option::is_none) && per_pass[2..].iter().all(valid));
+        }
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let diff: Vec<f64> = est.iter().zip(&meas).map(|(e, m)| e - m).collect();
@@ -586,6 +592,13 @@ fn pppm_error_estimate_matches_the_formula() {
 fn sppm_error_estimate_matches_the_formula() {
     let pm = PhotonMappingSettings { photons_per_pass: 20_000, ..Default::default() };
     estimate_matches_measured(Integrator::Sppm, 12, pm);
+}
+
+#[test]
+fn pm_error_estimate_matches_the_formula() {
+    // 12 batches of 20,000 photons in one map, gathered once; each batch is an estimate at the same radius.
+    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, pm_photons: 240_000, ..Default::default() };
+    estimate_matches_measured(Integrator::Pm, 12, pm);
 }
 
 #[test]

@@ -164,14 +164,9 @@ fn measure_scene(
         let run = if integrator == Integrator::Pm {
             measure_pm(&loaded, &reference, seconds)?
         } else {
-            // Every method but pm estimates its own error too, so that it can be set beside the measured one.
-            let mut options = RenderOptions {
-                integrator,
-                time: Some(seconds),
-                seed: 1,
-                error_estimate: caustic_render::estimates_error(integrator),
-                ..Default::default()
-            };
+            // Every method estimates its own error too, so that it can be set beside the measured one.
+            let mut options =
+                RenderOptions { integrator, time: Some(seconds), seed: 1, error_estimate: true, ..Default::default() };
             options.photon_mapping.photons_per_pass = photons;
             if let Some(rule) = rule {
                 options.photon_mapping.radius_rule = rule;

@@ -150,8 +150,8 @@ pub fn run(args: &[String]) -> Result<()> {
         .collect();
     for m in &methods {
         let i: Integrator = m.parse().map_err(|e: String| anyhow!(e))?;
-        if !caustic_render::estimates_error(i) || i == Integrator::Auto {
-            bail!("--methods: `{m}` has no error estimate of its own (use ppm, sppm, pppm or pt)");
+        if i == Integrator::Auto {
+            bail!("--methods names the methods to check; `auto` is not one");
         }
     }
     let seconds: f64 = take_value(&mut args, "--seconds")?.map(|s| s.parse()).transpose()?.unwrap_or(60.0);

@@ -134,7 +134,7 @@ pub struct RenderArgs {
     pub stats: Option<PathBuf>,
     /// Estimate the error of the image without a reference and write it here
     /// (EXR; layers bias, stddev, error = |bias| + stddev, and bound at
-    /// --confidence, in the image's units). ppm, sppm, pppm and pt.
+    /// --confidence, in the image's units).
     #[arg(long, value_name = "PATH.exr")]
     pub error_output: Option<PathBuf>,
     /// Stop when the estimated relMSE of the image (the regression suite's

@@ -196,11 +196,6 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
     check_memory(&scene, &pm, integrator)?;
     let transport: caustic_render::Transport = a.transport.parse().map_err(input_error)?;
     let estimate = a.error_output.is_some() || a.target_error.is_some();
-    if estimate && matches!(integrator, caustic_render::Integrator::Pm) {
-        return Err(input_error(
-            "--error-output and --target-error need a progressive integrator (ppm, sppm, pppm or pt): pm's one gather at one radius cannot tell its bias from its noise",
-        ));
-    }
     let built_in_default = a.scene.is_none()
         && a.time.is_none()
         && a.target_error.is_none()

@@ -303,15 +303,15 @@ fn the_error_output_has_its_four_layers_and_the_stats_the_estimates() {
 }
 
 #[test]
-fn error_options_reject_bad_values_and_pm() {
+fn error_options_reject_bad_values() {
     let err = tmp("rejected-error.exr");
-    let o = caustic().args(["--passes", "1", "-q", "--integrator", "pm", "--error-output"]).arg(&err).output().unwrap();
-    assert_input_error(&o, "pm");
     let o = caustic().args(["--passes", "1", "-q", "--target-error", "-1"]).output().unwrap();
     assert_input_error(&o, "--target-error");
     let o = caustic().args(["--passes", "1", "-q", "--confidence", "1.5", "--target-error", "0.01"]).output().unwrap();
     assert_input_error(&o, "--confidence");
     let o = caustic().args(["--passes", "1", "-q", "--error-output"]).arg(tmp("error.png")).output().unwrap();
     assert_input_error(&o, ".exr");
+    let o = caustic().args(["--passes", "1", "-q", "--time", "-2", "--error-output"]).arg(&err).output().unwrap();
+    assert_input_error(&o, "--time");
     assert!(!err.exists());
 }

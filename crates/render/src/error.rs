@@ -18,12 +18,12 @@ pub struct ErrorImage {
     /// Estimated bias (estimate minus truth) per pixel and channel.
     pub bias: Vec<[f32; 3]>,
     /// Estimated variance per pixel and channel: the noise of the photon or sample passes, plus, for the fixed
-    /// measurement points of ppm and pppm, the spread of the pixel's camera samples.
+    /// measurement points of ppm, pppm and pm, the spread of the pixel's camera samples.
     pub variance: Vec<[f32; 3]>,
     /// Variance of the bias estimate itself.
     pub bias_variance: Vec<[f32; 3]>,
-    /// The part of `variance` that is the spread of the fixed camera samples of ppm and pppm (zero for sppm and
-    /// pt, whose passes sample the pixel anew): a reference rendered with as many camera samples has about as
+    /// The part of `variance` that is the spread of the fixed camera samples of ppm, pppm and pm (zero for sppm
+    /// and pt, whose passes sample the pixel anew): a reference rendered with as many camera samples has about as
     /// much error of its own.
     pub sampling_variance: Vec<[f32; 3]>,
 }

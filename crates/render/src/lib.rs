@@ -385,11 +385,6 @@ trait Progressive {
     }
 }
 
-/// The integrators that estimate their error.
-pub fn estimates_error(integrator: Integrator) -> bool {
-    !matches!(integrator, Integrator::Pm)
-}
-
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
 /// image of every completed pass is returned.
 pub fn render(
@@ -416,13 +411,6 @@ pub fn render(
         ..options.clone()
     };
     let options = &resolved;
-    if options.error_estimate && !estimates_error(options.integrator) {
-        return Err(format!(
-            "the {} integrator has no error estimate: its one gather at one radius cannot tell its bias from its noise \
-             (use ppm, sppm, pppm or pt)",
-            options.integrator.name()
-        ));
-    }
     if options.target_error.is_some() && !options.error_estimate {
         return Err("a target error needs the error estimate (RenderOptions::error_estimate)".into());
     }

@@ -680,6 +680,9 @@ pub struct Pm<'a> {
     tau: Vec<[f64; 3]>,
     truncated: bool,
     gathered: bool,
+    /// Where each traced batch ends in the map, and the photons it emitted.
+    batches: Vec<(usize, u64)>,
+    errors: Option<PointErrors>,
 }
 
 impl<'a> Pm<'a> {
@@ -702,6 +705,10 @@ impl<'a> Pm<'a> {
             tau: vec![[0.0; 3]; n],
             truncated: false,
             gathered: false,
+            batches: Vec::new(),
+            errors: options
+                .error_estimate
+                .then(|| PointErrors::new((scene.camera.width * scene.camera.height) as usize)),
         }
     }
 }
@@ -715,18 +722,54 @@ impl Pm<'_> {
         let n = c.points.position.len();
         let mut m = vec![0u32; n];
         let mut phi = vec![[0.0f64; 3]; n];
-        // Gather in slices of the map so that the sorted copy stays bounded
-        // by one slice, not by the whole map.
-        for slice in self.map.chunks(1 << 22) {
-            c.gatherer.gather(
-                &c.points.position,
-                &c.points.normal,
-                &self.radius_stats.r2,
-                f,
-                std::slice::from_ref(&slice),
-                &mut m,
-                &mut phi,
-            );
+        let r2 = &self.radius_stats.r2;
+        // Gather in slices of the map so that the sorted copy stays bounded by one slice, not by the whole map;
+        // with the error estimate, one slice per traced batch, each an estimate of its own at the same radius.
+        let slices: Vec<(usize, usize, u64)> = match &self.errors {
+            None => (0..self.map.len()).step_by(1 << 22).map(|a| (a, (a + (1 << 22)).min(self.map.len()), 0)).collect(),
+            Some(_) => {
+                let mut start = 0;
+                self.batches
+                    .iter()
+                    .map(|&(end, emitted)| {
+                        let s = (start, end, emitted);
+                        start = end;
+                        s
+                    })
+                    .collect()
+            }
+        };
+        for (a, b, emitted) in slices {
+            let slice = &self.map[a..b];
+            match &mut self.errors {
+                None => c.gatherer.gather(
+                    &c.points.position,
+                    &c.points.normal,
+                    r2,
+                    f,
+                    std::slice::from_ref(&slice),
+                    &mut m,
+                    &mut phi,
+                ),
+                Some(e) => {
+                    e.moment.resize(n, [0.0; 3]);
+                    let (centres, normals) = (&c.points.position, &c.points.normal);
+                    let photons = std::slice::from_ref(&slice);
+                    c.gatherer.gather_moments(centres, normals, r2, f, photons, &mut m, &mut phi, &mut e.moment);
+                    // The batch's estimate and bias at every point, at the fixed radius: pm's estimate is their
+                    // photon-weighted mean, as ppm's is of its passes'.
+                    let moment = &e.moment;
+                    let k = 1.0 / (std::f64::consts::PI * emitted.max(1) as f64);
+                    let sample = |j: usize| {
+                        let l = if r2[j] > 0.0 { phi[j].map(|v| v * k / r2[j]) } else { [0.0; 3] };
+                        (l, pass_bias(phi[j], moment[j], r2[j], emitted))
+                    };
+                    c.pass_samples(&mut e.scratch, sample, |j| r2[j]);
+                    let (scratch, w) = (&e.scratch, emitted as f64);
+                    e.noise.add_pass(w, |i| scratch.samples(i, w).0);
+                    e.bias.add_pass(w, |i| scratch.samples(i, w).1);
+                }
+            }
             for (t, p) in self.tau.iter_mut().zip(&phi) {
                 t[0] += p[0];
                 t[1] += p[1];
@@ -758,6 +801,7 @@ impl Progressive for Pm<'_> {
             for chunk in self.core.photons() {
                 self.map.extend_from_slice(chunk);
             }
+            self.batches.push((self.map.len(), emitted));
         }
         if self.truncated || self.core.n_emitted >= self.total_photons {
             self.gather();
@@ -799,5 +843,15 @@ impl Progressive for Pm<'_> {
 
     fn done(&self) -> bool {
         self.gathered
+    }
+
+    /// Once the map is gathered: the spread of its batches' estimates at the fixed radius, and their bias.
+    fn error_estimate(&self) -> Option<ErrorImage> {
+        let e = self.errors.as_ref().filter(|_| self.gathered)?;
+        let n_e = self.core.n_emitted.max(1) as f64;
+        self.core.error_image(e, |i| {
+            let k = 1.0 / (std::f64::consts::PI * self.radius_stats.r2[i] * n_e);
+            self.tau[i].map(|t| t * k)
+        })
     }
 }
