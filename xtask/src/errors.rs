@@ -243,7 +243,7 @@ fn measure_scene(
             }
             inside as f64 / (3 * bound.len()).max(1) as f64
         });
-        let sampling = result.error.as_ref().map(|e| e.sampling_relmse(&result.image));
+        let sampling = result.error.as_ref().map(|e| e.relmse_parts(&result.image).1);
         if let Some(p) = obs.points.last() {
             eprintln!(
                 "  {method}: {} passes, estimated {:.3e}, measured {:.3e}, bound holds in {:.1}%",
@@ -283,7 +283,7 @@ fn measure_scene(
             result.stats.passes,
             if reached { "target reached" } else { "time cap" }
         );
-        let sampling = result.error.as_ref().map(|e| e.sampling_relmse(&result.image));
+        let sampling = result.error.as_ref().map(|e| e.relmse_parts(&result.image).1);
         target_runs.push(TargetRun {
             target,
             method,

@@ -242,6 +242,15 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
     }
     observer.write(&out.image).map_err(|e| anyhow!(e))?;
     let mut out = out;
+    if let (Some(target), Some(e)) = (a.target_error, &out.error) {
+        let floor = e.relmse_parts(&out.image).1;
+        if out.stats.extra.get("stopped_at_target_error").is_none() && floor > 0.5 * target {
+            eprintln!(
+                "warning: the target error {target} was not reached; the spread of the {} fixed camera samples per pixel alone accounts for an estimated relMSE of {floor:.2e}, which no number of photons lowers: raise --spp or use --integrator sppm",
+                a.spp
+            );
+        }
+    }
     if let Some(path) = &a.error_output {
         match &out.error {
             Some(e) => {

@@ -48,49 +48,46 @@ impl ErrorImage {
 
     /// The estimated relMSE of `image`: per pixel, the mean over channels of (bias^2 - Var(bias) + variance) /
     /// (L^2 + 0.01), L the pixel's value (the reference is unknown), averaged over the pixels but the 0.1% with the
-    /// largest estimates. `bias^2 - Var(bias)` is an unbiased estimate of the squared bias; it can be negative in a
-    /// pixel, which is kept so that the mean stays unbiased, and the result is clamped at zero.
+    /// largest bias^2 + variance, as the suite leaves out the pixels with the largest errors. `bias^2 - Var(bias)`
+    /// is an unbiased estimate of the squared bias; it can be negative in a pixel, which is kept so that the mean
+    /// stays unbiased, and the result is clamped at zero.
     pub fn relmse(&self, image: &Image) -> f64 {
-        // Per pixel (rank, estimate): ranked by bias^2 + variance, which is never negative, so that trimming
-        // drops the pixels that are likely worst rather than keeping every one whose noisy bias term came out
-        // negative; the mean is taken of the unbiased estimate.
+        self.relmse_parts(image).0
+    }
+
+    /// [`ErrorImage::relmse`], and the part of it that the spread of the fixed camera samples contributes, over
+    /// the same pixels.
+    pub fn relmse_parts(&self, image: &Image) -> (f64, f64) {
         use rayon::prelude::*;
-        let mut e: Vec<(f64, f64)> = (0..self.bias.len())
+        // Per pixel (rank, estimate, camera-sample part): ranked by bias^2 + variance, which is never negative, so
+        // that trimming drops the pixels that are likely worst rather than keeping every one whose noisy bias term
+        // came out negative; the mean is taken of the unbiased estimate.
+        let mut e: Vec<(f64, f64, f64)> = (0..self.bias.len())
             .into_par_iter()
             .map(|i| {
                 let l = image.pixels[i].to_array();
-                let (mut rank, mut estimate) = (0.0, 0.0);
+                let (mut rank, mut estimate, mut sampling) = (0.0, 0.0, 0.0);
                 for c in 0..3 {
                     let (b, bv, v) =
                         (self.bias[i][c] as f64, self.bias_variance[i][c] as f64, self.variance[i][c] as f64);
                     let d = 3.0 * ((l[c] as f64).powi(2) + 0.01);
                     rank += (b * b + v) / d;
                     estimate += (b * b - bv + v) / d;
+                    sampling += self.sampling_variance[i][c] as f64 / d;
                 }
-                (rank, estimate)
+                (rank, estimate, sampling)
             })
             .collect();
         if e.is_empty() {
-            return 0.0;
+            return (0.0, 0.0);
         }
         let keep = e.len() - ((e.len() as f64 * TRIM_FRACTION).floor() as usize);
         if keep < e.len() {
             e.select_nth_unstable_by(keep, |a, b| a.0.total_cmp(&b.0));
             e.truncate(keep);
         }
-        (e.iter().map(|x| x.1).sum::<f64>() / keep.max(1) as f64).max(0.0)
-    }
-
-    /// The part of [`ErrorImage::relmse`] that the spread of the fixed camera samples contributes, untrimmed.
-    pub fn sampling_relmse(&self, image: &Image) -> f64 {
-        let mut sum = 0.0;
-        for (v, l) in self.sampling_variance.iter().zip(&image.pixels) {
-            let l = l.to_array();
-            for c in 0..3 {
-                sum += v[c] as f64 / (3.0 * ((l[c] as f64).powi(2) + 0.01));
-            }
-        }
-        sum / self.sampling_variance.len().max(1) as f64
+        let n = keep.max(1) as f64;
+        ((e.iter().map(|x| x.1).sum::<f64>() / n).max(0.0), e.iter().map(|x| x.2).sum::<f64>() / n)
     }
 
     /// Per pixel the standard deviation of the estimate.
