@@ -585,20 +585,7 @@ impl Gatherer {
         out_m: &mut [u32],
         out_phi: &mut [[f64; 3]],
     ) {
-        let count = centres.len();
-        assert!(normals.len() == count && r2.len() == count, "one normal and one radius per point are required");
-        assert!(factors.len() == count, "one factor per point is required");
-        assert!(out_m.len() == count && out_phi.len() == count, "one output slot per point is required");
-        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
-        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
-        let Some(domain) = Domain::of_points(centres, r2) else {
-            out_m.fill(0);
-            out_phi.fill([0.0; 3]);
-            self.clear_sorted();
-            return;
-        };
-        self.sort_photons(&domain, photons);
-        self.gather_points::<false>(&domain, centres, normals, r2, factors, out_m, out_phi, &mut []);
+        self.gather_with::<false, P>(centres, normals, r2, factors, photons, out_m, out_phi, &mut []);
     }
 
     /// [`Gatherer::gather`], and also `out_moment[i]`, an estimate of `factors[i]` * (sum over the accepted photons
@@ -618,11 +605,27 @@ impl Gatherer {
         out_phi: &mut [[f64; 3]],
         out_moment: &mut [[f64; 3]],
     ) {
+        assert!(out_moment.len() == centres.len(), "one moment slot per point is required");
+        self.gather_with::<true, P>(centres, normals, r2, factors, photons, out_m, out_phi, out_moment);
+    }
+
+    /// [`Gatherer::gather`], with moments when `MOMENT` ([`Gatherer::gather_moments`]).
+    #[allow(clippy::too_many_arguments)]
+    fn gather_with<const MOMENT: bool, P: AsRef<[Photon]> + Sync>(
+        &mut self,
+        centres: &[Vec3],
+        normals: &[Vec3],
+        r2: &[f64],
+        factors: &[Rgb],
+        photons: &[P],
+        out_m: &mut [u32],
+        out_phi: &mut [[f64; 3]],
+        out_moment: &mut [[f64; 3]],
+    ) {
         let count = centres.len();
         assert!(normals.len() == count && r2.len() == count, "one normal and one radius per point are required");
         assert!(factors.len() == count, "one factor per point is required");
         assert!(out_m.len() == count && out_phi.len() == count, "one output slot per point is required");
-        assert!(out_moment.len() == count, "one moment slot per point is required");
         let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
         assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
         let Some(domain) = Domain::of_points(centres, r2) else {
@@ -633,7 +636,7 @@ impl Gatherer {
             return;
         };
         self.sort_photons(&domain, photons);
-        self.gather_points::<true>(&domain, centres, normals, r2, factors, out_m, out_phi, out_moment);
+        self.gather_points::<MOMENT>(&domain, centres, normals, r2, factors, out_m, out_phi, out_moment);
     }
 
     /// Runs one full progressive pass: gathers `photons` at the current radii and applies
@@ -649,14 +652,7 @@ impl Gatherer {
         photons: &[P],
         alpha: f64,
     ) {
-        let mut m = std::mem::take(&mut self.pass_m);
-        let mut phi = std::mem::take(&mut self.pass_phi);
-        m.resize(centres.len(), 0);
-        phi.resize(centres.len(), [0.0; 3]);
-        self.gather(centres, normals, &stats.r2, factors, photons, &mut m, &mut phi);
-        stats.update_all(&m, &phi, alpha);
-        self.pass_m = m;
-        self.pass_phi = phi;
+        self.accumulate_with::<false, P>(centres, normals, factors, stats, photons, alpha);
     }
 
     /// [`Gatherer::accumulate_pass`] that also keeps each point's moment sum of [`Gatherer::gather_moments`],
@@ -670,13 +666,25 @@ impl Gatherer {
         photons: &[P],
         alpha: f64,
     ) {
+        self.accumulate_with::<true, P>(centres, normals, factors, stats, photons, alpha);
+    }
+
+    fn accumulate_with<const MOMENT: bool, P: AsRef<[Photon]> + Sync>(
+        &mut self,
+        centres: &[Vec3],
+        normals: &[Vec3],
+        factors: &[Rgb],
+        stats: &mut ProgressiveStats,
+        photons: &[P],
+        alpha: f64,
+    ) {
         let mut m = std::mem::take(&mut self.pass_m);
         let mut phi = std::mem::take(&mut self.pass_phi);
         let mut moment = std::mem::take(&mut self.pass_moment);
         m.resize(centres.len(), 0);
         phi.resize(centres.len(), [0.0; 3]);
-        moment.resize(centres.len(), [0.0; 3]);
-        self.gather_moments(centres, normals, &stats.r2, factors, photons, &mut m, &mut phi, &mut moment);
+        moment.resize(if MOMENT { centres.len() } else { 0 }, [0.0; 3]);
+        self.gather_with::<MOMENT, P>(centres, normals, &stats.r2, factors, photons, &mut m, &mut phi, &mut moment);
         stats.update_all(&m, &phi, alpha);
         self.pass_m = m;
         self.pass_phi = phi;
