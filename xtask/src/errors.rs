@@ -114,6 +114,8 @@ fn measure_cost(scene: &SuiteScene) -> Result<Cost> {
 
 struct SceneResult {
     name: String,
+    /// Whether the reference is a ppm render, whose fixed camera samples err as the render's do.
+    ppm_reference: bool,
     runs: Vec<MethodRun>,
     targets: Vec<TargetRun>,
     plot: PathBuf,
@@ -297,7 +299,8 @@ fn measure_scene(
     }
     let plot = out.join(format!("{}.png", scene.name));
     plot_scene(&plot, &scene.name, &runs)?;
-    Ok(SceneResult { name: scene.name.clone(), runs, targets: target_runs, plot })
+    let ppm_reference = scene.suite.reference.budget.method == "ppm";
+    Ok(SceneResult { name: scene.name.clone(), ppm_reference, runs, targets: target_runs, plot })
 }
 
 fn plot_scene(path: &Path, name: &str, runs: &[MethodRun]) -> Result<()> {
@@ -415,7 +418,7 @@ fn report(
     )?;
     writeln!(
         s,
-        "Camera samples: the part of the final estimate that is the spread of ppm's and pppm's fixed camera samples; the references are ppm renders with as many samples per pixel, so their own error holds about as much, which the measured relMSE adds to the render's. The last column divides the final estimate by the measured relMSE less that part.\n"
+        "Camera samples: the part of the final estimate that is the spread of ppm's and pppm's fixed camera samples; the references of all but prism and rough-glass (sppm renders) are ppm renders with as many samples per pixel, so their own error holds about as much, which the measured relMSE adds to the render's. The last column divides the final estimate by the measured relMSE less that part, where the reference is a ppm render.\n"
     )?;
     writeln!(
         s,
@@ -441,7 +444,9 @@ fn report(
                 (false, false) => "ratio out of range, bound too tight",
             };
             let corrected = match (last, m.sampling) {
-                (Some(p), Some(a)) if a > 0.0 && p.measured > a => format!("{:.2}", p.estimated / (p.measured - a)),
+                (Some(p), Some(a)) if r.ppm_reference && a > 0.0 && p.measured > a => {
+                    format!("{:.2}", p.estimated / (p.measured - a))
+                }
                 _ => "-".into(),
             };
             writeln!(
