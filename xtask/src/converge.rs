@@ -306,6 +306,55 @@ pub(crate) fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("cannot draw the plot: {e:?}")
 }
 
+/// The chart of a [`log_log_plot`].
+pub(crate) type LogLogChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// Writes to `path` a plot of relMSE against seconds on log-log axes over `x` and `y`, with the axes and labels
+/// every plot of these tasks has; `draw` adds the series, and their labels make the legend.
+pub(crate) fn log_log_plot(
+    path: &Path,
+    caption: &str,
+    x: (f64, f64),
+    y: (f64, f64),
+    draw: impl FnOnce(&mut LogLogChart<'_, '_>) -> Result<()>,
+) -> Result<()> {
+    let (w, h) = (900u32, 560u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(caption, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d((x.0..x.1).log_scale(), (y.0..y.1).log_scale())
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("seconds (2 threads)")
+            .x_labels(8)
+            .y_labels(8)
+            .y_desc("relMSE")
+            .label_style(("sans-serif", 15))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(plot_err)?;
+        draw(&mut chart)?;
+        chart
+            .configure_series_labels()
+            .label_font(("sans-serif", 16))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(plot_err)?;
+        root.present().map_err(plot_err)?;
+    }
+    image::save_buffer(path, &buf, w, h, image::ExtendedColorType::Rgb8)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
 fn plot_errors(path: &Path, name: &str, runs: &[MethodRun], seconds: f64) -> Result<()> {
     let points = || runs.iter().flat_map(|r| r.samples.iter()).filter(|s| s.relmse > 0.0 && s.seconds > 0.0);
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, seconds, f64::MAX, 0.1f64);
@@ -320,28 +369,8 @@ fn plot_errors(path: &Path, name: &str, runs: &[MethodRun], seconds: f64) -> Res
     }
     let (x0, x1) = (x0 / 1.3, x1 * 1.3);
     let (y0, y1) = (y0.min(0.01) / 1.5, y1 * 1.5);
-    let (w, h) = (900u32, 560u32);
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{name}: relative MSE against render time"), ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
-            .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("seconds (2 threads)")
-            .x_labels(8)
-            .y_labels(8)
-            .y_desc("relMSE")
-            .label_style(("sans-serif", 15))
-            .y_label_formatter(&|v| format!("{v:.0e}"))
-            .draw()
-            .map_err(plot_err)?;
+    let caption = format!("{name}: relative MSE against render time");
+    log_log_plot(path, &caption, (x0, x1), (y0, y1), |chart| {
         for level in LEVELS {
             if level > y0 && level < y1 {
                 chart
@@ -360,18 +389,8 @@ fn plot_errors(path: &Path, name: &str, runs: &[MethodRun], seconds: f64) -> Res
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
             chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))).map_err(plot_err)?;
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 16))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(plot_err)?;
-        root.present().map_err(plot_err)?;
-    }
-    image::save_buffer(path, &buf, w, h, image::ExtendedColorType::Rgb8)
-        .with_context(|| format!("cannot write {}", path.display()))
+        Ok(())
+    })
 }
 
 /// An 8-bit sRGB value, as the PNG writer encodes it; non-finite values are black.

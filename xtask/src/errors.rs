@@ -13,7 +13,7 @@
 //! or `--report FILE`.
 
 use crate::common::{self, take_flag, take_value, SuiteScene};
-use crate::converge::{colour, plot_err, register_font};
+use crate::converge::{colour, log_log_plot, plot_err, register_font};
 use anyhow::{anyhow, bail, Context, Result};
 use caustic_render::{Image, Integrator, Observer, PassReport, RenderOptions, MIN_ESTIMATE_PASSES};
 use plotters::prelude::*;
@@ -319,29 +319,8 @@ fn plot_scene(path: &Path, name: &str, runs: &[MethodRun]) -> Result<()> {
     if x0 == f64::MAX || y0 == f64::MAX {
         bail!("{name}: no estimates to plot");
     }
-    let (x0, x1, y0, y1) = (x0 / 1.2, x1 * 1.2, y0 / 1.5, y1 * 1.5);
-    let (w, h) = (900u32, 560u32);
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{name}: estimated (dashed) and measured relMSE"), ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
-            .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("seconds (2 threads)")
-            .y_desc("relMSE")
-            .x_labels(8)
-            .y_labels(8)
-            .label_style(("sans-serif", 15))
-            .y_label_formatter(&|v| format!("{v:.0e}"))
-            .draw()
-            .map_err(plot_err)?;
+    let (x, y) = ((x0 / 1.2, x1 * 1.2), (y0 / 1.5, y1 * 1.5));
+    log_log_plot(path, &format!("{name}: estimated (dashed) and measured relMSE"), x, y, |chart| {
         for r in runs {
             let c = colour(&r.method);
             let measured: Vec<(f64, f64)> =
@@ -355,18 +334,8 @@ fn plot_scene(path: &Path, name: &str, runs: &[MethodRun]) -> Result<()> {
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
             chart.draw_series(DashedLineSeries::new(estimated, 6, 4, c.stroke_width(2))).map_err(plot_err)?;
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 16))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(plot_err)?;
-        root.present().map_err(plot_err)?;
-    }
-    image::save_buffer(path, &buf, w, h, image::ExtendedColorType::Rgb8)
-        .with_context(|| format!("cannot write {}", path.display()))
+        Ok(())
+    })
 }
 
 /// The smallest and largest ratio estimated / measured over the points from pass `MIN_ESTIMATE_PASSES` on.

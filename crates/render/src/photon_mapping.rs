@@ -242,14 +242,17 @@ impl<'a> Core<'a> {
         }
     }
 
-    /// Per pixel, one pass's estimate sum_j w_j l_j over the pixel's points and its bias estimate sum_j w_j b_j,
-    /// from each point's `sample(j)` = (l_j, b_j), and the pixel's squared radius, the mean of its points' `r2(j)`
-    /// weighted by their throughput.
+    /// Per pixel, one pass's estimate sum_j w_j l_j over the pixel's points and its bias estimate sum_j w_j b_j, from
+    /// each point's flux sum `phi[j]` and moment sum `moment[j]` gathered with the squared radius `r2(j)` from the
+    /// pass's `photons` (l = [`pppm_pass_radiance`], b = [`pass_bias`]), and the pixel's squared radius, the mean of
+    /// its points' weighted by their throughput.
     fn pass_samples(
         &self,
         out: &mut PixelPass,
-        sample: impl Fn(usize) -> ([f64; 3], [f64; 3]),
+        phi: &[[f64; 3]],
+        moment: &[[f64; 3]],
         r2: impl Fn(usize) -> f64,
+        photons: u64,
     ) {
         let p = &self.points;
         let n = p.direct.len();
@@ -265,13 +268,14 @@ impl<'a> Core<'a> {
             let px = p.pixel[j] as usize;
             let w = p.weight[j];
             let w = [w.r as f64, w.g as f64, w.b as f64];
-            let (l, b) = sample(j);
+            let r2 = r2(j);
+            let (l, b) = (pppm_pass_radiance(phi[j], r2, photons), pass_bias(phi[j], moment[j], r2, photons));
             for c in 0..3 {
                 out.x[px][c] += w[c] * l[c];
                 out.beta[px][c] += w[c] * b[c];
             }
             let lw = w[0] + w[1] + w[2];
-            out.r2w[px] += lw * r2(j);
+            out.r2w[px] += lw * r2;
             out.lw[px] += lw;
         }
     }
@@ -507,14 +511,8 @@ impl Progressive for Ppm<'_> {
                 // This pass's estimate at each point, l = Phi / (pi R^2 M), at the radius it gathered with, and
                 // its bias; ppm's estimate is the photon-weighted mean of these (caustic_estimator's `error`).
                 let (_, phi) = c.gatherer.last_pass();
-                let moment = c.gatherer.last_moments();
                 let r2 = &e.r2_before;
-                let k = 1.0 / (std::f64::consts::PI * emitted.max(1) as f64);
-                let sample = |j: usize| {
-                    let l = if r2[j] > 0.0 { phi[j].map(|v| v * k / r2[j]) } else { [0.0; 3] };
-                    (l, pass_bias(phi[j], moment[j], r2[j], emitted))
-                };
-                c.pass_samples(&mut e.scratch, sample, |j| r2[j]);
+                c.pass_samples(&mut e.scratch, phi, c.gatherer.last_moments(), |j| r2[j], emitted);
                 let (scratch, m) = (&e.scratch, emitted as f64);
                 e.bias.add_pass(m, |i| scratch.samples(i, m).1);
                 if emitted == self.full_pass {
@@ -635,10 +633,7 @@ impl Progressive for Pppm<'_> {
         }
         if let Some(e) = &mut self.errors {
             // The image is the plain mean of the pass images: every pass weighs 1.
-            let (phi, moment) = (&self.phi, &e.moment);
-            let sample =
-                |j: usize| (pppm_pass_radiance(phi[j], r2, emitted), pass_bias(phi[j], moment[j], r2, emitted));
-            c.pass_samples(&mut e.scratch, sample, |_| r2);
+            c.pass_samples(&mut e.scratch, &self.phi, &e.moment, |_| r2, emitted);
             let (scratch, m) = (&e.scratch, emitted as f64);
             e.noise.add_pass(1.0, |i| scratch.samples(i, m).0);
             e.bias.add_pass(1.0, |i| scratch.samples(i, m).1);
@@ -758,13 +753,7 @@ impl Pm<'_> {
                     c.gatherer.gather_moments(centres, normals, r2, f, photons, &mut m, &mut phi, &mut e.moment);
                     // The batch's estimate and bias at every point, at the fixed radius: pm's estimate is their
                     // photon-weighted mean, as ppm's is of its passes'.
-                    let moment = &e.moment;
-                    let k = 1.0 / (std::f64::consts::PI * emitted.max(1) as f64);
-                    let sample = |j: usize| {
-                        let l = if r2[j] > 0.0 { phi[j].map(|v| v * k / r2[j]) } else { [0.0; 3] };
-                        (l, pass_bias(phi[j], moment[j], r2[j], emitted))
-                    };
-                    c.pass_samples(&mut e.scratch, sample, |j| r2[j]);
+                    c.pass_samples(&mut e.scratch, &phi, &e.moment, |j| r2[j], emitted);
                     let (scratch, w) = (&e.scratch, emitted as f64);
                     e.noise.add_pass(w, |i| scratch.samples(i, w).0);
                     e.bias.add_pass(w, |i| scratch.samples(i, w).1);

@@ -66,9 +66,8 @@ pub struct Sppm<'a> {
     nonfinite: u64,
     /// For the error estimate, per pixel: the series of pass estimates x_k = direct_k + Phi_k / (pi R_k^2 M_k),
     /// whose spread is the pixel's noise, and the series of the passes' bias estimates.
-    errors: Option<(PassSeries, PassSeries)>,
-    /// This pass's moment sums per pixel, for the bias estimate.
-    moment: Option<Vec<[f64; 3]>>,
+    /// The third member is this pass's moment sums per pixel.
+    errors: Option<(PassSeries, PassSeries, Vec<[f64; 3]>)>,
 }
 
 impl<'a> Sppm<'a> {
@@ -101,8 +100,7 @@ impl<'a> Sppm<'a> {
             camera_paths: 0,
             deposited: 0,
             nonfinite: 0,
-            errors: options.error_estimate.then(|| (PassSeries::new(n, false), PassSeries::new(n, false))),
-            moment: options.error_estimate.then(Vec::new),
+            errors: options.error_estimate.then(|| (PassSeries::new(n, false), PassSeries::new(n, false), Vec::new())),
         }
     }
 
@@ -153,7 +151,7 @@ impl Progressive for Sppm<'_> {
         let v = &self.visible;
         let wf = &v.weight_f;
         let photons = std::slice::from_ref(&self.photons);
-        match &mut self.moment {
+        match self.errors.as_mut().map(|e| &mut e.2) {
             None => {
                 self.gatherer.gather(&v.position, &v.normal, &self.pass_r2.r2, wf, photons, &mut self.m, &mut self.phi)
             }
@@ -172,7 +170,7 @@ impl Progressive for Sppm<'_> {
                 );
             }
         }
-        if let (Some((noise, bias)), Some(moment)) = (&mut self.errors, &self.moment) {
+        if let Some((noise, bias, moment)) = &mut self.errors {
             // sppm's pixel is the mean of these pass estimates (its passes have equal photons), each from a new
             // camera sample, so the series' spread holds the pixel's sampling too; passes weigh alike (u = 1).
             let (v, phi, pass_r2) = (&self.visible, &self.phi, &self.pass_r2.r2);
@@ -235,7 +233,7 @@ impl Progressive for Sppm<'_> {
     }
 
     fn error_estimate(&self) -> Option<ErrorImage> {
-        let (noise, bias) = self.errors.as_ref()?;
+        let (noise, bias, _) = self.errors.as_ref()?;
         let mut e = series_error_image(noise, self.scene.camera.width, self.scene.camera.height)?;
         set_bias(&mut e, bias);
         Some(e)
