@@ -119,6 +119,12 @@ impl PassSeries {
         self.fitted
     }
 
+    /// Degrees of freedom of the noise estimate of [`PassSeries::pixel`]: the fitted passes less the parameters
+    /// fitted (the mean, and for a biased series the trend), zero before there is any.
+    pub fn noise_dof(&self) -> f64 {
+        (self.fitted as f64 - if self.biased { 2.0 } else { 1.0 }).max(0.0)
+    }
+
     /// Bytes of the per-pixel sums.
     pub fn bytes(&self) -> usize {
         self.len() * (std::mem::size_of::<[f64; 5]>() + 4 + std::mem::size_of::<[[f64; 3]; 4]>())
@@ -229,6 +235,32 @@ impl PassSeries {
     }
 }
 
+/// From this many degrees of freedom on, [`student_t_quantile`] is computed from its expansion in 1/dof.
+pub const T_EXPANSION_DOF: f64 = 64.0;
+
+/// The quantile of Student's t distribution with `dof` degrees of freedom at probability `p` in (0, 1): the factor
+/// of a confidence interval whose variance is estimated from `dof` degrees of freedom. Fractional `dof` (the
+/// Welch-Satterthwaite degrees of freedom of a sum of estimated variances) are allowed; an infinite `dof` gives the
+/// normal quantile, and a `dof` that is not positive NaN.
+pub fn student_t_quantile(p: f64, dof: f64) -> f64 {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    if dof.is_nan() || dof <= 0.0 {
+        return f64::NAN;
+    }
+    if dof >= T_EXPANSION_DOF {
+        // The Cornish-Fisher expansion in 1/dof (Abramowitz and Stegun 26.7.5); its first omitted term is below
+        // 1e-7 of the quantile from 64 degrees of freedom on, for p within 1e-6 of 0 or 1. statrs' inversion does
+        // not end for some very large dof.
+        let z = normal_quantile(p);
+        let (z2, n) = (z * z, dof);
+        return z
+            + z * (z2 + 1.0) / (4.0 * n)
+            + z * ((5.0 * z2 + 16.0) * z2 + 3.0) / (96.0 * n * n)
+            + z * (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) / (384.0 * n * n * n);
+    }
+    StudentsT::new(0.0, 1.0, dof).map_or(f64::NAN, |t| t.inverse_cdf(p))
+}
+
 /// The quantile of the standard normal distribution at probability `p` in (0, 1), by the rational approximation of
 /// Acklam (relative error below 1.2e-9); infinite at 0 and 1.
 pub fn normal_quantile(p: f64) -> f64 {
@@ -286,6 +318,38 @@ mod tests {
         assert!((normal_quantile(0.975) - 1.959963984540054).abs() < 1e-8);
         assert!((normal_quantile(0.001) + 3.090232306167813).abs() < 1e-8);
         assert!((normal_quantile(1e-10) + 6.361340902404056).abs() < 1e-7);
+    }
+
+    #[test]
+    fn t_quantiles_match_tabulated_values() {
+        // t_{0.95} and t_{0.995} for 1, 2, 3, 5, 10 and 30 degrees of freedom (the standard tables), and the exact
+        // quantiles of one and two degrees of freedom, tan(pi (p - 1/2)) and (2p - 1) / sqrt(2 p (1 - p)).
+        for (dof, q95, q995) in [
+            (1.0, 6.313752, 63.65674),
+            (2.0, 2.919986, 9.924843),
+            (3.0, 2.353363, 5.840909),
+            (5.0, 2.015048, 4.032143),
+            (10.0, 1.812461, 3.169273),
+            (30.0, 1.697261, 2.749996),
+        ] {
+            assert!((student_t_quantile(0.95, dof) - q95).abs() < 1e-5 * q95, "dof {dof}");
+            assert!((student_t_quantile(0.995, dof) - q995).abs() < 1e-5 * q995, "dof {dof}");
+            assert!((student_t_quantile(0.05, dof) + q95).abs() < 1e-5 * q95, "dof {dof}");
+        }
+        let p: f64 = 0.8;
+        assert!((student_t_quantile(p, 1.0) - (std::f64::consts::PI * (p - 0.5)).tan()).abs() < 1e-9);
+        assert!((student_t_quantile(p, 2.0) - (2.0 * p - 1.0) / (2.0 * p * (1.0 - p)).sqrt()).abs() < 1e-9);
+        // Between integers the quantile lies between its neighbours', and it tends to the normal one.
+        let q = student_t_quantile(0.95, 3.5);
+        assert!(q < student_t_quantile(0.95, 3.0) && q > student_t_quantile(0.95, 4.0));
+        assert!((student_t_quantile(0.95, 1e7) - normal_quantile(0.95)).abs() < 1e-6);
+        // The expansion and the inversion agree where one takes over from the other.
+        for p in [0.6, 0.95, 0.995, 0.9995] {
+            let (a, b) = (student_t_quantile(p, T_EXPANSION_DOF), student_t_quantile(p, T_EXPANSION_DOF - 1e-9));
+            assert!((a - b).abs() < 2e-6 * a, "p {p}: {a} against {b}");
+        }
+        assert_eq!(student_t_quantile(0.95, f64::INFINITY), normal_quantile(0.95));
+        assert!(student_t_quantile(0.95, 0.0).is_nan() && student_t_quantile(0.95, f64::NAN).is_nan());
     }
 
     #[test]

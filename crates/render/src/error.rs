@@ -3,7 +3,7 @@
 //! The estimator is documented in `docs/photon-mapping.md`, "Error estimates".
 
 use crate::Image;
-use caustic_estimator::normal_quantile;
+use caustic_estimator::{student_t_quantile, T_EXPANSION_DOF};
 use caustic_math::Rgb;
 
 /// Passes a render runs before its error estimate counts: the bias fit needs three, and a fourth gives its noise
@@ -26,6 +26,38 @@ pub struct ErrorImage {
     /// and pt, whose passes sample the pixel anew): a reference rendered with as many camera samples has about as
     /// much error of its own.
     pub sampling_variance: Vec<[f32; 3]>,
+    /// Degrees of freedom of the estimated pass noise (the part of `variance` that is not `sampling_variance`) and
+    /// of `bias_variance`; infinite when unknown.
+    pub noise_dof: f64,
+    /// Degrees of freedom of `sampling_variance`: the camera samples per pixel less one.
+    pub sampling_dof: f64,
+}
+
+/// Quantiles of Student's t distribution at one probability, tabulated below [`T_EXPANSION_DOF`] degrees of freedom
+/// in steps of 1/16 (a degree of freedom between steps takes the step below it, whose quantile is the larger), so
+/// that a bound per pixel costs a lookup.
+struct TQuantiles {
+    p: f64,
+    table: Vec<f64>,
+}
+
+impl TQuantiles {
+    const STEPS: f64 = 16.0;
+
+    fn new(p: f64) -> Self {
+        let n = ((T_EXPANSION_DOF - 1.0) * Self::STEPS) as usize;
+        let table = (0..n).map(|j| student_t_quantile(p, 1.0 + j as f64 / Self::STEPS)).collect();
+        Self { p, table }
+    }
+
+    /// The quantile at `dof` degrees of freedom; below one degree of freedom, the quantile at one.
+    fn at(&self, dof: f64) -> f64 {
+        if dof >= T_EXPANSION_DOF {
+            return student_t_quantile(self.p, dof);
+        }
+        let j = ((dof.max(1.0) - 1.0) * Self::STEPS).floor() as usize;
+        self.table[j.min(self.table.len() - 1)]
+    }
 }
 
 /// Fraction of pixels, those with the largest estimated errors, that [`ErrorImage::relmse`] leaves out, as the
@@ -43,6 +75,8 @@ impl ErrorImage {
             variance: vec![[0.0; 3]; n],
             bias_variance: vec![[0.0; 3]; n],
             sampling_variance: vec![[0.0; 3]; n],
+            noise_dof: f64::INFINITY,
+            sampling_dof: f64::INFINITY,
         }
     }
 
@@ -105,13 +139,27 @@ impl ErrorImage {
     }
 
     /// Per pixel a bound that the error stays below with probability `confidence`, per channel:
-    /// |bias| + z sqrt(variance + Var(bias)), z the two-sided normal quantile of `confidence`.
+    /// |bias| + t sqrt(variance + Var(bias)), t the two-sided quantile of Student's t distribution at `confidence`
+    /// for the Welch-Satterthwaite degrees of freedom of the variance, a sum of the pass noise (and the bias
+    /// estimate's noise) estimated from `noise_dof` degrees of freedom and the camera samples' spread estimated from
+    /// `sampling_dof`. With few of either the interval widens as it must: four camera samples give 3 degrees of
+    /// freedom, whose 90% quantile is 2.35 against the normal 1.64.
     pub fn bound(&self, confidence: f64) -> Vec<Rgb> {
-        let z = normal_quantile(0.5 + 0.5 * confidence) as f32;
+        use rayon::prelude::*;
+        let p = 0.5 + 0.5 * confidence;
+        let quantile = TQuantiles::new(p);
         (0..self.bias.len())
+            .into_par_iter()
             .map(|i| {
                 let c = |k: usize| {
-                    self.bias[i][k].abs() + z * (self.variance[i][k] + self.bias_variance[i][k]).max(0.0).sqrt()
+                    let vs = f64::from(self.sampling_variance[i][k].max(0.0));
+                    let vn = f64::from((self.variance[i][k] - self.sampling_variance[i][k]).max(0.0))
+                        + f64::from(self.bias_variance[i][k].max(0.0));
+                    let total = vs + vn;
+                    let share = |v: f64, dof: f64| if v > 0.0 && dof.is_finite() { v * v / dof } else { 0.0 };
+                    let denominator = share(vn, self.noise_dof) + share(vs, self.sampling_dof);
+                    let dof = if denominator > 0.0 { total * total / denominator } else { f64::INFINITY };
+                    self.bias[i][k].abs() + (quantile.at(dof) * total.sqrt()) as f32
                 };
                 Rgb::new(c(0), c(1), c(2))
             })

@@ -299,6 +299,7 @@ impl<'a> Core<'a> {
                 s[2] += w.b as f64 * l[2];
             }
             let k = spp as f64;
+            e.sampling_dof = k - 1.0;
             e.sampling_variance.par_iter_mut().zip(y.par_chunks(spp)).for_each(|(v, samples)| {
                 for c in 0..3 {
                     let mean = samples.iter().map(|s| s[c]).sum::<f64>() / k;

@@ -259,6 +259,7 @@ pub(crate) fn series_error_image(series: &PassSeries, width: u32, height: u32) -
         return None;
     }
     let mut e = ErrorImage::zero(width, height);
+    e.noise_dof = series.noise_dof();
     (e.bias.par_iter_mut(), e.variance.par_iter_mut(), e.bias_variance.par_iter_mut())
         .into_par_iter()
         .enumerate()
