@@ -52,7 +52,6 @@ struct TargetRun {
     passes: u64,
     estimated: f64,
     measured: f64,
-    sampling: Option<f64>,
 }
 
 /// The cost of the estimate on one scene: the median pass with it off and on, over interleaved renders.
@@ -114,8 +113,8 @@ fn measure_cost(scene: &SuiteScene) -> Result<Cost> {
 
 struct SceneResult {
     name: String,
-    /// Whether the reference is a ppm render, whose fixed camera samples err as the render's do.
-    ppm_reference: bool,
+    /// The reference's own estimated relMSE, recorded in its `reference.json` by `cargo xtask refs`.
+    reference_error: Option<f64>,
     runs: Vec<MethodRun>,
     targets: Vec<TargetRun>,
     plot: PathBuf,
@@ -285,7 +284,6 @@ fn measure_scene(
             result.stats.passes,
             if reached { "target reached" } else { "time cap" }
         );
-        let sampling = result.error.as_ref().map(|e| e.relmse_parts(&result.image).1);
         target_runs.push(TargetRun {
             target,
             method,
@@ -294,13 +292,15 @@ fn measure_scene(
             passes: result.stats.passes,
             estimated,
             measured,
-            sampling,
         });
     }
     let plot = out.join(format!("{}.png", scene.name));
     plot_scene(&plot, &scene.name, &runs)?;
-    let ppm_reference = scene.suite.reference.budget.method == "ppm";
-    Ok(SceneResult { name: scene.name.clone(), ppm_reference, runs, targets: target_runs, plot })
+    let reference_error = std::fs::read_to_string(scene.dir.join("reference.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["estimated_relmse"].as_f64());
+    Ok(SceneResult { name: scene.name.clone(), reference_error, runs, targets: target_runs, plot })
 }
 
 fn plot_scene(path: &Path, name: &str, runs: &[MethodRun]) -> Result<()> {
@@ -387,7 +387,7 @@ fn report(
     )?;
     writeln!(
         s,
-        "Camera samples: the part of the final estimate that is the spread of ppm's and pppm's fixed camera samples; the references of all but prism and rough-glass (sppm renders) are ppm renders with as many samples per pixel, so their own error holds about as much, which the measured relMSE adds to the render's. The last column divides the final estimate by the measured relMSE less that part, where the reference is a ppm render.\n"
+        "Camera samples: the part of the final estimate that is the spread of ppm's and pppm's fixed camera samples. Reference: the reference's own estimated relMSE, which its render recorded (`docs/references.md`; `-` for a reference made before it did); the errors of the image and of the reference add, so the last column divides the final estimate by the measured relMSE less the reference's.\n"
     )?;
     writeln!(
         s,
@@ -395,9 +395,11 @@ fn report(
     )?;
     writeln!(
         s,
-        "| scene | method | passes | estimated | measured | ratio min | ratio max | bound holds | verdict | camera samples | ratio, less the reference's samples |"
+        "| scene | method | passes | estimated | measured | ratio min | ratio max | bound holds | verdict | camera samples | reference | ratio, less the reference's error |"
     )?;
-    writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|")?;
+    writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|")?;
+    let less_reference =
+        |measured: f64, reference: Option<f64>| reference.filter(|&a| measured > a).map(|a| measured - a);
     for r in results {
         for m in &r.runs {
             let last = m.points.last();
@@ -412,15 +414,13 @@ fn report(
                 (true, false) => "bound too tight",
                 (false, false) => "ratio out of range, bound too tight",
             };
-            let corrected = match (last, m.sampling) {
-                (Some(p), Some(a)) if r.ppm_reference && a > 0.0 && p.measured > a => {
-                    format!("{:.2}", p.estimated / (p.measured - a))
-                }
-                _ => "-".into(),
-            };
+            let corrected = last
+                .and_then(|p| less_reference(p.measured, r.reference_error).map(|m| p.estimated / m))
+                .map_or("-".into(), |v| format!("{v:.2}"));
+            let reference = r.reference_error.map_or("-".into(), |a| format!("{a:.2e}"));
             writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {verdict} | {} | {corrected} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {verdict} | {} | {reference} | {corrected} |",
                 r.name,
                 m.method,
                 last.map_or("-".into(), |p| p.passes.to_string()),
@@ -441,7 +441,7 @@ fn report(
     )?;
     writeln!(
         s,
-        "| scene | method | target | stopped | seconds | passes | estimated | measured | measured / target | verdict | measured less the reference's samples, / target |"
+        "| scene | method | target | stopped | seconds | passes | estimated | measured | measured / target | verdict | measured less the reference's error, / target |"
     )?;
     writeln!(s, "|---|---|---:|---|---:|---:|---:|---:|---:|---|---:|")?;
     for r in results {
@@ -453,10 +453,8 @@ fn report(
             } else {
                 "error above target"
             };
-            let corrected = t
-                .sampling
-                .filter(|a| t.measured > *a)
-                .map_or("-".into(), |a| format!("{:.2}", (t.measured - a) / t.target));
+            let corrected =
+                less_reference(t.measured, r.reference_error).map_or("-".into(), |m| format!("{:.2}", m / t.target));
             writeln!(
                 s,
                 "| {} | {} | {} | {} | {:.1} | {} | {:.2e} | {:.2e} | {:.2} | {verdict} | {corrected} |",

@@ -32,6 +32,7 @@
 //! The sums are f64; twelve per channel triple and five scalars per pixel.
 
 use rayon::prelude::*;
+use statrs::function::erf::erfc;
 
 /// Pixels per parallel work item of [`PassSeries::add_pass`].
 const ADD_CHUNK: usize = 4096;
@@ -235,6 +236,71 @@ impl PassSeries {
     }
 }
 
+/// The expected mean of per-pixel squared errors after the `trim` fraction of pixels with the largest errors is left
+/// out, given each pixel's expected squared error `e[i]`: what a relMSE measured against an exact reference with
+/// that trim would read.
+///
+/// Trimming the pixels with the largest *expected* errors instead would not be the same: the measure leaves out the
+/// pixels whose *realised* error came out largest, and most of what it leaves out is the tail of pixels whose
+/// expected error is only moderate. Each pixel's realised error is modelled as `e[i] Z^2`, Z standard normal: one
+/// degree of freedom, because the three channels of a pixel share their photons and samples and err together.
+/// The threshold t with sum_i P(e_i Z^2 > t) = trim N is found by bisection, and the result is
+/// (sum_i e_i - sum_i E[e_i Z^2; e_i Z^2 > t]) / (N - trim N), using E[Z^2; Z^2 > s] = P(chi^2_3 > s).
+/// Pixels are grouped in bins of 1/16 of an octave of e, so that the cost is that of one pass over the pixels.
+/// Negative e[i] (an unbiased estimate can be) count in the sum and never in the tail.
+pub fn expected_trimmed_mean(e: &[f64], trim: f64) -> f64 {
+    let n = e.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let total: f64 = e.iter().sum();
+    let trimmed = (n as f64 * trim).floor();
+    let positive = || e.iter().copied().filter(|&x| x > 0.0 && x.is_finite());
+    let (lo, hi) = positive().fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+    if trimmed < 1.0 || hi <= 0.0 {
+        return total / n as f64;
+    }
+    const BINS_PER_OCTAVE: f64 = 16.0;
+    let octaves = (hi / lo).log2().min(2048.0);
+    let bins = (octaves * BINS_PER_OCTAVE).floor() as usize + 1;
+    let mut count = vec![0.0f64; bins];
+    let mut sum = vec![0.0f64; bins];
+    for x in positive() {
+        let b = (((x / lo).log2() * BINS_PER_OCTAVE).floor().max(0.0) as usize).min(bins - 1);
+        count[b] += 1.0;
+        sum[b] += x;
+    }
+    let groups: Vec<(f64, f64)> =
+        count.iter().zip(&sum).filter(|(c, _)| **c > 0.0).map(|(&c, &s)| (c, s / c)).collect();
+    // P(e Z^2 > t) and E[e Z^2; e Z^2 > t] for one pixel of expected error e.
+    let tail = |t: f64, x: f64| erfc((t / x * 0.5).sqrt());
+    let tail_mass = |t: f64, x: f64| {
+        let s = t / x;
+        x * (erfc((0.5 * s).sqrt()) + (2.0 * s / std::f64::consts::PI).sqrt() * (-0.5 * s).exp())
+    };
+    let above = |t: f64| groups.iter().map(|&(c, x)| c * tail(t, x)).sum::<f64>();
+    // The count above t falls from (nearly) every positive pixel at t -> 0 to none at t -> infinity.
+    let (mut a, mut b) = (lo * 1e-12, hi * 1e3);
+    if above(a) <= trimmed {
+        // Fewer positive pixels than are trimmed: the tail is all of their error.
+        return (total - groups.iter().map(|&(c, x)| c * x).sum::<f64>()).max(0.0) / (n as f64 - trimmed).max(1.0);
+    }
+    for _ in 0..100 {
+        let m = (a * b).sqrt();
+        if above(m) > trimmed {
+            a = m;
+        } else {
+            b = m;
+        }
+        if b <= a * (1.0 + 1e-9) {
+            break;
+        }
+    }
+    let t = (a * b).sqrt();
+    let mass: f64 = groups.iter().map(|&(c, x)| c * tail_mass(t, x)).sum();
+    (total - mass) / (n as f64 - trimmed)
+}
+
 /// From this many degrees of freedom on, [`student_t_quantile`] is computed from its expansion in 1/dof.
 pub const T_EXPANSION_DOF: f64 = 64.0;
 
@@ -318,6 +384,74 @@ mod tests {
         assert!((normal_quantile(0.975) - 1.959963984540054).abs() < 1e-8);
         assert!((normal_quantile(0.001) + 3.090232306167813).abs() < 1e-8);
         assert!((normal_quantile(1e-10) + 6.361340902404056).abs() < 1e-7);
+    }
+
+    /// A standard normal deviate from a splitmix64 stream, by Box-Muller.
+    fn normal(state: &mut u64) -> f64 {
+        let mut next = || {
+            *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = *state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (u, v) = (1.0 - next(), next());
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+
+    #[test]
+    fn expected_trimmed_mean_matches_trimmed_realised_errors() {
+        // Expected errors spread over six decades (log-normal), some negative as unbiased estimates are; each
+        // repetition realises every pixel's error as e Z^2 and trims the largest 0.1%, as the suite does.
+        let n = 50_000;
+        let mut state = 7u64;
+        let e: Vec<f64> = (0..n)
+            .map(|i| {
+                let x = (2.0 * normal(&mut state)).exp() * 1e-3;
+                if i % 10 == 0 {
+                    -0.1 * x
+                } else {
+                    x
+                }
+            })
+            .collect();
+        let keep = n - n / 1000;
+        let reps = 40;
+        let trims: Vec<f64> = (0..reps)
+            .map(|_| {
+                let mut x: Vec<f64> = e.iter().map(|&v| v.max(0.0) * normal(&mut state).powi(2)).collect();
+                x.select_nth_unstable_by(keep, f64::total_cmp);
+                x.truncate(keep);
+                x.iter().sum::<f64>() / keep as f64
+            })
+            .collect();
+        let mean = trims.iter().sum::<f64>() / reps as f64;
+        let sd = (trims.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (reps - 1) as f64).sqrt();
+        // The realised errors of the negative pixels are zero here, their estimates negative: the expectation
+        // counts them as they are, so compare the trimmed means with the negative estimates taken out of both.
+        let negative: f64 = e.iter().filter(|v| **v < 0.0).sum::<f64>() / keep as f64;
+        let expected = expected_trimmed_mean(&e, 0.001) - negative;
+        assert!((expected - mean).abs() <= 4.0 * sd / (reps as f64).sqrt(), "{expected} against {mean} +- {sd}");
+        // Trimming the pixels of largest expected error reads higher (the realised trim also takes the tails of
+        // the many moderate pixels), and the untrimmed mean higher still.
+        let mut by_expected = e.clone();
+        by_expected.select_nth_unstable_by(keep, f64::total_cmp);
+        let by_expected = by_expected[..keep].iter().sum::<f64>() / keep as f64 - negative;
+        let untrimmed = e.iter().map(|v| v.max(0.0)).sum::<f64>() / n as f64;
+        assert!(by_expected > 1.05 * mean && untrimmed > 1.2 * mean, "{by_expected} {mean} {untrimmed}");
+    }
+
+    #[test]
+    fn expected_trimmed_mean_of_few_or_no_pixels() {
+        assert_eq!(expected_trimmed_mean(&[], 0.001), 0.0);
+        // Under 1000 pixels nothing is trimmed.
+        assert!((expected_trimmed_mean(&[1.0, 2.0, -0.5], 0.001) - 2.5 / 3.0).abs() < 1e-15);
+        // All zero: zero.
+        assert_eq!(expected_trimmed_mean(&vec![0.0; 5000], 0.001), 0.0);
+        // Equal errors: the tail above the 99.9% point of Z^2 (10.83) holds P(chi^2_3 > 10.83) = 1.27% of the
+        // mass, so the trimmed mean is (1 - 0.0127) / 0.999 of it.
+        let m = expected_trimmed_mean(&vec![2.0; 100_000], 0.001);
+        assert!((m / 2.0 - (1.0 - 0.012_674) / 0.999).abs() < 2e-4, "{m}");
     }
 
     #[test]

@@ -25,7 +25,9 @@ mod gather;
 mod pppm;
 mod stats;
 
-pub use error::{normal_quantile, student_t_quantile, PassSample, PassSeries, PixelError, T_EXPANSION_DOF};
+pub use error::{
+    expected_trimmed_mean, normal_quantile, student_t_quantile, PassSample, PassSeries, PixelError, T_EXPANSION_DOF,
+};
 pub use gather::{accepts, Gatherer, Photon, MIN_NORMAL_COSINE, PHOTON_CHUNK};
 pub use pppm::{pppm_pass_radiance, pppm_radius2, PppmSchedule};
 pub use stats::{update_point, ProgressiveStats};

@@ -3,7 +3,7 @@
 //! The estimator is documented in `docs/photon-mapping.md`, "Error estimates".
 
 use crate::Image;
-use caustic_estimator::{student_t_quantile, T_EXPANSION_DOF};
+use caustic_estimator::{expected_trimmed_mean, student_t_quantile, T_EXPANSION_DOF};
 use caustic_math::Rgb;
 
 /// Passes a render runs before its error estimate counts: the bias fit needs three, and a fourth gives its noise
@@ -60,8 +60,8 @@ impl TQuantiles {
     }
 }
 
-/// Fraction of pixels, those with the largest estimated errors, that [`ErrorImage::relmse`] leaves out, as the
-/// suite's measured relMSE does.
+/// Fraction of pixels, those with the largest errors, that the suite's measured relMSE leaves out, and that
+/// [`ErrorImage::relmse`] therefore expects it to leave out.
 pub const TRIM_FRACTION: f64 = 0.001;
 
 impl ErrorImage {
@@ -81,47 +81,39 @@ impl ErrorImage {
     }
 
     /// The estimated relMSE of `image`: per pixel, the mean over channels of (bias^2 - Var(bias) + variance) /
-    /// (L^2 + 0.01), L the pixel's value (the reference is unknown), averaged over the pixels but the 0.1% with the
-    /// largest bias^2 + variance, as the suite leaves out the pixels with the largest errors. `bias^2 - Var(bias)`
-    /// is an unbiased estimate of the squared bias; it can be negative in a pixel, which is kept so that the mean
-    /// stays unbiased, and the result is clamped at zero.
+    /// (L^2 + 0.01), L the pixel's value (the reference is unknown), and over the pixels the mean that the suite's
+    /// measure would read, which leaves out the 0.1% of pixels whose error came out largest
+    /// ([`expected_trimmed_mean`]). `bias^2 - Var(bias)` is an unbiased estimate of the squared bias; it can be
+    /// negative in a pixel, which is kept so that the mean stays unbiased, and the result is clamped at zero.
     pub fn relmse(&self, image: &Image) -> f64 {
         self.relmse_parts(image).0
     }
 
-    /// [`ErrorImage::relmse`], and the part of it that the spread of the fixed camera samples contributes, over
-    /// the same pixels.
+    /// [`ErrorImage::relmse`], and the part of it that the spread of the fixed camera samples contributes (their
+    /// share of the untrimmed sum).
     pub fn relmse_parts(&self, image: &Image) -> (f64, f64) {
         use rayon::prelude::*;
-        // Per pixel (rank, estimate, camera-sample part): ranked by bias^2 + variance, which is never negative, so
-        // that trimming drops the pixels that are likely worst rather than keeping every one whose noisy bias term
-        // came out negative; the mean is taken of the unbiased estimate.
-        let mut e: Vec<(f64, f64, f64)> = (0..self.bias.len())
+        let (e, sampling): (Vec<f64>, Vec<f64>) = (0..self.bias.len())
             .into_par_iter()
             .map(|i| {
                 let l = image.pixels[i].to_array();
-                let (mut rank, mut estimate, mut sampling) = (0.0, 0.0, 0.0);
+                let (mut estimate, mut sampling) = (0.0, 0.0);
                 for c in 0..3 {
                     let (b, bv, v) =
                         (self.bias[i][c] as f64, self.bias_variance[i][c] as f64, self.variance[i][c] as f64);
                     let d = 3.0 * ((l[c] as f64).powi(2) + 0.01);
-                    rank += (b * b + v) / d;
                     estimate += (b * b - bv + v) / d;
                     sampling += self.sampling_variance[i][c] as f64 / d;
                 }
-                (rank, estimate, sampling)
+                (estimate, sampling)
             })
-            .collect();
+            .unzip();
         if e.is_empty() {
             return (0.0, 0.0);
         }
-        let keep = e.len() - ((e.len() as f64 * TRIM_FRACTION).floor() as usize);
-        if keep < e.len() {
-            e.select_nth_unstable_by(keep, |a, b| a.0.total_cmp(&b.0));
-            e.truncate(keep);
-        }
-        let n = keep.max(1) as f64;
-        ((e.iter().map(|x| x.1).sum::<f64>() / n).max(0.0), e.iter().map(|x| x.2).sum::<f64>() / n)
+        let estimate = expected_trimmed_mean(&e, TRIM_FRACTION).max(0.0);
+        let (sum_e, sum_s) = (e.iter().map(|x| x.max(0.0)).sum::<f64>(), sampling.iter().sum::<f64>());
+        (estimate, if sum_e > 0.0 { estimate * (sum_s / sum_e).min(1.0) } else { 0.0 })
     }
 
     /// Per pixel the standard deviation of the estimate.
