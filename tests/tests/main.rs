@@ -9,6 +9,7 @@ mod convergence;
 mod determinism;
 mod dielectrics;
 mod dispersion;
+mod edge;
 mod error_bound;
 mod geometry_robustness;
 mod gltf_external;
