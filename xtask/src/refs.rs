@@ -1,7 +1,9 @@
-//! `cargo xtask refs [SCENE...] [--seconds S]`: renders the reference image
-//! of each scene with the long budget its `suite.json` names, writes it as a
-//! half-float EXR beside the scene, and records how it was made in
-//! `reference.json`.
+//! `cargo xtask refs [SCENE...] [--seconds S] [--keep-cross-check]`: renders
+//! the reference image of each scene with the long budget its `suite.json`
+//! names, writes it as a half-float EXR beside the scene, and records how it
+//! was made, and the render's own estimate of its error, in `reference.json`.
+//! With `--keep-cross-check` the cross-check image already beside the scene
+//! is measured against the new reference instead of being rendered again.
 
 use crate::common::{self, take_value, Budget, SuiteScene};
 use anyhow::{anyhow, Result};
@@ -13,9 +15,10 @@ use std::time::Instant;
 pub fn run(args: &[String]) -> Result<()> {
     let mut args = args.to_vec();
     let seconds: Option<f64> = take_value(&mut args, "--seconds")?.map(|s| s.parse()).transpose()?;
+    let keep_cross = common::take_flag(&mut args, "--keep-cross-check");
     common::reject_options(&args)?;
     for scene in common::suite_scenes(&args)? {
-        make_reference(&scene, seconds)?;
+        make_reference(&scene, seconds, keep_cross)?;
     }
     write_index()
 }
@@ -28,13 +31,14 @@ pub fn write_index() -> Result<()> {
         "# Reference images\n\nEach reference scene keeps a long render beside it, `scenes/<name>/reference.exr` (half-float, PIZ-compressed), \
 made by `cargo xtask refs [SCENE]` with the budget in the scene's `suite.json`; `reference.json` records how. \
 The regression suite (`cargo xtask regress`) and the convergence report (`cargo xtask converge`) measure every image against it. \
+The estimated relMSE is the render's own estimate of its error (`docs/photon-mapping.md`, \"Error estimates\"): a measured relMSE far below it says nothing about the image measured. \
 This table is written by `cargo xtask refs`.\n\n\
-| scene | method | passes | photons | camera paths | seconds | threads | commit | cross-check |\n|---|---|---:|---:|---:|---:|---:|---|---|\n",
+| scene | method | samples per pixel | passes | photons | camera paths | seconds | threads | estimated relMSE | commit | cross-check |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|\n",
     );
     for scene in common::suite_scenes(&[])? {
         let path = scene.dir.join("reference.json");
         let Ok(text) = std::fs::read_to_string(&path) else {
-            writeln!(s, "| {} | (not made yet) | | | | | | | |", scene.name)?;
+            writeln!(s, "| {} | (not made yet) | | | | | | | | | |", scene.name)?;
             continue;
         };
         let v: serde_json::Value = serde_json::from_str(&text)?;
@@ -49,9 +53,13 @@ This table is written by `cargo xtask refs`.\n\n\
                 c["relmse_8x8_blocks_to_reference"].as_f64().unwrap_or(f64::NAN)
             )
         });
+        let pixels = v["resolution"][0].as_f64().unwrap_or(0.0) * v["resolution"][1].as_f64().unwrap_or(0.0);
+        let spp =
+            v["paths"].as_f64().filter(|_| pixels > 0.0).map_or("?".to_string(), |p| format!("{:.0}", p / pixels));
+        let estimated = v["estimated_relmse"].as_f64().map_or("-".to_string(), |e| format!("{e:.2e}"));
         writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {cross} |",
+            "| {} | {} | {spp} | {} | {} | {} | {} | {} | {estimated} | {} | {cross} |",
             scene.name,
             v["method"].as_str().unwrap_or("?"),
             v["passes"],
@@ -92,7 +100,12 @@ impl Observer for Progress {
     }
 }
 
-fn render_budget(scene: &SuiteScene, budget: &Budget, seconds: Option<f64>) -> Result<(Image, RenderStats)> {
+fn render_budget(
+    scene: &SuiteScene,
+    budget: &Budget,
+    seconds: Option<f64>,
+    estimate: bool,
+) -> Result<(Image, RenderStats)> {
     let loaded = scene.load()?;
     // A seed no regression check or convergence run uses, so that no image
     // shares its camera samples with the reference.
@@ -101,16 +114,18 @@ fn render_budget(scene: &SuiteScene, budget: &Budget, seconds: Option<f64>) -> R
         options.time = Some(s);
         options.passes = None;
     }
+    options.error_estimate = estimate;
     let mut progress = Progress::new(format!("{} {}", scene.name, budget.method));
     let out =
         caustic_render::render(&loaded, &options, &mut progress, &AtomicBool::new(false)).map_err(|e| anyhow!(e))?;
     Ok((out.image, out.stats))
 }
 
-fn make_reference(scene: &SuiteScene, seconds: Option<f64>) -> Result<()> {
+fn make_reference(scene: &SuiteScene, seconds: Option<f64>, keep_cross: bool) -> Result<()> {
     let recipe = &scene.suite.reference;
     eprintln!("{}: reference by {} ...", scene.name, recipe.budget.describe());
-    let (image, stats) = render_budget(scene, &recipe.budget, seconds)?;
+    let (image, stats) = render_budget(scene, &recipe.budget, seconds, true)?;
+    let estimated = stats.estimated_relmse.iter().rev().find_map(|e| *e);
     let path = scene.reference_file();
     caustic_render::output::write_exr_half(&path, &image).map_err(|e| anyhow!(e))?;
     let mut record = json!({
@@ -124,14 +139,39 @@ fn make_reference(scene: &SuiteScene, seconds: Option<f64>) -> Result<()> {
         "seed": stats.seed,
         "resolution": [stats.width, stats.height],
         "nonfinite_samples": stats.nonfinite_samples,
+        "estimated_relmse": estimated,
         "commit": common::commit(),
         "date": common::now(),
         "budget": recipe.budget,
     });
-    eprintln!("{}: wrote {} ({:.0} s, {} passes)", scene.name, path.display(), stats.seconds, stats.passes);
-    if let Some(cross) = &scene.suite.cross_check {
+    eprintln!(
+        "{}: wrote {} ({:.0} s, {} passes, estimated relMSE {})",
+        scene.name,
+        path.display(),
+        stats.seconds,
+        stats.passes,
+        estimated.map_or("-".to_string(), |e| format!("{e:.2e}"))
+    );
+    let old_record: Option<serde_json::Value> =
+        std::fs::read_to_string(scene.dir.join("reference.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let kept = old_record.as_ref().and_then(|r| r.get("cross_check")).cloned();
+    if let (true, Some(cross), Some(mut kept)) = (keep_cross, &scene.suite.cross_check, kept) {
+        let other_path = scene.dir.join(&cross.image);
+        let other = caustic_render::output::read_exr(&other_path).map_err(|e| anyhow!("{e}"))?;
+        let err = common::relmse(&other, &image)?;
+        let block_err = common::relmse(&common::downsample(&other, 8), &common::downsample(&image, 8))?;
+        eprintln!(
+            "{}: kept {} against the new reference: relMSE {err:.5}, over 8x8 blocks {block_err:.5}",
+            scene.name,
+            other_path.display()
+        );
+        kept["relmse_to_reference"] = json!(err);
+        kept["relmse_8x8_blocks_to_reference"] = json!(block_err);
+        kept["reference_mean_luminance"] = json!(image.mean().luminance());
+        record["cross_check"] = kept;
+    } else if let Some(cross) = &scene.suite.cross_check {
         eprintln!("{}: cross-check by {} ...", scene.name, cross.budget.describe());
-        let (other, other_stats) = render_budget(scene, &cross.budget, seconds)?;
+        let (other, other_stats) = render_budget(scene, &cross.budget, seconds, false)?;
         let other_path = scene.dir.join(&cross.image);
         caustic_render::output::write_exr_half(&other_path, &other).map_err(|e| anyhow!(e))?;
         let err = common::relmse(&other, &image)?;
