@@ -726,23 +726,30 @@ impl Gatherer {
                 (first, s)
             })
             .collect();
-        let keyed: Vec<Vec<(u64, u32)>> = slices
-            .par_iter()
-            .flat_map_iter(|&(first, s)| {
+        // The pairs are written in place, each piece of photons into its own range of `order` (counted first), so
+        // that no second copy of them is ever held.
+        let pieces: Vec<(u32, &[Photon])> = slices
+            .iter()
+            .flat_map(|&(first, s)| {
                 s.chunks(SORT_CHUNK).enumerate().map(move |(c, chunk)| (first + (c * SORT_CHUNK) as u32, chunk))
             })
-            .map(|(first, chunk)| {
-                chunk
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, ph)| domain.contains(ph.p))
-                    .map(|(k, ph)| (domain.key(ph.p), first + k as u32))
-                    .collect()
-            })
             .collect();
-        for part in keyed {
-            self.order.extend_from_slice(&part);
+        let counts: Vec<usize> =
+            pieces.par_iter().map(|(_, chunk)| chunk.iter().filter(|ph| domain.contains(ph.p)).count()).collect();
+        self.order.resize(counts.iter().sum(), (0, 0));
+        let mut ranges = Vec::with_capacity(pieces.len());
+        let mut rest = &mut self.order[..];
+        for &c in &counts {
+            let (range, tail) = std::mem::take(&mut rest).split_at_mut(c);
+            ranges.push(range);
+            rest = tail;
         }
+        pieces.par_iter().zip(ranges).for_each(|(&(first, chunk), range)| {
+            let inside = chunk.iter().enumerate().filter(|(_, ph)| domain.contains(ph.p));
+            for (slot, (k, ph)) in range.iter_mut().zip(inside) {
+                *slot = (domain.key(ph.p), first + k as u32);
+            }
+        });
         sort_pairs(&mut self.order, domain.key_bits(), &mut self.bucket_starts);
         let n = self.order.len();
         for v in self.sorted.arrays_mut() {
