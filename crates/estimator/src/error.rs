@@ -261,7 +261,10 @@ pub fn expected_trimmed_mean(e: &[f64], trim: f64) -> f64 {
         return total / n as f64;
     }
     const BINS_PER_OCTAVE: f64 = 16.0;
-    let octaves = (hi / lo).log2().min(2048.0);
+    // A pixel 1e12 times below the largest has no chance of a tail above the threshold; the smaller ones share the
+    // lowest bin, so that the bins, and each bisection step's work, stay under 640.
+    let lo = lo.max(hi * 1e-12);
+    let octaves = (hi / lo).log2();
     let bins = (octaves * BINS_PER_OCTAVE).floor() as usize + 1;
     let mut count = vec![0.0f64; bins];
     let mut sum = vec![0.0f64; bins];
