@@ -236,6 +236,9 @@ impl PassSeries {
     }
 }
 
+/// Pixels per chunk of the parallel passes of [`expected_trimmed_mean`].
+const TRIM_CHUNK: usize = 16384;
+
 /// The expected mean of per-pixel squared errors after the `trim` fraction of pixels with the largest errors is left
 /// out, given each pixel's expected squared error `e[i]`: what a relMSE measured against an exact reference with
 /// that trim would read.
@@ -253,10 +256,25 @@ pub fn expected_trimmed_mean(e: &[f64], trim: f64) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    let total: f64 = e.iter().sum();
+    // Every pass over the pixels runs in chunks of a fixed size whose partial results are combined in chunk order,
+    // so that the result does not depend on the number of threads.
+    let chunk = TRIM_CHUNK;
+    let positive = |x: f64| x > 0.0 && x.is_finite();
+    let parts: Vec<(f64, f64, f64)> = e
+        .par_chunks(chunk)
+        .map(|c| {
+            let total: f64 = c.iter().sum();
+            let (lo, hi) = c
+                .iter()
+                .copied()
+                .filter(|&x| positive(x))
+                .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+            (total, lo, hi)
+        })
+        .collect();
+    let total: f64 = parts.iter().map(|p| p.0).sum();
+    let (lo, hi) = parts.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p.1), b.max(p.2)));
     let trimmed = (n as f64 * trim).floor();
-    let positive = || e.iter().copied().filter(|&x| x > 0.0 && x.is_finite());
-    let (lo, hi) = positive().fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
     if trimmed < 1.0 || hi <= 0.0 {
         return total / n as f64;
     }
@@ -266,12 +284,25 @@ pub fn expected_trimmed_mean(e: &[f64], trim: f64) -> f64 {
     let lo = lo.max(hi * 1e-12);
     let octaves = (hi / lo).log2();
     let bins = (octaves * BINS_PER_OCTAVE).floor() as usize + 1;
+    let binned: Vec<(Vec<f64>, Vec<f64>)> = e
+        .par_chunks(chunk)
+        .map(|c| {
+            let (mut count, mut sum) = (vec![0.0f64; bins], vec![0.0f64; bins]);
+            for &x in c.iter().filter(|&&x| positive(x)) {
+                let b = (((x / lo).log2() * BINS_PER_OCTAVE).floor().max(0.0) as usize).min(bins - 1);
+                count[b] += 1.0;
+                sum[b] += x;
+            }
+            (count, sum)
+        })
+        .collect();
     let mut count = vec![0.0f64; bins];
     let mut sum = vec![0.0f64; bins];
-    for x in positive() {
-        let b = (((x / lo).log2() * BINS_PER_OCTAVE).floor().max(0.0) as usize).min(bins - 1);
-        count[b] += 1.0;
-        sum[b] += x;
+    for (c, s) in &binned {
+        for b in 0..bins {
+            count[b] += c[b];
+            sum[b] += s[b];
+        }
     }
     let groups: Vec<(f64, f64)> =
         count.iter().zip(&sum).filter(|(c, _)| **c > 0.0).map(|(&c, &s)| (c, s / c)).collect();
@@ -281,7 +312,10 @@ pub fn expected_trimmed_mean(e: &[f64], trim: f64) -> f64 {
         let s = t / x;
         x * (erfc((0.5 * s).sqrt()) + (2.0 * s / std::f64::consts::PI).sqrt() * (-0.5 * s).exp())
     };
-    let above = |t: f64| groups.iter().map(|&(c, x)| c * tail(t, x)).sum::<f64>();
+    // Groups are in increasing order of e; those below t / 400 have tails below erfc(sqrt(200)) ~ 1e-88 of their
+    // count and mass, and are skipped.
+    let from = |t: f64| groups.partition_point(|&(_, x)| x < t / 400.0);
+    let above = |t: f64| groups[from(t)..].iter().map(|&(c, x)| c * tail(t, x)).sum::<f64>();
     // The count above t falls from (nearly) every positive pixel at t -> 0 to none at t -> infinity.
     let (mut a, mut b) = (lo * 1e-12, hi * 1e3);
     if above(a) <= trimmed {
@@ -300,7 +334,7 @@ pub fn expected_trimmed_mean(e: &[f64], trim: f64) -> f64 {
         }
     }
     let t = (a * b).sqrt();
-    let mass: f64 = groups.iter().map(|&(c, x)| c * tail_mass(t, x)).sum();
+    let mass: f64 = groups[from(t)..].iter().map(|&(c, x)| c * tail_mass(t, x)).sum();
     (total - mass) / (n as f64 - trimmed)
 }
 

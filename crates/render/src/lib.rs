@@ -383,6 +383,12 @@ trait Progressive {
     fn error_estimate(&self) -> Option<ErrorImage> {
         None
     }
+
+    /// [`Progressive::error_estimate`] and [`Progressive::image`] together, which an integrator may compute at once.
+    fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
+        let e = self.error_estimate()?;
+        Some((e, self.image()))
+    }
 }
 
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
@@ -493,8 +499,7 @@ fn run_passes(
         let mut estimated = None;
         let mut image = None;
         if options.error_estimate {
-            if let Some(e) = integrator.error_estimate() {
-                let im = integrator.image();
+            if let Some((e, im)) = integrator.error_estimate_with_image() {
                 estimated = Some(e.relmse(&im));
                 image = Some(im);
             }

@@ -251,7 +251,7 @@ impl<'a> Core<'a> {
         out: &mut PixelPass,
         phi: &[[f64; 3]],
         moment: &[[f64; 3]],
-        r2: impl Fn(usize) -> f64,
+        r2: impl Fn(usize) -> f64 + Sync,
         photons: u64,
     ) {
         let p = &self.points;
@@ -264,56 +264,106 @@ impl<'a> Core<'a> {
             v.clear();
             v.resize(n, 0.0);
         }
-        for j in 0..p.position.len() {
-            let px = p.pixel[j] as usize;
+        // Two loops in point order, each over its own sums, so that both run at once and every sum adds in the
+        // order of one serial loop.
+        let weights = |j: usize| {
             let w = p.weight[j];
-            let w = [w.r as f64, w.g as f64, w.b as f64];
-            let r2 = r2(j);
-            let (l, b) = (pppm_pass_radiance(phi[j], r2, photons), pass_bias(phi[j], moment[j], r2, photons));
-            for c in 0..3 {
-                out.x[px][c] += w[c] * l[c];
-                out.beta[px][c] += w[c] * b[c];
-            }
-            let lw = w[0] + w[1] + w[2];
-            out.r2w[px] += lw * r2;
-            out.lw[px] += lw;
-        }
+            [w.r as f64, w.g as f64, w.b as f64]
+        };
+        let PixelPass { x, beta, r2w, lw } = out;
+        rayon::join(
+            || {
+                for j in 0..p.position.len() {
+                    let px = p.pixel[j] as usize;
+                    let w = weights(j);
+                    let r2 = r2(j);
+                    let l = pppm_pass_radiance(phi[j], r2, photons);
+                    for c in 0..3 {
+                        x[px][c] += w[c] * l[c];
+                    }
+                    let wsum = w[0] + w[1] + w[2];
+                    r2w[px] += wsum * r2;
+                    lw[px] += wsum;
+                }
+            },
+            || {
+                for j in 0..p.position.len() {
+                    let px = p.pixel[j] as usize;
+                    let w = weights(j);
+                    let b = pass_bias(phi[j], moment[j], r2(j), photons);
+                    for c in 0..3 {
+                        beta[px][c] += w[c] * b[c];
+                    }
+                }
+            },
+        );
     }
 
-    /// The error image of ppm and pppm: the pass series' bias and noise, plus the spread of each pixel's fixed
+    /// The error image of ppm and pppm (see [`Core::error_and_image`]).
+    fn error_image(&self, errors: &PointErrors, radiance: impl Fn(usize) -> [f64; 3] + Sync) -> Option<ErrorImage> {
+        self.error_and_image(errors, radiance).map(|(e, _)| e)
+    }
+
+    /// The error image of ppm and pppm, and the image [`Core::image`]: the pass series' bias and noise, plus the spread of each pixel's fixed
     /// camera samples, sum_s (Y_s - mean Y)^2 / (S (S - 1)) over its S samples, Y_s = S times the sample's
     /// emission plus its points' w_j L_j (zero with one sample per pixel: the spread is then unknown).
-    fn error_image(&self, errors: &PointErrors, radiance: impl Fn(usize) -> [f64; 3]) -> Option<ErrorImage> {
+    ///
+    /// The pass series' part runs beside one loop over the points, in point order, that sums both the image and
+    /// the camera samples, so that each point's radiance is evaluated once and every sum adds as a serial loop's.
+    fn error_and_image(
+        &self,
+        errors: &PointErrors,
+        radiance: impl Fn(usize) -> [f64; 3] + Sync,
+    ) -> Option<(ErrorImage, Image)> {
         let p = &self.points;
-        let mut e = crate::sppm::series_error_image(&errors.noise, p.width, p.height)?;
-        crate::sppm::set_bias(&mut e, &errors.bias);
         let spp = p.spp as usize;
-        if spp >= 2 && p.sample_direct.len() == p.direct.len() * spp {
-            let mut y: Vec<[f64; 3]> = p.sample_direct.iter().map(|d| [d.r as f64, d.g as f64, d.b as f64]).collect();
-            for j in 0..p.position.len() {
-                let l = radiance(j);
-                let w = p.weight[j];
-                let s = &mut y[p.pixel[j] as usize * spp + (p.sample[j] as usize % spp)];
-                s[0] += w.r as f64 * l[0];
-                s[1] += w.g as f64 * l[1];
-                s[2] += w.b as f64 * l[2];
-            }
+        let spread = spp >= 2 && p.sample_direct.len() == p.direct.len() * spp;
+        let (e, (acc, y)) = rayon::join(
+            || {
+                let mut e = crate::sppm::series_error_image(&errors.noise, p.width, p.height)?;
+                crate::sppm::set_bias(&mut e, &errors.bias);
+                Some(e)
+            },
+            || {
+                let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
+                let mut acc: Vec<[f64; 3]> = p.direct.iter().map(f64s).collect();
+                let mut y: Vec<[f64; 3]> = if spread { p.sample_direct.iter().map(f64s).collect() } else { Vec::new() };
+                for j in 0..p.position.len() {
+                    let l = radiance(j);
+                    let w = p.weight[j];
+                    let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
+                    let px = p.pixel[j] as usize;
+                    let a = &mut acc[px];
+                    (a[0], a[1], a[2]) = (a[0] + wl[0], a[1] + wl[1], a[2] + wl[2]);
+                    if spread {
+                        let s = &mut y[px * spp + (p.sample[j] as usize % spp)];
+                        (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
+                    }
+                }
+                (acc, y)
+            },
+        );
+        let mut e = e?;
+        if spread {
             let k = spp as f64;
             e.sampling_dof = k - 1.0;
-            e.sampling_variance.par_iter_mut().zip(y.par_chunks(spp)).for_each(|(v, samples)| {
-                for c in 0..3 {
-                    let mean = samples.iter().map(|s| s[c]).sum::<f64>() / k;
-                    let ss: f64 = samples.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
-                    v[c] = (ss / (k * (k - 1.0))) as f32;
-                }
-            });
-            for (v, s) in e.variance.iter_mut().zip(&e.sampling_variance) {
-                for c in 0..3 {
-                    v[c] += s[c];
-                }
-            }
+            (e.sampling_variance.par_iter_mut(), e.variance.par_iter_mut(), y.par_chunks(spp))
+                .into_par_iter()
+                .for_each(|(sv, v, samples)| {
+                    for c in 0..3 {
+                        let mean = samples.iter().map(|s| s[c]).sum::<f64>() / k;
+                        let ss: f64 = samples.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
+                        sv[c] = (ss / (k * (k - 1.0))) as f32;
+                        v[c] += sv[c];
+                    }
+                });
         }
-        Some(e)
+        let image = Image {
+            width: p.width,
+            height: p.height,
+            pixels: acc.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
+        };
+        Some((e, image))
     }
 
     fn finish_stats(&self, stats: &mut RenderStats) {
@@ -563,6 +613,11 @@ impl Progressive for Ppm<'_> {
         let e = self.errors.as_ref()?;
         self.core.error_image(e, |i| self.stats.radiance(i, self.core.n_emitted))
     }
+
+    fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
+        let e = self.errors.as_ref()?;
+        self.core.error_and_image(e, |i| self.stats.radiance(i, self.core.n_emitted))
+    }
 }
 
 /// Probabilistic progressive photon mapping.
@@ -652,6 +707,12 @@ impl Progressive for Pppm<'_> {
         let e = self.errors.as_ref()?;
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
         self.core.error_image(e, |i| self.sum[i].map(|v| v * inv))
+    }
+
+    fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
+        let e = self.errors.as_ref()?;
+        let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
+        self.core.error_and_image(e, |i| self.sum[i].map(|v| v * inv))
     }
 
     fn finish_stats(&self, stats: &mut RenderStats) {
@@ -840,6 +901,15 @@ impl Progressive for Pm<'_> {
         let e = self.errors.as_ref().filter(|_| self.gathered)?;
         let n_e = self.core.n_emitted.max(1) as f64;
         self.core.error_image(e, |i| {
+            let k = 1.0 / (std::f64::consts::PI * self.radius_stats.r2[i] * n_e);
+            self.tau[i].map(|t| t * k)
+        })
+    }
+
+    fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
+        let e = self.errors.as_ref().filter(|_| self.gathered)?;
+        let n_e = self.core.n_emitted.max(1) as f64;
+        self.core.error_and_image(e, |i| {
             let k = 1.0 / (std::f64::consts::PI * self.radius_stats.r2[i] * n_e);
             self.tau[i].map(|t| t * k)
         })
