@@ -54,11 +54,14 @@ struct TargetRun {
     measured: f64,
 }
 
-/// The cost of the estimate on one scene: the median pass with it off and on, over interleaved renders.
+/// The cost of the estimate on one scene: the median pass with it off and on, over interleaved renders, and the
+/// median over the pairs of renders (one off, then one on) of the ratio of their median passes, which a slow change
+/// of the machine's load moves less.
 struct Cost {
     scene: String,
     off: f64,
     on: f64,
+    pair_ratio: f64,
     passes: u64,
     reps: usize,
 }
@@ -68,14 +71,20 @@ const COST_SCENES: [&str; 2] = ["cornell-area", "torus-glass-cube"];
 
 /// Full ppm passes per render of the cost measurement, and renders per setting.
 const COST_PASSES: u64 = 9;
-const COST_REPS: usize = 3;
+const COST_REPS: usize = 5;
 
 /// Renders ppm with the estimate off and on, alternating, and takes the median of every render's passes after the
 /// first: the same passes, so the difference is what the estimate costs.
 fn measure_cost(scene: &SuiteScene) -> Result<Cost> {
     let loaded = scene.load()?;
     let (mut off, mut on) = (Vec::new(), Vec::new());
+    let mut ratios = Vec::new();
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
     for rep in 0..COST_REPS {
+        let mut pair = [0.0; 2];
         for estimate in [false, true] {
             eprintln!(
                 "{}: cost, render {} of {}, estimate {}",
@@ -96,16 +105,15 @@ fn measure_cost(scene: &SuiteScene) -> Result<Cost> {
                     .map_err(|e| anyhow!(e))?;
             let target = if estimate { &mut on } else { &mut off };
             target.extend_from_slice(&result.stats.pass_seconds[1..]);
+            pair[usize::from(estimate)] = median(&mut result.stats.pass_seconds[1..].to_vec());
         }
+        ratios.push(pair[1] / pair[0]);
     }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     Ok(Cost {
         scene: scene.name.clone(),
         off: median(&mut off),
         on: median(&mut on),
+        pair_ratio: median(&mut ratios),
         passes: COST_PASSES,
         reps: COST_REPS,
     })
@@ -186,11 +194,12 @@ pub fn run(args: &[String]) -> Result<()> {
         }
         for c in &costs {
             eprintln!(
-                "{}: median pass {:.3} s without the estimate, {:.3} s with it ({:+.1}%)",
+                "{}: median pass {:.3} s without the estimate, {:.3} s with it ({:+.1}%; median of the pairs' ratios {:+.1}%)",
                 c.scene,
                 c.off,
                 c.on,
-                100.0 * (c.on / c.off - 1.0)
+                100.0 * (c.on / c.off - 1.0),
+                100.0 * (c.pair_ratio - 1.0)
             );
         }
         if cost_only {
@@ -474,13 +483,21 @@ fn report(
         writeln!(s, "\n## What the estimate costs\n")?;
         writeln!(
             s,
-            "ppm with its default settings, {} full passes per render, renders with the estimate off and on alternating ({} of each); the median of all their passes but the first, side by side in one run.\n",
+            "ppm with its default settings, {} full passes per render, renders with the estimate off and on alternating ({} of each); the median of all their passes but the first, side by side in one run, and the median over the pairs of renders (one off, then one on) of the ratio of their median passes.\n",
             costs[0].passes, costs[0].reps
         )?;
-        writeln!(s, "| scene | pass without | pass with | cost |")?;
-        writeln!(s, "|---|---:|---:|---:|")?;
+        writeln!(s, "| scene | pass without | pass with | cost | cost, median of pairs |")?;
+        writeln!(s, "|---|---:|---:|---:|---:|")?;
         for c in costs {
-            writeln!(s, "| {} | {:.3} s | {:.3} s | {:+.1}% |", c.scene, c.off, c.on, 100.0 * (c.on / c.off - 1.0))?;
+            writeln!(
+                s,
+                "| {} | {:.3} s | {:.3} s | {:+.1}% | {:+.1}% |",
+                c.scene,
+                c.off,
+                c.on,
+                100.0 * (c.on / c.off - 1.0),
+                100.0 * (c.pair_ratio - 1.0)
+            )?;
         }
     }
     writeln!(s, "\n## Plots\n")?;

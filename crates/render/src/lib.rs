@@ -476,6 +476,8 @@ fn run_passes(
     // (seconds, estimated relMSE) after every pass with an estimate.
     let mut history: Vec<(f64, f64)> = Vec::new();
     let mut reached_target = false;
+    // Seconds spent on the error image and its relMSE after the passes.
+    let mut error_image_seconds = 0.0;
     loop {
         if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() || reached_target {
             break;
@@ -499,10 +501,12 @@ fn run_passes(
         let mut estimated = None;
         let mut image = None;
         if options.error_estimate {
+            let t1 = Instant::now();
             if let Some((e, im)) = integrator.error_estimate_with_image() {
                 estimated = Some(e.relmse(&im));
                 image = Some(im);
             }
+            error_image_seconds += t1.elapsed().as_secs_f64();
         }
         let seconds = t0.elapsed().as_secs_f64();
         model.add(work.photons, seconds);
@@ -557,6 +561,9 @@ fn run_passes(
     let error = if options.error_estimate { integrator.error_estimate() } else { None };
     stats.seconds = render_time(excluded);
     integrator.finish_stats(&mut stats);
+    if options.error_estimate {
+        stats.extra.insert("error_image_seconds".into(), error_image_seconds.into());
+    }
     if reached_target {
         stats.extra.insert("stopped_at_target_error".into(), true.into());
     }

@@ -164,6 +164,8 @@ struct Core<'a> {
     /// Seconds spent tracing photons, and estimating (grid, gather, update), over all passes.
     trace_seconds: f64,
     estimate_seconds: f64,
+    /// Of `estimate_seconds`, the seconds spent on the error estimate's per-pixel pass series.
+    error_series_seconds: f64,
 }
 
 impl<'a> Core<'a> {
@@ -196,6 +198,7 @@ impl<'a> Core<'a> {
             dropped_branches: eye_stats.dropped_branches,
             trace_seconds: 0.0,
             estimate_seconds: 0.0,
+            error_series_seconds: 0.0,
         }
     }
 
@@ -375,6 +378,9 @@ impl<'a> Core<'a> {
         stats.extra.insert("dropped_eye_branches".into(), self.dropped_branches.into());
         stats.extra.insert("photon_trace_seconds".into(), self.trace_seconds.into());
         stats.extra.insert("estimate_seconds".into(), self.estimate_seconds.into());
+        if self.error_series_seconds > 0.0 {
+            stats.extra.insert("error_series_seconds".into(), self.error_series_seconds.into());
+        }
     }
 }
 
@@ -561,6 +567,7 @@ impl Progressive for Ppm<'_> {
                 );
                 // This pass's estimate at each point, l = Phi / (pi R^2 M), at the radius it gathered with, and
                 // its bias; ppm's estimate is the photon-weighted mean of these (caustic_estimator's `error`).
+                let t1 = std::time::Instant::now();
                 let (_, phi) = c.gatherer.last_pass();
                 let r2 = &e.r2_before;
                 c.pass_samples(&mut e.scratch, phi, c.gatherer.last_moments(), |j| r2[j], emitted);
@@ -574,6 +581,7 @@ impl Progressive for Ppm<'_> {
                     // some of them still find no photon in a small pass), so its noise is taken from the model.
                     e.noise.add_unfitted(m, |i| scratch.samples(i, m).0);
                 }
+                c.error_series_seconds += t1.elapsed().as_secs_f64();
             }
         }
         c.estimate_seconds += t0.elapsed().as_secs_f64();
