@@ -21,7 +21,7 @@
 use caustic_math::{is_finite3, Rgb, Vec3};
 use rayon::prelude::*;
 
-use crate::stats::ProgressiveStats;
+use crate::stats::{update_point, ProgressiveStats};
 
 /// Photons per work item of the photon-centric search that earlier versions of the gather ran.
 ///
@@ -548,9 +548,9 @@ pub struct Gatherer {
     sorted: SortedPhotons,
     /// Scratch of the sort: where each bucket of the first radix digit starts.
     bucket_starts: Vec<usize>,
-    /// Photon counts of the last [`Gatherer::accumulate_pass`].
+    /// Photon counts of the last [`Gatherer::accumulate_pass_moments`].
     pass_m: Vec<u32>,
-    /// Flux sums of the last [`Gatherer::accumulate_pass`].
+    /// Flux sums of the last [`Gatherer::accumulate_pass_moments`].
     pass_phi: Vec<[f64; 3]>,
     /// Moment sums of the last [`Gatherer::accumulate_pass_moments`].
     pass_moment: Vec<[f64; 3]>,
@@ -586,6 +586,35 @@ impl Gatherer {
         out_phi: &mut [[f64; 3]],
     ) {
         self.gather_with::<false, P>(centres, normals, r2, factors, photons, out_m, out_phi, &mut []);
+    }
+
+    /// The photon counts M of [`Gatherer::gather`] alone, `out_m[i]` for point i, without the flux sums.
+    pub fn gather_counts<P: AsRef<[Photon]> + Sync>(
+        &mut self,
+        centres: &[Vec3],
+        normals: &[Vec3],
+        r2: &[f64],
+        photons: &[P],
+        out_m: &mut [u32],
+    ) {
+        let count = centres.len();
+        assert!(normals.len() == count && r2.len() == count, "one normal and one radius per point are required");
+        assert!(out_m.len() == count, "one output slot per point is required");
+        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
+        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
+        let Some(domain) = Domain::of_points(centres, r2) else {
+            out_m.fill(0);
+            self.clear_sorted();
+            return;
+        };
+        self.sort_photons(&domain, photons);
+        out_m.par_chunks_mut(POINT_CHUNK).enumerate().for_each(|(chunk, m)| {
+            let first = chunk * POINT_CHUNK;
+            for (k, m) in m.iter_mut().enumerate() {
+                let i = first + k;
+                *m = self.point_sums::<false>(&domain, centres[i], normals[i], r2[i], Rgb::WHITE).0;
+            }
+        });
     }
 
     /// [`Gatherer::gather`], and also `out_moment[i]`, an estimate of `factors[i]` * (sum over the accepted photons
@@ -642,7 +671,8 @@ impl Gatherer {
     /// Runs one full progressive pass: gathers `photons` at the current radii and applies
     /// N' = N + alpha M, R'^2 = R^2 (N + alpha M) / (N + M), tau' = (tau + Phi) R'^2 / R^2 to every point.
     ///
-    /// The per-pass counts and sums live in the gatherer, so a render loop needs no buffers of its own.
+    /// Each point is updated as soon as it is gathered, so no per-point counts and sums of the pass are held
+    /// (28 bytes a point); [`Gatherer::accumulate_pass_moments`] keeps them, for [`Gatherer::last_pass`].
     pub fn accumulate_pass<P: AsRef<[Photon]> + Sync>(
         &mut self,
         centres: &[Vec3],
@@ -652,7 +682,22 @@ impl Gatherer {
         photons: &[P],
         alpha: f64,
     ) {
-        self.accumulate_with::<false, P>(centres, normals, factors, stats, photons, alpha);
+        let count = centres.len();
+        assert!(normals.len() == count && stats.len() == count, "one normal and one radius per point are required");
+        assert!(factors.len() == count, "one factor per point is required");
+        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
+        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
+        // The pass's counts and sums are applied as they are found; the buffers of `last_pass` are not kept.
+        for v in [&mut self.pass_phi, &mut self.pass_moment] {
+            *v = Vec::new();
+        }
+        self.pass_m = Vec::new();
+        let Some(domain) = Domain::of_points(centres, &stats.r2) else {
+            self.clear_sorted();
+            return;
+        };
+        self.sort_photons(&domain, photons);
+        self.gather_and_update(&domain, centres, normals, factors, stats, alpha);
     }
 
     /// [`Gatherer::accumulate_pass`] that also keeps each point's moment sum of [`Gatherer::gather_moments`],
@@ -691,12 +736,13 @@ impl Gatherer {
         self.pass_moment = moment;
     }
 
-    /// The moment sums of the last [`Gatherer::accumulate_pass_moments`].
+    /// The moment sums of the last [`Gatherer::accumulate_pass_moments`] (empty after [`Gatherer::accumulate_pass`]).
     pub fn last_moments(&self) -> &[[f64; 3]] {
         &self.pass_moment
     }
 
-    /// The photon counts M and flux sums Phi of every point in the last [`Gatherer::accumulate_pass`].
+    /// The photon counts M and flux sums Phi of every point in the last [`Gatherer::accumulate_pass_moments`]
+    /// (empty after [`Gatherer::accumulate_pass`]).
     pub fn last_pass(&self) -> (&[u32], &[[f64; 3]]) {
         (&self.pass_m, &self.pass_phi)
     }
@@ -828,7 +874,6 @@ impl Gatherer {
         out_phi: &mut [[f64; 3]],
         out_moment: &mut [[f64; 3]],
     ) {
-        let sorted = &self.sorted;
         // Without moments there is no moment slot per point, and every chunk gets `None`.
         let chunks = out_m.len().div_ceil(POINT_CHUNK);
         let mut moment_chunks: Vec<Option<&mut [[f64; 3]]>> = if MOMENT {
@@ -845,25 +890,64 @@ impl Gatherer {
                 let first = chunk * POINT_CHUNK;
                 for k in 0..m.len() {
                     let i = first + k;
-                    let (c, r2) = (centres[i], r2[i]);
-                    let (mut count, mut sum, mut moment) = (0u32, [0.0f64; 3], [0.0f64; 3]);
-                    if let Some(radius) = padded_radius(c, r2) {
-                        let test = PointTest::new(c, normals[i], r2);
-                        for (start, end) in self.runs_of_box(domain, c, radius).iter().flatten() {
-                            let (n, s, q) = test.sum_run::<MOMENT>(sorted.run(*start, *end));
-                            count += n;
-                            for a in 0..3 {
-                                sum[a] += s[a];
-                                moment[a] += q[a];
-                            }
-                        }
-                    }
-                    let f = [f64::from(factors[i].r), f64::from(factors[i].g), f64::from(factors[i].b)];
+                    let (count, p, q) = self.point_sums::<MOMENT>(domain, centres[i], normals[i], r2[i], factors[i]);
                     m[k] = count;
-                    phi[k] = [sum[0] * f[0], sum[1] * f[1], sum[2] * f[2]];
+                    phi[k] = p;
                     if let Some(mom) = mom.as_mut() {
-                        mom[k] = [moment[0] * f[0], moment[1] * f[1], moment[2] * f[2]];
+                        mom[k] = q;
                     }
+                }
+            });
+    }
+
+    /// Point (c, n, r2)'s photon count M, and its flux sum Phi and moment sum (when `MOMENT`) times `factor`.
+    #[inline]
+    fn point_sums<const MOMENT: bool>(
+        &self,
+        domain: &Domain,
+        c: Vec3,
+        n: Vec3,
+        r2: f64,
+        factor: Rgb,
+    ) -> (u32, [f64; 3], [f64; 3]) {
+        let (mut count, mut sum, mut moment) = (0u32, [0.0f64; 3], [0.0f64; 3]);
+        if let Some(radius) = padded_radius(c, r2) {
+            let test = PointTest::new(c, n, r2);
+            for (start, end) in self.runs_of_box(domain, c, radius).iter().flatten() {
+                let (k, s, q) = test.sum_run::<MOMENT>(self.sorted.run(*start, *end));
+                count += k;
+                for a in 0..3 {
+                    sum[a] += s[a];
+                    moment[a] += q[a];
+                }
+            }
+        }
+        let f = [f64::from(factor.r), f64::from(factor.g), f64::from(factor.b)];
+        (count, [sum[0] * f[0], sum[1] * f[1], sum[2] * f[2]], [moment[0] * f[0], moment[1] * f[1], moment[2] * f[2]])
+    }
+
+    /// Gathers every point at its current radius and applies the progressive update to it at once, in parallel over
+    /// chunks of points, so that no per-point counts and sums of the pass are kept.
+    fn gather_and_update(
+        &self,
+        domain: &Domain,
+        centres: &[Vec3],
+        normals: &[Vec3],
+        factors: &[Rgb],
+        stats: &mut ProgressiveStats,
+        alpha: f64,
+    ) {
+        let ProgressiveStats { n, r2, tau } = stats;
+        n.par_chunks_mut(POINT_CHUNK)
+            .zip(r2.par_chunks_mut(POINT_CHUNK))
+            .zip(tau.par_chunks_mut(POINT_CHUNK))
+            .enumerate()
+            .for_each(|(chunk, ((n, r2), tau))| {
+                let first = chunk * POINT_CHUNK;
+                for k in 0..n.len() {
+                    let i = first + k;
+                    let (m, phi, _) = self.point_sums::<false>(domain, centres[i], normals[i], r2[k], factors[i]);
+                    update_point(&mut n[k], &mut r2[k], &mut tau[k], f64::from(m), phi, alpha);
                 }
             });
     }

@@ -171,7 +171,7 @@ fn photons_from_the_other_side_or_a_perpendicular_wall_do_not_count() {
 }
 
 #[test]
-fn accumulate_pass_equals_separate_steps() {
+fn accumulate_pass_equals_separate_steps_and_gather_counts_counts_alike() {
     let mut rng = SplitMix64::new(99);
     let mut points = random_points(&mut rng, 300);
     let mut manual = points.stats.clone();
@@ -182,10 +182,14 @@ fn accumulate_pass_equals_separate_steps() {
     for _ in 0..8 {
         let photons = random_photons(&mut rng, 2000);
         let (c, n, f) = (&points.centres, &points.normals, &points.factors);
+        let r2_before = manual.r2.clone();
         gatherer.accumulate_pass(c, n, f, &mut points.stats, &[&photons], 0.6);
         manual_gatherer.gather(c, n, &manual.r2, f, &[&photons], &mut m, &mut phi);
         manual.update_all(&m, &phi, 0.6);
         assert_eq!(points.stats, manual);
+        let mut counts = vec![u32::MAX; 300];
+        Gatherer::new().gather_counts(c, n, &r2_before, &[&photons], &mut counts);
+        assert_eq!(counts, m, "gather_counts counts as gather does");
     }
     let reached = points.stats.n.iter().filter(|&&n| n > 0.0).count();
     assert!(reached > 200, "only {reached} points gathered photons");

@@ -484,16 +484,7 @@ impl<'a> Ppm<'a> {
         let c = &mut self.core;
         let n = c.points.position.len();
         let mut m = vec![0u32; n];
-        let mut phi = vec![[0.0f64; 3]; n];
-        c.gatherer.gather(
-            &c.points.position,
-            &c.points.normal,
-            &self.stats.r2,
-            &c.points.f,
-            c.tracer.chunks(),
-            &mut m,
-            &mut phi,
-        );
+        c.gatherer.gather_counts(&c.points.position, &c.points.normal, &self.stats.r2, c.tracer.chunks(), &mut m);
         let (w, h) = (c.points.width as usize, c.points.height as usize);
         let mut count = vec![0.0f64; w * h];
         let mut area = vec![0.0f64; w * h];
