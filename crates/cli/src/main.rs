@@ -33,8 +33,28 @@ fn input_error(msg: impl Into<String>) -> anyhow::Error {
     anyhow!(InputError(msg.into()))
 }
 
+/// Fixes glibc's threshold above which an allocation gets its own mapping at 128 KiB, its initial value.
+///
+/// By default glibc raises the threshold to the size of every mapped block that is freed, up to 32 MiB, so that
+/// later buffers of a few megabytes (a pass's photon arrays, the eye pass's rows) come from the heaps of the
+/// threads instead, which keep the pages of freed blocks. Setting it explicitly turns that off: the peak resident
+/// set of `caustic render scenes/cornell-point/scene.toml --passes 3` fell from 340-365 MB to 288-292 MB (two runs
+/// each with `GLIBC_TUNABLES=glibc.malloc.mmap_threshold=131072`, which does the same), at the same speed.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[allow(unsafe_code)]
+fn fix_mmap_threshold() {
+    // SAFETY: mallopt only sets a parameter of the allocator, and runs before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn fix_mmap_threshold() {}
+
 fn main() -> ExitCode {
     let started = std::time::Instant::now();
+    fix_mmap_threshold();
     // A panic inside a scene loader is caught at the loader's boundary and
     // reported as an error naming the file, so the default report (a panic
     // message and a backtrace hint) would only confuse; elsewhere it stays.

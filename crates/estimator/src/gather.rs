@@ -282,6 +282,12 @@ impl Domain {
         (level, lo.map(|v| v >> level), hi.map(|v| v >> level))
     }
 
+    /// Raises `coarse` until a key has at most `bits` bits, so that a key and a photon index share one u64; the
+    /// points of the finer levels then scan that level's larger cells, which costs time, never correctness.
+    fn limit_key_bits(&mut self, bits: u32) {
+        self.coarse = self.coarse.max(GRID_BITS.saturating_sub(bits / 3));
+    }
+
     /// Bits of a key: three per axis and level from `coarse` up.
     #[inline]
     fn key_bits(&self) -> u32 {
@@ -540,8 +546,11 @@ fn f32_at_least(x: f64) -> f32 {
 /// it the factor path throughput times BSDF, is the same for every photon of the point.
 #[derive(Clone, Debug, Default)]
 pub struct Gatherer {
-    /// (Morton key, photon index) of every photon inside the domain, sorted; the binary searches read its keys.
-    order: Vec<(u64, u32)>,
+    /// Morton key << `index_bits` | photon index, of every photon inside the domain, sorted; the binary searches read
+    /// its keys. One u64 a photon rather than a (key, index) pair of 16 bytes.
+    order: Vec<u64>,
+    /// Bits of the photon index in `order`.
+    index_bits: u32,
     /// `top[t]` is the first sorted position whose key has `t` in its [`TOP_BITS`] high bits.
     top: Vec<u32>,
     /// The photons in sorted order.
@@ -602,7 +611,7 @@ impl Gatherer {
         assert!(out_m.len() == count, "one output slot per point is required");
         let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
         assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
-        let Some(domain) = Domain::of_points(centres, r2) else {
+        let Some(domain) = self.domain(centres, r2, total) else {
             out_m.fill(0);
             self.clear_sorted();
             return;
@@ -657,7 +666,7 @@ impl Gatherer {
         assert!(out_m.len() == count && out_phi.len() == count, "one output slot per point is required");
         let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
         assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
-        let Some(domain) = Domain::of_points(centres, r2) else {
+        let Some(domain) = self.domain(centres, r2, total) else {
             out_m.fill(0);
             out_phi.fill([0.0; 3]);
             out_moment.fill([0.0; 3]);
@@ -692,7 +701,7 @@ impl Gatherer {
             *v = Vec::new();
         }
         self.pass_m = Vec::new();
-        let Some(domain) = Domain::of_points(centres, &stats.r2) else {
+        let Some(domain) = self.domain(centres, &stats.r2, total) else {
             self.clear_sorted();
             return;
         };
@@ -747,6 +756,19 @@ impl Gatherer {
         (&self.pass_m, &self.pass_phi)
     }
 
+    /// The domain of the points, with keys short enough to share a u64 with the index of one of `photons` photons.
+    fn domain(&mut self, centres: &[Vec3], r2: &[f64], photons: usize) -> Option<Domain> {
+        let mut domain = Domain::of_points(centres, r2)?;
+        self.index_bits = (usize::BITS - photons.saturating_sub(1).leading_zeros()).max(1);
+        domain.limit_key_bits(64 - self.index_bits);
+        Some(domain)
+    }
+
+    /// Frees every buffer; the next gather allocates them again.
+    pub fn release(&mut self) {
+        *self = Self::default();
+    }
+
     fn clear_sorted(&mut self) {
         self.order.clear();
         for v in self.sorted.arrays_mut() {
@@ -772,6 +794,7 @@ impl Gatherer {
                 (first, s)
             })
             .collect();
+        let index_bits = self.index_bits;
         // The pairs are written in place, each piece of photons into its own range of `order` (counted first), so
         // that no second copy of them is ever held.
         let pieces: Vec<(u32, &[Photon])> = slices
@@ -782,7 +805,7 @@ impl Gatherer {
             .collect();
         let counts: Vec<usize> =
             pieces.par_iter().map(|(_, chunk)| chunk.iter().filter(|ph| domain.contains(ph.p)).count()).collect();
-        self.order.resize(counts.iter().sum(), (0, 0));
+        self.order.resize(counts.iter().sum(), 0);
         let mut ranges = Vec::with_capacity(pieces.len());
         let mut rest = &mut self.order[..];
         for &c in &counts {
@@ -793,10 +816,10 @@ impl Gatherer {
         pieces.par_iter().zip(ranges).for_each(|(&(first, chunk), range)| {
             let inside = chunk.iter().enumerate().filter(|(_, ph)| domain.contains(ph.p));
             for (slot, (k, ph)) in range.iter_mut().zip(inside) {
-                *slot = (domain.key(ph.p), first + k as u32);
+                *slot = domain.key(ph.p) << index_bits | u64::from(first + k as u32);
             }
         });
-        sort_pairs(&mut self.order, domain.key_bits(), &mut self.bucket_starts);
+        sort_keys(&mut self.order, domain.key_bits() + index_bits, &mut self.bucket_starts);
         let n = self.order.len();
         for v in self.sorted.arrays_mut() {
             v.resize(n, 0.0);
@@ -807,6 +830,7 @@ impl Gatherer {
             &slices[at].1[(j - slices[at].0) as usize]
         };
         let order = &self.order;
+        let index_mask = (1u64 << index_bits) - 1;
         s.x.par_chunks_mut(SORT_CHUNK)
             .zip(s.y.par_chunks_mut(SORT_CHUNK))
             .zip(s.z.par_chunks_mut(SORT_CHUNK))
@@ -819,7 +843,7 @@ impl Gatherer {
             .enumerate()
             .for_each(|(c, ((((((((x, y), z), nx), ny), nz), fr), fg), fb))| {
                 for k in 0..x.len() {
-                    let j = order[c * SORT_CHUNK + k].1;
+                    let j = (order[c * SORT_CHUNK + k] & index_mask) as u32;
                     let ph = photon(j);
                     (x[k], y[k], z[k]) = (ph.p.x, ph.p.y, ph.p.z);
                     (nx[k], ny[k], nz[k]) = (ph.n.x, ph.n.y, ph.n.z);
@@ -832,8 +856,8 @@ impl Gatherer {
         self.top.clear();
         self.top.resize(tops + 1, n as u32);
         let mut t = 0usize;
-        for (at, &(key, _)) in self.order.iter().enumerate() {
-            let bucket = (key >> shift) as usize;
+        for (at, &packed) in self.order.iter().enumerate() {
+            let bucket = (packed >> index_bits >> shift) as usize;
             while t <= bucket {
                 self.top[t] = at as u32;
                 t += 1;
@@ -854,7 +878,8 @@ impl Gatherer {
         if key & ((1 << shift) - 1) == 0 {
             return lo;
         }
-        lo + self.order[lo..hi].partition_point(|&(k, _)| k < key)
+        let first = key << self.index_bits;
+        lo + self.order[lo..hi].partition_point(|&packed| packed < first)
     }
 
     /// Computes, in parallel over points, M_i and Phi_i over the photons of the cells of point i's level that its
@@ -992,14 +1017,14 @@ impl Gatherer {
     }
 }
 
-/// Sorts distinct (key, index) pairs with keys below 2^`bits`: an in-place distribution by the key's top
-/// [`RADIX_BITS`] bits (American flag sort), then each bucket sorted on its own, in parallel.
+/// Sorts distinct keys below 2^`bits`: an in-place distribution by their top [`RADIX_BITS`] bits (American flag
+/// sort), then each bucket sorted on its own, in parallel.
 ///
-/// The pairs are distinct, so the sorted order is unique and independent of the number of threads.
-fn sort_pairs(pairs: &mut [(u64, u32)], bits: u32, starts: &mut Vec<usize>) {
+/// The keys are distinct, so the sorted order is unique and independent of the number of threads.
+fn sort_keys(pairs: &mut [u64], bits: u32, starts: &mut Vec<usize>) {
     let shift = bits.saturating_sub(RADIX_BITS);
     let buckets = 1usize << (bits - shift);
-    let digit = |p: &(u64, u32)| (p.0 >> shift) as usize;
+    let digit = |p: &u64| (*p >> shift) as usize;
     starts.clear();
     starts.resize(buckets + 1, 0);
     for p in pairs.iter() {

@@ -18,7 +18,7 @@
 //! grazing rays and edges.
 
 // Calling a C library is unsafe by nature. This module is the one place in
-// the workspace allowed to do it; each unsafe block says what it relies on.
+// the workspace allowed to do it, besides the CLI's one call of mallopt; each unsafe block says what it relies on.
 #![allow(unsafe_code)]
 
 use caustic_math::Vec3;

@@ -169,7 +169,9 @@ struct Core<'a> {
 }
 
 impl<'a> Core<'a> {
-    fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
+    /// The core, and every point's automatic initial radius squared ([`scaled_radii`]); the pixel footprints they
+    /// come from are then dropped, and so are the points' sample indices unless the error estimate needs them.
+    fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> (Self, Vec<f64>) {
         let eye = EyeSettings {
             spp: s.spp,
             max_depth: s.max_depth,
@@ -178,13 +180,18 @@ impl<'a> Core<'a> {
         };
         let (mut points, eye_stats) = trace_measurement_points(scene, &eye);
         points.sort_spatially();
+        let radii = scaled_radii(scene, &points, s);
+        points.footprint = Vec::new();
+        if !options.error_estimate {
+            points.sample = Vec::new();
+        }
         let photon_settings = PhotonSettings {
             photons_per_pass: s.photons_per_pass,
             max_depth: s.max_depth,
             rr_depth: 0,
             seed: options.seed,
         };
-        Self {
+        let core = Self {
             scene,
             points,
             tracer: PhotonTracer::default(),
@@ -199,7 +206,8 @@ impl<'a> Core<'a> {
             trace_seconds: 0.0,
             estimate_seconds: 0.0,
             error_series_seconds: 0.0,
-        }
+        };
+        (core, radii)
     }
 
     /// Traces photon pass `pass` into the tracer's chunks, [`Core::photons`].
@@ -369,6 +377,12 @@ impl<'a> Core<'a> {
         Some((e, image))
     }
 
+    /// Frees the last pass's photons and the gather's copy of them, once no more passes will run.
+    fn release_photons(&mut self) {
+        self.tracer.release();
+        self.gatherer.release();
+    }
+
     fn finish_stats(&self, stats: &mut RenderStats) {
         stats.photons_emitted = self.n_emitted;
         stats.nonfinite_samples = self.nonfinite;
@@ -458,8 +472,7 @@ pub struct Ppm<'a> {
 
 impl<'a> Ppm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
-        let core = Core::new(scene, options, s);
-        let mut r2 = scaled_radii(scene, &core.points, s);
+        let (core, mut r2) = Core::new(scene, options, s);
         let pilot = (s.radius.is_none() && s.radius_rule == RadiusRule::Density).then(|| r2.clone());
         if pilot.is_some() {
             r2.iter_mut().for_each(|r| *r *= PILOT_SCALE * PILOT_SCALE);
@@ -584,14 +597,18 @@ impl Progressive for Ppm<'_> {
         self.core.image(|i| self.stats.radiance(i, self.core.n_emitted))
     }
 
+    fn finish(&mut self) {
+        self.core.release_photons();
+    }
+
     fn finish_stats(&self, stats: &mut RenderStats) {
         self.core.finish_stats(stats);
         stats.paths_traced = self.core.eye_paths;
-        let r: Vec<f64> = self.stats.r2.iter().map(|r2| r2.sqrt()).collect();
-        if !r.is_empty() {
-            let mean = r.iter().sum::<f64>() / r.len() as f64;
+        let count = self.stats.r2.len();
+        if count > 0 {
+            let mean = self.stats.r2.iter().map(|r2| r2.sqrt()).sum::<f64>() / count as f64;
             stats.extra.insert("mean_radius".into(), mean.into());
-            let n_mean = self.stats.n.iter().sum::<f64>() / r.len() as f64;
+            let n_mean = self.stats.n.iter().sum::<f64>() / count as f64;
             stats.extra.insert("mean_photon_count".into(), n_mean.into());
         }
     }
@@ -636,8 +653,7 @@ pub struct Pppm<'a> {
 
 impl<'a> Pppm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
-        let core = Core::new(scene, options, s);
-        let mut radii = scaled_radii(scene, &core.points, s);
+        let (core, mut radii) = Core::new(scene, options, s);
         let r0_2 = if radii.is_empty() {
             1.0
         } else {
@@ -697,6 +713,10 @@ impl Progressive for Pppm<'_> {
         PassWork { paths: 0, photons: emitted }
     }
 
+    fn finish(&mut self) {
+        self.core.release_photons();
+    }
+
     fn image(&self) -> Image {
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
         self.core.image(|i| self.sum[i].map(|v| v * inv))
@@ -743,14 +763,14 @@ pub struct Pm<'a> {
 
 impl<'a> Pm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
-        let core = Core::new(scene, options, s);
+        let (core, radii) = Core::new(scene, options, s);
         let max_photons_stored = (s.max_photon_memory / std::mem::size_of::<Photon>() as u64) as usize;
         // One fixed radius per point: the automatic initial radius shrunk
         // as PPM's would be after the same number of photons, so that pm
         // and ppm compare at the same bandwidth.
         let passes_equiv = (s.pm_photons as f64 / s.photons_per_pass.max(1) as f64).max(1.0);
         let shrink = passes_equiv.powf(s.alpha - 1.0);
-        let r2: Vec<f64> = scaled_radii(scene, &core.points, s).iter().map(|r| r * shrink).collect();
+        let r2: Vec<f64> = radii.iter().map(|r| r * shrink).collect();
         let n = r2.len();
         Self {
             core,

@@ -134,6 +134,11 @@ impl<T: Send> PhotonTracer<T> {
     pub fn chunks(&self) -> &[Vec<T>] {
         &self.chunks
     }
+
+    /// Frees the per-chunk buffers; the next pass allocates them again.
+    pub fn release(&mut self) {
+        self.chunks = Vec::new();
+    }
 }
 
 /// Traces photon `j` of a pass: emission by power, then scattering with
