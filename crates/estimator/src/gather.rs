@@ -6,8 +6,9 @@
 //! two binary searches, so every level of a hierarchy of grids with cells of 2^k base cells is available at once,
 //! from one sorted copy.
 //! Every point, in parallel over fixed point chunks, picks the level whose cells are just large enough for its box
-//! c +- R to overlap at most two of them per axis, scans the photons of those at most eight cells, and sums the flux
-//! of those that pass the acceptance rule in sorted order.
+//! c +- R to overlap at most two of them per axis, and scans the photons of those at most eight cells, or of the at
+//! most four per axis of the next finer level when they cover less (they do unless the box spans four on every
+//! axis), and sums the flux of those that pass the acceptance rule in sorted order.
 //! The order is a function of the photons alone (ties in the Morton key are broken by photon index), and each
 //! point's sum depends only on its own inputs, so the sums are bit-identical for any number of threads.
 //!
@@ -938,12 +939,24 @@ impl Gatherer {
         let (mut count, mut sum, mut moment) = (0u32, [0.0f64; 3], [0.0f64; 3]);
         if let Some(radius) = padded_radius(c, r2) {
             let test = PointTest::new(c, n, r2);
-            for (start, end) in self.runs_of_box(domain, c, radius).iter().flatten() {
-                let (k, s, q) = test.sum_run::<MOMENT>(self.sorted.run(*start, *end));
+            let mut add = |start: usize, end: usize| {
+                let (k, s, q) = test.sum_run::<MOMENT>(self.sorted.run(start, end));
                 count += k;
                 for a in 0..3 {
                     sum[a] += s[a];
                     moment[a] += q[a];
+                }
+            };
+            let (level, lo, hi) = domain.cell_box(c, radius, domain.coarse);
+            if level > domain.coarse && self.finer_pays(domain, c, radius, level, lo, hi) {
+                let mut runs = [(0usize, 0usize); 64];
+                let k = self.runs_at_level(domain, c, radius, level - 1, &mut runs);
+                for &(start, end) in &runs[..k] {
+                    add(start, end);
+                }
+            } else {
+                for (start, end) in self.runs_of_box(domain, c, radius).iter().flatten() {
+                    add(*start, *end);
                 }
             }
         }
@@ -975,6 +988,68 @@ impl Gatherer {
                     update_point(&mut n[k], &mut r2[k], &mut tau[k], f64::from(m), phi, alpha);
                 }
             });
+    }
+
+    /// Whether the cells of `level - 1` that the box c +- radius overlaps cover less than its cells of `level` do
+    /// (`lo` to `hi` per axis): then they hold fewer photons to test, at the cost of more runs to find.
+    #[inline]
+    fn finer_pays(&self, domain: &Domain, c: Vec3, radius: f64, level: u32, lo: [u64; 3], hi: [u64; 3]) -> bool {
+        let c = c.to_array();
+        let fine = |a: usize| {
+            let l = domain.cell(a, f64::from(c[a]) - radius) >> (level - 1);
+            let h = domain.cell(a, f64::from(c[a]) + radius) >> (level - 1);
+            h - l + 1
+        };
+        let coarse = |a: usize| 2 * (hi[a] - lo[a] + 1);
+        fine(0) * fine(1) * fine(2) < coarse(0) * coarse(1) * coarse(2)
+    }
+
+    /// The sorted runs of the cells of `level` that the box c +- radius overlaps (at most four per axis), in
+    /// ascending key order, with runs that touch merged; returns how many it wrote to `runs`.
+    #[inline]
+    fn runs_at_level(
+        &self,
+        domain: &Domain,
+        c: Vec3,
+        radius: f64,
+        level: u32,
+        runs: &mut [(usize, usize); 64],
+    ) -> usize {
+        let c = c.to_array();
+        let lo = [0, 1, 2].map(|a| domain.cell(a, f64::from(c[a]) - radius) >> level);
+        let hi = [0, 1, 2].map(|a| domain.cell(a, f64::from(c[a]) + radius) >> level);
+        let shift = 3 * (level - domain.coarse);
+        // The box overlaps at most two cells of `level + 1` per axis, so at most four of `level`; the bounds below
+        // only keep the array's size evident.
+        let mut bases = [u64::MAX; 64];
+        let mut n = 0;
+        for z in lo[2]..=hi[2].min(lo[2] + 3) {
+            for y in lo[1]..=hi[1].min(lo[1] + 3) {
+                for x in lo[0]..=hi[0].min(lo[0] + 3) {
+                    bases[n] = morton(x, y, z) << shift;
+                    n += 1;
+                }
+            }
+        }
+        bases[..n].sort_unstable();
+        let width = 1u64 << shift;
+        let mut r = 0;
+        let mut b = 0;
+        while b < n {
+            let start = bases[b];
+            let mut end = start + width;
+            b += 1;
+            while b < n && bases[b] == end {
+                end += width;
+                b += 1;
+            }
+            let (s, e) = (self.lower_bound(domain, start), self.lower_bound(domain, end));
+            if s < e {
+                runs[r] = (s, e);
+                r += 1;
+            }
+        }
+        r
     }
 
     /// The sorted runs of the at most eight cells, at the smallest level whose cells the box c +- radius overlaps at
