@@ -407,7 +407,8 @@ impl PointTest {
     /// exact where the photons' flux does not vary with their distance from the point (photons of one light, which
     /// carry nearly equal flux), and one multiply-add per photon in the loop that decides most photons instead of
     /// the three of a weighted sum.
-    #[inline]
+    // Always inlined, so that the AVX2 clones of the per-point loops compile it with AVX2 (see `gather_chunk`).
+    #[inline(always)]
     fn sum_run<const MOMENT: bool>(&self, run: Run<'_>) -> (u32, [f64; 3], [f64; 3]) {
         if self.prefilter {
             if let Some(sums) = self.sum_run_prefiltered::<MOMENT>(run) {
@@ -438,7 +439,8 @@ impl PointTest {
     ///
     /// The loop has no branches, reads only contiguous f32 arrays and keeps its sums in lanes, so the compiler
     /// evaluates several photons at a time; an accepted photon adds its flux times one, a rejected one adds zero.
-    #[inline]
+    // Always inlined, so that the AVX2 clones of the per-point loops compile it with AVX2 (see `gather_chunk`).
+    #[inline(always)]
     fn sum_run_prefiltered<const MOMENT: bool>(&self, run: Run<'_>) -> Option<(u32, [f64; 3], [f64; 3])> {
         let l = run.x.len();
         let (x, y, z) = (&run.x[..l], &run.y[..l], &run.z[..l]);
@@ -620,10 +622,7 @@ impl Gatherer {
         self.sort_photons(&domain, photons);
         out_m.par_chunks_mut(POINT_CHUNK).enumerate().for_each(|(chunk, m)| {
             let first = chunk * POINT_CHUNK;
-            for (k, m) in m.iter_mut().enumerate() {
-                let i = first + k;
-                *m = self.point_sums::<false>(&domain, centres[i], normals[i], r2[i], Rgb::WHITE).0;
-            }
+            count_chunk(self, &domain, first, centres, normals, &r2[first..first + m.len()], m);
         });
     }
 
@@ -914,20 +913,14 @@ impl Gatherer {
             .enumerate()
             .for_each(|(chunk, ((m, phi), mom))| {
                 let first = chunk * POINT_CHUNK;
-                for k in 0..m.len() {
-                    let i = first + k;
-                    let (count, p, q) = self.point_sums::<MOMENT>(domain, centres[i], normals[i], r2[i], factors[i]);
-                    m[k] = count;
-                    phi[k] = p;
-                    if let Some(mom) = mom.as_mut() {
-                        mom[k] = q;
-                    }
-                }
+                let input = ChunkInput { gatherer: self, domain, first, centres, normals, factors };
+                gather_chunk::<MOMENT>(&input, &r2[first..first + m.len()], m, phi, mom.as_deref_mut());
             });
     }
 
     /// Point (c, n, r2)'s photon count M, and its flux sum Phi and moment sum (when `MOMENT`) times `factor`.
-    #[inline]
+    // Always inlined, so that the AVX2 clones of the per-point loops compile it with AVX2 (see `gather_chunk`).
+    #[inline(always)]
     fn point_sums<const MOMENT: bool>(
         &self,
         domain: &Domain,
@@ -939,24 +932,24 @@ impl Gatherer {
         let (mut count, mut sum, mut moment) = (0u32, [0.0f64; 3], [0.0f64; 3]);
         if let Some(radius) = padded_radius(c, r2) {
             let test = PointTest::new(c, n, r2);
-            let mut add = |start: usize, end: usize| {
+            let (level, lo, hi) = domain.cell_box(c, radius, domain.coarse);
+            let mut runs = [(0usize, 0usize); 64];
+            let k = if level > domain.coarse && self.finer_pays(domain, c, radius, level, lo, hi) {
+                self.runs_at_level(domain, c, radius, level - 1, &mut runs)
+            } else {
+                let mut k = 0;
+                for run in self.runs_of_box(domain, c, radius).iter().flatten() {
+                    runs[k] = *run;
+                    k += 1;
+                }
+                k
+            };
+            for &(start, end) in &runs[..k] {
                 let (k, s, q) = test.sum_run::<MOMENT>(self.sorted.run(start, end));
                 count += k;
                 for a in 0..3 {
                     sum[a] += s[a];
                     moment[a] += q[a];
-                }
-            };
-            let (level, lo, hi) = domain.cell_box(c, radius, domain.coarse);
-            if level > domain.coarse && self.finer_pays(domain, c, radius, level, lo, hi) {
-                let mut runs = [(0usize, 0usize); 64];
-                let k = self.runs_at_level(domain, c, radius, level - 1, &mut runs);
-                for &(start, end) in &runs[..k] {
-                    add(start, end);
-                }
-            } else {
-                for (start, end) in self.runs_of_box(domain, c, radius).iter().flatten() {
-                    add(*start, *end);
                 }
             }
         }
@@ -982,11 +975,8 @@ impl Gatherer {
             .enumerate()
             .for_each(|(chunk, ((n, r2), tau))| {
                 let first = chunk * POINT_CHUNK;
-                for k in 0..n.len() {
-                    let i = first + k;
-                    let (m, phi, _) = self.point_sums::<false>(domain, centres[i], normals[i], r2[k], factors[i]);
-                    update_point(&mut n[k], &mut r2[k], &mut tau[k], f64::from(m), phi, alpha);
-                }
+                let input = ChunkInput { gatherer: self, domain, first, centres, normals, factors };
+                update_chunk(&input, n, r2, tau, alpha);
             });
     }
 
@@ -1089,6 +1079,72 @@ impl Gatherer {
             }
         }
         runs
+    }
+}
+
+/// What the per-point loops of a chunk read besides their outputs: point `first + k` is the chunk's k-th.
+struct ChunkInput<'a> {
+    gatherer: &'a Gatherer,
+    domain: &'a Domain,
+    first: usize,
+    centres: &'a [Vec3],
+    normals: &'a [Vec3],
+    factors: &'a [Rgb],
+}
+
+// The per-point loops of the gathers below are each compiled twice, for the baseline x86-64 and for AVX2, and
+// dispatched at run time by the CPU's features (`multiversion`), so that the scan of a run of photons
+// ([`PointTest::sum_run`], always inlined into them with the functions it calls) takes eight photons per
+// instruction where the CPU can. The arithmetic is the same in both (no fused multiply-add), so the results are
+// bit-identical. Measured on `caustic render scenes/cornell-point/scene.toml --passes 3`: a build of the whole
+// program for x86-64-v3 estimated in 0.78 times the baseline's time, with tracing unchanged (docs/performance.md).
+
+/// M, Phi and, with `MOMENT`, the moment of every point of a chunk, at the radii `r2`.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn gather_chunk<'a, const MOMENT: bool>(
+    input: &ChunkInput<'a>,
+    r2: &[f64],
+    m: &mut [u32],
+    phi: &mut [[f64; 3]],
+    mut moment: Option<&mut [[f64; 3]]>,
+) {
+    let ChunkInput { gatherer, domain, first, centres, normals, factors } = *input;
+    for k in 0..m.len() {
+        let i = first + k;
+        let (count, p, q) = gatherer.point_sums::<MOMENT>(domain, centres[i], normals[i], r2[k], factors[i]);
+        m[k] = count;
+        phi[k] = p;
+        if let Some(moment) = moment.as_mut() {
+            moment[k] = q;
+        }
+    }
+}
+
+/// Gathers every point of a chunk at its radius and applies its progressive update.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn update_chunk<'a>(input: &ChunkInput<'a>, n: &mut [f64], r2: &mut [f64], tau: &mut [[f64; 3]], alpha: f64) {
+    let ChunkInput { gatherer, domain, first, centres, normals, factors } = *input;
+    for k in 0..n.len() {
+        let i = first + k;
+        let (m, phi, _) = gatherer.point_sums::<false>(domain, centres[i], normals[i], r2[k], factors[i]);
+        update_point(&mut n[k], &mut r2[k], &mut tau[k], f64::from(m), phi, alpha);
+    }
+}
+
+/// The photon count M of every point of a chunk, at the radii `r2`.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn count_chunk(
+    gatherer: &Gatherer,
+    domain: &Domain,
+    first: usize,
+    centres: &[Vec3],
+    normals: &[Vec3],
+    r2: &[f64],
+    m: &mut [u32],
+) {
+    for k in 0..m.len() {
+        let i = first + k;
+        m[k] = gatherer.point_sums::<false>(domain, centres[i], normals[i], r2[k], Rgb::WHITE).0;
     }
 }
 
