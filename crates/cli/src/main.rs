@@ -38,8 +38,10 @@ fn input_error(msg: impl Into<String>) -> anyhow::Error {
 /// By default glibc raises the threshold to the size of every mapped block that is freed, up to 32 MiB, so that
 /// later buffers of a few megabytes (a pass's photon arrays, the eye pass's rows) come from the heaps of the
 /// threads instead, which keep the pages of freed blocks. Setting it explicitly turns that off: the peak resident
-/// set of `caustic render scenes/cornell-point/scene.toml --passes 3` fell from 340-365 MB to 288-292 MB (two runs
-/// each with `GLIBC_TUNABLES=glibc.malloc.mmap_threshold=131072`, which does the same), at the same speed.
+/// set of `caustic render scenes/cornell-point/scene.toml --passes 3` fell from 340-365 MB to 282-284 MB (and was
+/// 285-293 MB at 1 MiB, 307 MB at 4 MiB). The cost: buffers that the error estimate allocates every pass are mapped
+/// afresh each time, and its error image on torus-glass-cube took 12-13.6 ms a pass against 8.2-9.2 ms with a
+/// threshold of 1 MiB or more; reusing those buffers would remove it.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 #[allow(unsafe_code)]
 fn fix_mmap_threshold() {
