@@ -66,6 +66,13 @@ struct Cost {
     reps: usize,
 }
 
+impl Cost {
+    /// The cost in percent of a pass, from the median passes and from the median of the pairs' ratios.
+    fn percentages(&self) -> (f64, f64) {
+        (100.0 * (self.on / self.off - 1.0), 100.0 * (self.pair_ratio - 1.0))
+    }
+}
+
 /// Scenes on which the cost of the estimate is measured.
 const COST_SCENES: [&str; 2] = ["cornell-area", "torus-glass-cube"];
 
@@ -193,13 +200,10 @@ pub fn run(args: &[String]) -> Result<()> {
             costs.push(measure_cost(&s)?);
         }
         for c in &costs {
+            let (cost, pairs) = c.percentages();
             eprintln!(
-                "{}: median pass {:.3} s without the estimate, {:.3} s with it ({:+.1}%; median of the pairs' ratios {:+.1}%)",
-                c.scene,
-                c.off,
-                c.on,
-                100.0 * (c.on / c.off - 1.0),
-                100.0 * (c.pair_ratio - 1.0)
+                "{}: median pass {:.3} s without the estimate, {:.3} s with it ({cost:+.1}%; median of the pairs' ratios {pairs:+.1}%)",
+                c.scene, c.off, c.on
             );
         }
         if cost_only {
@@ -489,15 +493,8 @@ fn report(
         writeln!(s, "| scene | pass without | pass with | cost | cost, median of pairs |")?;
         writeln!(s, "|---|---:|---:|---:|---:|")?;
         for c in costs {
-            writeln!(
-                s,
-                "| {} | {:.3} s | {:.3} s | {:+.1}% | {:+.1}% |",
-                c.scene,
-                c.off,
-                c.on,
-                100.0 * (c.on / c.off - 1.0),
-                100.0 * (c.pair_ratio - 1.0)
-            )?;
+            let (cost, pairs) = c.percentages();
+            writeln!(s, "| {} | {:.3} s | {:.3} s | {cost:+.1}% | {pairs:+.1}% |", c.scene, c.off, c.on)?;
         }
     }
     writeln!(s, "\n## Plots\n")?;

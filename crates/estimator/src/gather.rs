@@ -937,12 +937,7 @@ impl Gatherer {
             let k = if level > domain.coarse && self.finer_pays(domain, c, radius, level, lo, hi) {
                 self.runs_at_level(domain, c, radius, level - 1, &mut runs)
             } else {
-                let mut k = 0;
-                for run in self.runs_of_box(domain, c, radius).iter().flatten() {
-                    runs[k] = *run;
-                    k += 1;
-                }
-                k
+                self.runs_at_level(domain, c, radius, level, &mut runs)
             };
             for &(start, end) in &runs[..k] {
                 let (k, s, q) = test.sum_run::<MOMENT>(self.sorted.run(start, end));
@@ -994,8 +989,9 @@ impl Gatherer {
         fine(0) * fine(1) * fine(2) < coarse(0) * coarse(1) * coarse(2)
     }
 
-    /// The sorted runs of the cells of `level` that the box c +- radius overlaps (at most four per axis), in
-    /// ascending key order, with runs that touch merged; returns how many it wrote to `runs`.
+    /// The sorted runs of the cells of `level` that the box c +- radius overlaps (at most four per axis: the box's own
+    /// level, with at most two, or the next finer one), in ascending key order, with runs that touch merged; returns
+    /// how many it wrote to `runs`.
     #[inline]
     fn runs_at_level(
         &self,
@@ -1009,8 +1005,8 @@ impl Gatherer {
         let lo = [0, 1, 2].map(|a| domain.cell(a, f64::from(c[a]) - radius) >> level);
         let hi = [0, 1, 2].map(|a| domain.cell(a, f64::from(c[a]) + radius) >> level);
         let shift = 3 * (level - domain.coarse);
-        // The box overlaps at most two cells of `level + 1` per axis, so at most four of `level`; the bounds below
-        // only keep the array's size evident.
+        // The box overlaps at most two cells of its own level per axis, so at most four of the next finer one; the
+        // bounds below only keep the array's size evident.
         let mut bases = [u64::MAX; 64];
         let mut n = 0;
         for z in lo[2]..=hi[2].min(lo[2] + 3) {
@@ -1040,45 +1036,6 @@ impl Gatherer {
             }
         }
         r
-    }
-
-    /// The sorted runs of the at most eight cells, at the smallest level whose cells the box c +- radius overlaps at
-    /// most two of per axis, in ascending key order, with runs that touch merged.
-    #[inline]
-    fn runs_of_box(&self, domain: &Domain, c: Vec3, radius: f64) -> [Option<(usize, usize)>; 8] {
-        let (level, lo, hi) = domain.cell_box(c, radius, domain.coarse);
-        // Keys count cells of level `coarse`, so a cell of `level` spans 8^(level - coarse) of them.
-        let shift = 3 * (level - domain.coarse);
-        let mut bases = [u64::MAX; 8];
-        let mut n = 0;
-        for z in lo[2]..=hi[2] {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    bases[n] = morton(x, y, z) << shift;
-                    n += 1;
-                }
-            }
-        }
-        bases[..n].sort_unstable();
-        let width = 1u64 << shift;
-        let mut runs = [None; 8];
-        let mut r = 0;
-        let mut b = 0;
-        while b < n {
-            let start = bases[b];
-            let mut end = start + width;
-            b += 1;
-            while b < n && bases[b] == end {
-                end += width;
-                b += 1;
-            }
-            let (s, e) = (self.lower_bound(domain, start), self.lower_bound(domain, end));
-            if s < e {
-                runs[r] = Some((s, e));
-                r += 1;
-            }
-        }
-        runs
     }
 }
 
