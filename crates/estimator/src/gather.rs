@@ -267,7 +267,7 @@ impl Domain {
     }
 
     /// The level of the box c +- radius, the smallest at least `coarse` whose cells the box overlaps at most two of
-    /// per axis, with the box's first and last cell per axis at that level.
+    /// per axis, with the box's first and last base cell per axis (shift them by a level to get that level's cells).
     #[inline]
     fn cell_box(&self, c: Vec3, radius: f64, coarse: u32) -> (u32, [u64; 3], [u64; 3]) {
         let c = c.to_array();
@@ -280,7 +280,7 @@ impl Domain {
         while level < GRID_BITS && (0..3).any(|a| (hi[a] >> level) - (lo[a] >> level) > 1) {
             level += 1;
         }
-        (level, lo.map(|v| v >> level), hi.map(|v| v >> level))
+        (level, lo, hi)
     }
 
     /// Raises `coarse` until a key has at most `bits` bits, so that a key and a photon index share one u64; the
@@ -612,14 +612,10 @@ impl Gatherer {
         let count = centres.len();
         assert!(normals.len() == count && r2.len() == count, "one normal and one radius per point are required");
         assert!(out_m.len() == count, "one output slot per point is required");
-        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
-        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
-        let Some(domain) = self.domain(centres, r2, total) else {
+        let Some(domain) = self.prepare(centres, r2, photons) else {
             out_m.fill(0);
-            self.clear_sorted();
             return;
         };
-        self.sort_photons(&domain, photons);
         out_m.par_chunks_mut(POINT_CHUNK).enumerate().for_each(|(chunk, m)| {
             let first = chunk * POINT_CHUNK;
             count_chunk(self, &domain, first, centres, normals, &r2[first..first + m.len()], m);
@@ -664,16 +660,12 @@ impl Gatherer {
         assert!(normals.len() == count && r2.len() == count, "one normal and one radius per point are required");
         assert!(factors.len() == count, "one factor per point is required");
         assert!(out_m.len() == count && out_phi.len() == count, "one output slot per point is required");
-        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
-        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
-        let Some(domain) = self.domain(centres, r2, total) else {
+        let Some(domain) = self.prepare(centres, r2, photons) else {
             out_m.fill(0);
             out_phi.fill([0.0; 3]);
             out_moment.fill([0.0; 3]);
-            self.clear_sorted();
             return;
         };
-        self.sort_photons(&domain, photons);
         self.gather_points::<MOMENT>(&domain, centres, normals, r2, factors, out_m, out_phi, out_moment);
     }
 
@@ -694,18 +686,11 @@ impl Gatherer {
         let count = centres.len();
         assert!(normals.len() == count && stats.len() == count, "one normal and one radius per point are required");
         assert!(factors.len() == count, "one factor per point is required");
-        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
-        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
         // The pass's counts and sums are applied as they are found; the buffers of `last_pass` are not kept.
-        for v in [&mut self.pass_phi, &mut self.pass_moment] {
-            *v = Vec::new();
-        }
-        self.pass_m = Vec::new();
-        let Some(domain) = self.domain(centres, &stats.r2, total) else {
-            self.clear_sorted();
+        (self.pass_m, self.pass_phi, self.pass_moment) = (Vec::new(), Vec::new(), Vec::new());
+        let Some(domain) = self.prepare(centres, &stats.r2, photons) else {
             return;
         };
-        self.sort_photons(&domain, photons);
         self.gather_and_update(&domain, centres, normals, factors, stats, alpha);
     }
 
@@ -756,11 +741,22 @@ impl Gatherer {
         (&self.pass_m, &self.pass_phi)
     }
 
-    /// The domain of the points, with keys short enough to share a u64 with the index of one of `photons` photons.
-    fn domain(&mut self, centres: &[Vec3], r2: &[f64], photons: usize) -> Option<Domain> {
-        let mut domain = Domain::of_points(centres, r2)?;
-        self.index_bits = (usize::BITS - photons.saturating_sub(1).leading_zeros()).max(1);
+    /// The domain of the points, with keys short enough to share a u64 with the index of a photon, and the photons
+    /// sorted in it; `None`, with the sorted copy cleared, when no point can gather.
+    ///
+    /// # Panics
+    ///
+    /// Panics when there are more than `u32::MAX` photons.
+    fn prepare<P: AsRef<[Photon]> + Sync>(&mut self, centres: &[Vec3], r2: &[f64], photons: &[P]) -> Option<Domain> {
+        let total: usize = photons.iter().map(|p| p.as_ref().len()).sum();
+        assert!(total <= u32::MAX as usize, "at most u32::MAX photons fit in one pass");
+        let Some(mut domain) = Domain::of_points(centres, r2) else {
+            self.clear_sorted();
+            return None;
+        };
+        self.index_bits = (usize::BITS - total.saturating_sub(1).leading_zeros()).max(1);
         domain.limit_key_bits(64 - self.index_bits);
+        self.sort_photons(&domain, photons);
         Some(domain)
     }
 
@@ -933,12 +929,9 @@ impl Gatherer {
         if let Some(radius) = padded_radius(c, r2) {
             let test = PointTest::new(c, n, r2);
             let (level, lo, hi) = domain.cell_box(c, radius, domain.coarse);
+            let at = if level > domain.coarse && finer_pays(level, lo, hi) { level - 1 } else { level };
             let mut runs = [(0usize, 0usize); 64];
-            let k = if level > domain.coarse && self.finer_pays(domain, c, radius, level, lo, hi) {
-                self.runs_at_level(domain, c, radius, level - 1, &mut runs)
-            } else {
-                self.runs_at_level(domain, c, radius, level, &mut runs)
-            };
+            let k = self.runs_at_level(domain, at, lo, hi, &mut runs);
             for &(start, end) in &runs[..k] {
                 let (k, s, q) = test.sum_run::<MOMENT>(self.sorted.run(start, end));
                 count += k;
@@ -975,35 +968,19 @@ impl Gatherer {
             });
     }
 
-    /// Whether the cells of `level - 1` that the box c +- radius overlaps cover less than its cells of `level` do
-    /// (`lo` to `hi` per axis): then they hold fewer photons to test, at the cost of more runs to find.
-    #[inline]
-    fn finer_pays(&self, domain: &Domain, c: Vec3, radius: f64, level: u32, lo: [u64; 3], hi: [u64; 3]) -> bool {
-        let c = c.to_array();
-        let fine = |a: usize| {
-            let l = domain.cell(a, f64::from(c[a]) - radius) >> (level - 1);
-            let h = domain.cell(a, f64::from(c[a]) + radius) >> (level - 1);
-            h - l + 1
-        };
-        let coarse = |a: usize| 2 * (hi[a] - lo[a] + 1);
-        fine(0) * fine(1) * fine(2) < coarse(0) * coarse(1) * coarse(2)
-    }
-
-    /// The sorted runs of the cells of `level` that the box c +- radius overlaps (at most four per axis: the box's own
-    /// level, with at most two, or the next finer one), in ascending key order, with runs that touch merged; returns
-    /// how many it wrote to `runs`.
+    /// The sorted runs of the cells of `level` that the box with base cells `lo` to `hi` per axis overlaps (at most
+    /// four per axis: the box's own level, with at most two, or the next finer one), in ascending key order, with
+    /// runs that touch merged; returns how many it wrote to `runs`.
     #[inline]
     fn runs_at_level(
         &self,
         domain: &Domain,
-        c: Vec3,
-        radius: f64,
         level: u32,
+        lo: [u64; 3],
+        hi: [u64; 3],
         runs: &mut [(usize, usize); 64],
     ) -> usize {
-        let c = c.to_array();
-        let lo = [0, 1, 2].map(|a| domain.cell(a, f64::from(c[a]) - radius) >> level);
-        let hi = [0, 1, 2].map(|a| domain.cell(a, f64::from(c[a]) + radius) >> level);
+        let (lo, hi) = (lo.map(|v| v >> level), hi.map(|v| v >> level));
         let shift = 3 * (level - domain.coarse);
         // The box overlaps at most two cells of its own level per axis, so at most four of the next finer one; the
         // bounds below only keep the array's size evident.
@@ -1037,6 +1014,16 @@ impl Gatherer {
         }
         r
     }
+}
+
+/// Whether the cells of `level - 1` that a box with base cells `lo` to `hi` per axis overlaps cover less than its
+/// cells of `level` do: then they hold fewer photons to test, at the cost of more runs to find.
+#[inline]
+fn finer_pays(level: u32, lo: [u64; 3], hi: [u64; 3]) -> bool {
+    let cells = |a: usize, l: u32| (hi[a] >> l) - (lo[a] >> l) + 1;
+    let fine: u64 = (0..3).map(|a| cells(a, level - 1)).product();
+    let coarse: u64 = (0..3).map(|a| 2 * cells(a, level)).product();
+    fine < coarse
 }
 
 /// What the per-point loops of a chunk read besides their outputs: point `first + k` is the chunk's k-th.
@@ -1109,13 +1096,13 @@ fn count_chunk(
 /// sort), then each bucket sorted on its own, in parallel.
 ///
 /// The keys are distinct, so the sorted order is unique and independent of the number of threads.
-fn sort_keys(pairs: &mut [u64], bits: u32, starts: &mut Vec<usize>) {
+fn sort_keys(keys: &mut [u64], bits: u32, starts: &mut Vec<usize>) {
     let shift = bits.saturating_sub(RADIX_BITS);
     let buckets = 1usize << (bits - shift);
     let digit = |p: &u64| (*p >> shift) as usize;
     starts.clear();
     starts.resize(buckets + 1, 0);
-    for p in pairs.iter() {
+    for p in keys.iter() {
         starts[digit(p) + 1] += 1;
     }
     for b in 0..buckets {
@@ -1124,17 +1111,17 @@ fn sort_keys(pairs: &mut [u64], bits: u32, starts: &mut Vec<usize>) {
     let mut next: Vec<usize> = starts[..buckets].to_vec();
     for b in 0..buckets {
         while next[b] < starts[b + 1] {
-            let d = digit(&pairs[next[b]]);
+            let d = digit(&keys[next[b]]);
             if d == b {
                 next[b] += 1;
             } else {
-                pairs.swap(next[b], next[d]);
+                keys.swap(next[b], next[d]);
                 next[d] += 1;
             }
         }
     }
     let mut parts = Vec::with_capacity(buckets);
-    let mut rest = pairs;
+    let mut rest = keys;
     for b in 0..buckets {
         let (part, tail) = std::mem::take(&mut rest).split_at_mut(starts[b + 1] - starts[b]);
         if part.len() > 1 {

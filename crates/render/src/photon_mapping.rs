@@ -310,14 +310,10 @@ impl<'a> Core<'a> {
         );
     }
 
-    /// The error image of ppm and pppm (see [`Core::error_and_image`]).
-    fn error_image(&self, errors: &PointErrors, radiance: impl Fn(usize) -> [f64; 3] + Sync) -> Option<ErrorImage> {
-        self.error_and_image(errors, radiance).map(|(e, _)| e)
-    }
-
-    /// The error image of ppm and pppm, and the image [`Core::image`]: the pass series' bias and noise, plus the spread of each pixel's fixed
-    /// camera samples, sum_s (Y_s - mean Y)^2 / (S (S - 1)) over its S samples, Y_s = S times the sample's
-    /// emission plus its points' w_j L_j (zero with one sample per pixel: the spread is then unknown).
+    /// The error image of ppm, pppm and pm, and the image [`Core::image`]: the pass series' bias and noise, plus the
+    /// spread of each pixel's fixed camera samples, sum_s (Y_s - mean Y)^2 / (S (S - 1)) over its S samples,
+    /// Y_s = S times the sample's emission plus its points' w_j L_j (zero with one sample per pixel: the spread is
+    /// then unknown).
     ///
     /// The pass series' part runs beside one loop over the points, in point order, that sums both the image and
     /// the camera samples, so that each point's radiance is evaluated once and every sum adds as a serial loop's.
@@ -626,8 +622,7 @@ impl Progressive for Ppm<'_> {
     }
 
     fn error_estimate(&self) -> Option<ErrorImage> {
-        let e = self.errors.as_ref()?;
-        self.core.error_image(e, |i| self.stats.radiance(i, self.core.n_emitted))
+        self.error_estimate_with_image().map(|(e, _)| e)
     }
 
     fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
@@ -723,9 +718,7 @@ impl Progressive for Pppm<'_> {
     }
 
     fn error_estimate(&self) -> Option<ErrorImage> {
-        let e = self.errors.as_ref()?;
-        let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
-        self.core.error_image(e, |i| self.sum[i].map(|v| v * inv))
+        self.error_estimate_with_image().map(|(e, _)| e)
     }
 
     fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
@@ -917,12 +910,7 @@ impl Progressive for Pm<'_> {
 
     /// Once the map is gathered: the spread of its batches' estimates at the fixed radius, and their bias.
     fn error_estimate(&self) -> Option<ErrorImage> {
-        let e = self.errors.as_ref().filter(|_| self.gathered)?;
-        let n_e = self.core.n_emitted.max(1) as f64;
-        self.core.error_image(e, |i| {
-            let k = 1.0 / (std::f64::consts::PI * self.radius_stats.r2[i] * n_e);
-            self.tau[i].map(|t| t * k)
-        })
+        self.error_estimate_with_image().map(|(e, _)| e)
     }
 
     fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
