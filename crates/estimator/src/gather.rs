@@ -560,11 +560,10 @@ pub struct Gatherer {
     sorted: SortedPhotons,
     /// Scratch of the sort: where each bucket of the first radix digit starts.
     bucket_starts: Vec<usize>,
-    /// Photon counts of the last [`Gatherer::accumulate_pass_moments`].
-    pass_m: Vec<u32>,
-    /// Flux sums of the last [`Gatherer::accumulate_pass_moments`].
+    /// The pass of the last [`Gatherer::accumulate_pass_moments`], per point: the squared radius it gathered with,
+    /// and its flux and moment sums.
+    pass_r2: Vec<f64>,
     pass_phi: Vec<[f64; 3]>,
-    /// Moment sums of the last [`Gatherer::accumulate_pass_moments`].
     pass_moment: Vec<[f64; 3]>,
 }
 
@@ -673,7 +672,7 @@ impl Gatherer {
     /// N' = N + alpha M, R'^2 = R^2 (N + alpha M) / (N + M), tau' = (tau + Phi) R'^2 / R^2 to every point.
     ///
     /// Each point is updated as soon as it is gathered, so no per-point counts and sums of the pass are held
-    /// (28 bytes a point); [`Gatherer::accumulate_pass_moments`] keeps them, for [`Gatherer::last_pass`].
+    /// (28 bytes a point); [`Gatherer::accumulate_pass_moments`] keeps its sums, for [`Gatherer::last_pass`].
     pub fn accumulate_pass<P: AsRef<[Photon]> + Sync>(
         &mut self,
         centres: &[Vec3],
@@ -687,15 +686,17 @@ impl Gatherer {
         assert!(normals.len() == count && stats.len() == count, "one normal and one radius per point are required");
         assert!(factors.len() == count, "one factor per point is required");
         // The pass's counts and sums are applied as they are found; the buffers of `last_pass` are not kept.
-        (self.pass_m, self.pass_phi, self.pass_moment) = (Vec::new(), Vec::new(), Vec::new());
+        (self.pass_r2, self.pass_phi, self.pass_moment) = (Vec::new(), Vec::new(), Vec::new());
         let Some(domain) = self.prepare(centres, &stats.r2, photons) else {
             return;
         };
         self.gather_and_update(&domain, centres, normals, factors, stats, alpha);
     }
 
-    /// [`Gatherer::accumulate_pass`] that also keeps each point's moment sum of [`Gatherer::gather_moments`],
-    /// returned with the counts and sums by [`Gatherer::last_pass`] and [`Gatherer::last_moments`].
+    /// [`Gatherer::accumulate_pass`] that also keeps, per point, the squared radius it gathered with, its flux sum Phi
+    /// and its moment sum of [`Gatherer::gather_moments`], returned by [`Gatherer::last_pass`]. Each point is
+    /// still updated as soon as it is gathered, with the same arithmetic, so the statistics are bit-identical to
+    /// [`Gatherer::accumulate_pass`]'s.
     pub fn accumulate_pass_moments<P: AsRef<[Photon]> + Sync>(
         &mut self,
         centres: &[Vec3],
@@ -705,40 +706,43 @@ impl Gatherer {
         photons: &[P],
         alpha: f64,
     ) {
-        self.accumulate_with::<true, P>(centres, normals, factors, stats, photons, alpha);
-    }
-
-    fn accumulate_with<const MOMENT: bool, P: AsRef<[Photon]> + Sync>(
-        &mut self,
-        centres: &[Vec3],
-        normals: &[Vec3],
-        factors: &[Rgb],
-        stats: &mut ProgressiveStats,
-        photons: &[P],
-        alpha: f64,
-    ) {
-        let mut m = std::mem::take(&mut self.pass_m);
+        let count = centres.len();
+        assert!(normals.len() == count && stats.len() == count, "one normal and one radius per point are required");
+        assert!(factors.len() == count, "one factor per point is required");
+        let mut r2_before = std::mem::take(&mut self.pass_r2);
         let mut phi = std::mem::take(&mut self.pass_phi);
         let mut moment = std::mem::take(&mut self.pass_moment);
-        m.resize(centres.len(), 0);
-        phi.resize(centres.len(), [0.0; 3]);
-        moment.resize(if MOMENT { centres.len() } else { 0 }, [0.0; 3]);
-        self.gather_with::<MOMENT, P>(centres, normals, &stats.r2, factors, photons, &mut m, &mut phi, &mut moment);
-        stats.update_all(&m, &phi, alpha);
-        self.pass_m = m;
+        r2_before.clone_from(&stats.r2);
+        phi.resize(count, [0.0; 3]);
+        moment.resize(count, [0.0; 3]);
+        match self.prepare(centres, &stats.r2, photons) {
+            None => {
+                phi.fill([0.0; 3]);
+                moment.fill([0.0; 3]);
+            }
+            Some(domain) => {
+                let ProgressiveStats { n, r2, tau } = stats;
+                n.par_chunks_mut(POINT_CHUNK)
+                    .zip(r2.par_chunks_mut(POINT_CHUNK))
+                    .zip(tau.par_chunks_mut(POINT_CHUNK))
+                    .zip(phi.par_chunks_mut(POINT_CHUNK).zip(moment.par_chunks_mut(POINT_CHUNK)))
+                    .enumerate()
+                    .for_each(|(chunk, (((n, r2), tau), (phi, moment)))| {
+                        let first = chunk * POINT_CHUNK;
+                        let input = ChunkInput { gatherer: self, domain: &domain, first, centres, normals, factors };
+                        update_chunk_moments(&input, UpdateChunk { n, r2, tau }, alpha, phi, moment);
+                    });
+            }
+        }
+        self.pass_r2 = r2_before;
         self.pass_phi = phi;
         self.pass_moment = moment;
     }
 
-    /// The moment sums of the last [`Gatherer::accumulate_pass_moments`] (empty after [`Gatherer::accumulate_pass`]).
-    pub fn last_moments(&self) -> &[[f64; 3]] {
-        &self.pass_moment
-    }
-
-    /// The photon counts M and flux sums Phi of every point in the last [`Gatherer::accumulate_pass_moments`]
-    /// (empty after [`Gatherer::accumulate_pass`]).
-    pub fn last_pass(&self) -> (&[u32], &[[f64; 3]]) {
-        (&self.pass_m, &self.pass_phi)
+    /// The pass of the last [`Gatherer::accumulate_pass_moments`], per point: the squared radius it gathered with,
+    /// its flux sum Phi and its moment sum (all empty after [`Gatherer::accumulate_pass`]).
+    pub fn last_pass(&self) -> (&[f64], &[[f64; 3]], &[[f64; 3]]) {
+        (&self.pass_r2, &self.pass_phi, &self.pass_moment)
     }
 
     /// The domain of the points, with keys short enough to share a u64 with the index of a photon, and the photons
@@ -1072,6 +1076,33 @@ fn update_chunk<'a>(input: &ChunkInput<'a>, n: &mut [f64], r2: &mut [f64], tau: 
         let i = first + k;
         let (m, phi, _) = gatherer.point_sums::<false>(domain, centres[i], normals[i], r2[k], factors[i]);
         update_point(&mut n[k], &mut r2[k], &mut tau[k], f64::from(m), phi, alpha);
+    }
+}
+
+/// A chunk's progressive statistics, for [`update_chunk_moments`].
+struct UpdateChunk<'a> {
+    n: &'a mut [f64],
+    r2: &'a mut [f64],
+    tau: &'a mut [[f64; 3]],
+}
+
+/// [`update_chunk`] that also writes each point's flux sum and moment sum.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn update_chunk_moments<'a, 'b>(
+    input: &ChunkInput<'a>,
+    stats: UpdateChunk<'b>,
+    alpha: f64,
+    phi: &mut [[f64; 3]],
+    moment: &mut [[f64; 3]],
+) {
+    let ChunkInput { gatherer, domain, first, centres, normals, factors } = *input;
+    let UpdateChunk { n, r2, tau } = stats;
+    for k in 0..n.len() {
+        let i = first + k;
+        let (m, p, q) = gatherer.point_sums::<true>(domain, centres[i], normals[i], r2[k], factors[i]);
+        update_point(&mut n[k], &mut r2[k], &mut tau[k], f64::from(m), p, alpha);
+        phi[k] = p;
+        moment[k] = q;
     }
 }
 

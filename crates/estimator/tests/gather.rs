@@ -175,18 +175,25 @@ fn accumulate_pass_equals_separate_steps_and_gather_counts_counts_alike() {
     let mut rng = SplitMix64::new(99);
     let mut points = random_points(&mut rng, 300);
     let mut manual = points.stats.clone();
+    let mut with_moments = points.stats.clone();
     let mut gatherer = Gatherer::new();
+    let mut moments_gatherer = Gatherer::new();
     let mut manual_gatherer = Gatherer::new();
     let mut m = vec![0; 300];
     let mut phi = vec![[0.0; 3]; 300];
+    let mut moment = vec![[0.0; 3]; 300];
     for _ in 0..8 {
         let photons = random_photons(&mut rng, 2000);
         let (c, n, f) = (&points.centres, &points.normals, &points.factors);
         let r2_before = manual.r2.clone();
         gatherer.accumulate_pass(c, n, f, &mut points.stats, &[&photons], 0.6);
-        manual_gatherer.gather(c, n, &manual.r2, f, &[&photons], &mut m, &mut phi);
+        moments_gatherer.accumulate_pass_moments(c, n, f, &mut with_moments, &[&photons], 0.6);
+        manual_gatherer.gather_moments(c, n, &manual.r2, f, &[&photons], &mut m, &mut phi, &mut moment);
         manual.update_all(&m, &phi, 0.6);
         assert_eq!(points.stats, manual);
+        assert_eq!(with_moments, manual, "accumulate_pass_moments updates as accumulate_pass does");
+        let (last_r2, last_phi, last_moment) = moments_gatherer.last_pass();
+        assert_eq!((last_r2, last_phi, last_moment), (&r2_before[..], &phi[..], &moment[..]));
         let mut counts = vec![u32::MAX; 300];
         Gatherer::new().gather_counts(c, n, &r2_before, &[&photons], &mut counts);
         assert_eq!(counts, m, "gather_counts counts as gather does");

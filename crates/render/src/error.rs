@@ -96,22 +96,18 @@ impl ErrorImage {
         let (e, sampling): (Vec<f64>, Vec<f64>) = (0..self.bias.len())
             .into_par_iter()
             .map(|i| {
-                let l = image.pixels[i].to_array();
-                let (mut estimate, mut sampling) = (0.0, 0.0);
-                for c in 0..3 {
-                    let (b, bv, v) =
-                        (self.bias[i][c] as f64, self.bias_variance[i][c] as f64, self.variance[i][c] as f64);
-                    let d = 3.0 * ((l[c] as f64).powi(2) + 0.01);
-                    estimate += (b * b - bv + v) / d;
-                    sampling += self.sampling_variance[i][c] as f64 / d;
-                }
+                let l = image.pixels[i];
+                let estimate = pixel_relmse(self.bias[i], self.bias_variance[i], self.variance[i], l);
+                let l = l.to_array();
+                let sampling: f64 =
+                    (0..3).map(|c| self.sampling_variance[i][c] as f64 / (3.0 * ((l[c] as f64).powi(2) + 0.01))).sum();
                 (estimate, sampling)
             })
             .unzip();
         if e.is_empty() {
             return (0.0, 0.0);
         }
-        let estimate = expected_trimmed_mean(&e, TRIM_FRACTION).max(0.0);
+        let estimate = relmse_of_pixels(&e);
         let (sum_e, sum_s) = (e.iter().map(|x| x.max(0.0)).sum::<f64>(), sampling.iter().sum::<f64>());
         (estimate, if sum_e > 0.0 { estimate * (sum_s / sum_e).min(1.0) } else { 0.0 })
     }
@@ -161,6 +157,29 @@ impl ErrorImage {
     /// The bias as an image.
     pub fn bias_image(&self) -> Vec<Rgb> {
         self.bias.iter().map(|b| Rgb::new(b[0], b[1], b[2])).collect()
+    }
+}
+
+/// One pixel's share of [`ErrorImage::relmse`]: the mean over channels of (bias^2 - Var(bias) + variance) /
+/// (L^2 + 0.01), L the pixel's value `l`.
+#[inline]
+pub(crate) fn pixel_relmse(bias: [f32; 3], bias_variance: [f32; 3], variance: [f32; 3], l: Rgb) -> f64 {
+    let l = l.to_array();
+    let mut estimate = 0.0;
+    for c in 0..3 {
+        let (b, bv, v) = (bias[c] as f64, bias_variance[c] as f64, variance[c] as f64);
+        let d = 3.0 * ((l[c] as f64).powi(2) + 0.01);
+        estimate += (b * b - bv + v) / d;
+    }
+    estimate
+}
+
+/// [`ErrorImage::relmse`] from every pixel's share, [`pixel_relmse`].
+pub(crate) fn relmse_of_pixels(e: &[f64]) -> f64 {
+    if e.is_empty() {
+        0.0
+    } else {
+        expected_trimmed_mean(e, TRIM_FRACTION).max(0.0)
     }
 }
 

@@ -389,6 +389,13 @@ trait Progressive {
         let e = self.error_estimate()?;
         Some((e, self.image()))
     }
+
+    /// [`ErrorImage::relmse`] of [`Progressive::error_estimate`], and [`Progressive::image`], which an integrator
+    /// may compute without the error image's layers; what the render asks for after every pass.
+    fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
+        let (e, image) = self.error_estimate_with_image()?;
+        Some((e.relmse(&image), image))
+    }
 }
 
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
@@ -502,8 +509,8 @@ fn run_passes(
         let mut image = None;
         if options.error_estimate {
             let t1 = Instant::now();
-            if let Some((e, im)) = integrator.error_estimate_with_image() {
-                estimated = Some(e.relmse(&im));
+            if let Some((e, im)) = integrator.estimated_relmse_with_image() {
+                estimated = Some(e);
                 image = Some(im);
             }
             error_image_seconds += t1.elapsed().as_secs_f64();

@@ -253,61 +253,124 @@ impl<'a> Core<'a> {
         }
     }
 
-    /// Per pixel, one pass's estimate sum_j w_j l_j over the pixel's points and its bias estimate sum_j w_j b_j, from
-    /// each point's flux sum `phi[j]` and moment sum `moment[j]` gathered with the squared radius `r2(j)` from the
-    /// pass's `photons` (l = [`pppm_pass_radiance`], b = [`pass_bias`]), and the pixel's squared radius, the mean of
-    /// its points' weighted by their throughput.
-    fn pass_samples(
+    /// Adds one pass to the error estimate's series: per pixel, the pass's estimate sum_j w_j l_j over the pixel's
+    /// points to `errors.noise` (or, for a pass of another size than the full one, counted without being fitted,
+    /// when `fitted` is false) and its bias estimate sum_j w_j b_j to `errors.bias`, both with weight `w` in the
+    /// progressive estimate; l = [`pppm_pass_radiance`] and b = [`pass_bias`] of each point's flux sum `phi[j]` and
+    /// moment sum `moment[j]` gathered with the squared radius `r2(j)` from the pass's `photons`, and the pixel's
+    /// variance weight u = R^2 M (the photons its discs collect, to which both variances are inversely
+    /// proportional), R^2 the mean of its points' squared radii weighted by their throughput.
+    ///
+    /// Each pixel's sums run over its points in point order ([`PixelPoints`]), in parallel over pixels, so they add
+    /// as one serial loop's would whatever the number of threads.
+    #[allow(clippy::too_many_arguments)]
+    fn add_pass_errors(
         &self,
-        out: &mut PixelPass,
+        errors: &mut PointErrors,
         phi: &[[f64; 3]],
         moment: &[[f64; 3]],
         r2: impl Fn(usize) -> f64 + Sync,
         photons: u64,
+        w: f64,
+        fitted: bool,
     ) {
         let p = &self.points;
-        let n = p.direct.len();
-        for v in [&mut out.x, &mut out.beta] {
-            v.clear();
-            v.resize(n, [0.0; 3]);
-        }
-        for v in [&mut out.r2w, &mut out.lw] {
-            v.clear();
-            v.resize(n, 0.0);
-        }
-        // Two loops in point order, each over its own sums, so that both run at once and every sum adds in the
-        // order of one serial loop.
-        let weights = |j: usize| {
-            let w = p.weight[j];
-            [w.r as f64, w.g as f64, w.b as f64]
-        };
-        let PixelPass { x, beta, r2w, lw } = out;
-        rayon::join(
-            || {
-                for j in 0..p.position.len() {
-                    let px = p.pixel[j] as usize;
-                    let w = weights(j);
+        let pp = &errors.pixel_points;
+        let m = photons as f64;
+        // One loop over each pixel's points sums both the estimate and the bias, and the weights of u, into
+        // `errors.pass`; the two series then read it.
+        let mut pass = std::mem::take(&mut errors.pass);
+        pass.resize(p.direct.len(), PixelPass::default());
+        pass.par_chunks_mut(PIXEL_CHUNK).enumerate().for_each(|(chunk, out)| {
+            for (k, o) in out.iter_mut().enumerate() {
+                let mut q = PixelPass::default();
+                for &j in pp.of(chunk * PIXEL_CHUNK + k) {
+                    let j = j as usize;
+                    let v = p.weight[j];
+                    let w = [v.r as f64, v.g as f64, v.b as f64];
                     let r2 = r2(j);
                     let l = pppm_pass_radiance(phi[j], r2, photons);
+                    let b = pass_bias(phi[j], moment[j], r2, photons);
                     for c in 0..3 {
-                        x[px][c] += w[c] * l[c];
+                        q.x[c] += w[c] * l[c];
+                        q.beta[c] += w[c] * b[c];
                     }
                     let wsum = w[0] + w[1] + w[2];
-                    r2w[px] += wsum * r2;
-                    lw[px] += wsum;
+                    q.r2w += wsum * r2;
+                    q.lw += wsum;
                 }
-            },
-            || {
-                for j in 0..p.position.len() {
-                    let px = p.pixel[j] as usize;
-                    let w = weights(j);
-                    let b = pass_bias(phi[j], moment[j], r2(j), photons);
-                    for c in 0..3 {
-                        beta[px][c] += w[c] * b[c];
-                    }
-                }
-            },
-        );
+                *o = q;
+            }
+        });
+        let estimate = |i: usize| pass[i].samples(m).0;
+        if fitted {
+            errors.noise.add_pass(w, estimate);
+        } else {
+            errors.noise.add_unfitted(w, estimate);
+        }
+        errors.bias.add_pass(w, |i| pass[i].samples(m).1);
+        errors.pass = pass;
+    }
+
+    /// Pixel `i`'s value, sum_j w_j L_j over its points (`radiance(j)` = L_j) plus its direct emission, and its error
+    /// as [`Core::error_and_image`] describes it; `y` is scratch of one slot per camera sample of the pixel.
+    fn pixel_error(
+        &self,
+        errors: &PointErrors,
+        i: usize,
+        radiance: &impl Fn(usize) -> [f64; 3],
+        y: &mut [[f64; 3]],
+    ) -> ([f64; 3], PixelErrorF32) {
+        let p = &self.points;
+        let spp = y.len();
+        let mut e = PixelErrorF32::default();
+        if let Some(pe) = errors.noise.pixel(i) {
+            e.bias = pe.bias.map(|x| x as f32);
+            e.variance = pe.variance.map(|x| x as f32);
+            e.bias_variance = pe.bias_variance.map(|x| x as f32);
+        }
+        if let Some(pe) = errors.bias.pixel(i) {
+            e.bias = pe.mean.map(|v| v as f32);
+            e.bias_variance = pe.variance.map(|v| v as f32);
+        }
+        let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
+        let mut acc = f64s(&p.direct[i]);
+        for (s, d) in y.iter_mut().zip(&p.sample_direct[i * spp..(i + 1) * spp]) {
+            *s = f64s(d);
+        }
+        for &j in errors.pixel_points.of(i) {
+            let j = j as usize;
+            let l = radiance(j);
+            let w = p.weight[j];
+            let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
+            (acc[0], acc[1], acc[2]) = (acc[0] + wl[0], acc[1] + wl[1], acc[2] + wl[2]);
+            if spp > 0 {
+                let s = &mut y[p.sample[j] as usize % spp];
+                (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
+            }
+        }
+        if spp > 0 {
+            let k = spp as f64;
+            for c in 0..3 {
+                let mean = y.iter().map(|s| s[c]).sum::<f64>() / k;
+                let ss: f64 = y.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
+                e.sampling_variance[c] = (ss / (k * (k - 1.0))) as f32;
+                e.variance[c] += e.sampling_variance[c];
+            }
+        }
+        (acc, e)
+    }
+
+    /// Camera samples per pixel whose spread the error estimate takes, or zero when it takes none (one sample per
+    /// pixel, whose spread is unknown).
+    fn spread_samples(&self) -> usize {
+        let p = &self.points;
+        let spp = p.spp as usize;
+        if spp >= 2 && p.sample_direct.len() == p.direct.len() * spp {
+            spp
+        } else {
+            0
+        }
     }
 
     /// The error image of ppm, pppm and pm, and the image [`Core::image`]: the pass series' bias and noise, plus the
@@ -315,62 +378,68 @@ impl<'a> Core<'a> {
     /// Y_s = S times the sample's emission plus its points' w_j L_j (zero with one sample per pixel: the spread is
     /// then unknown).
     ///
-    /// The pass series' part runs beside one loop over the points, in point order, that sums both the image and
-    /// the camera samples, so that each point's radiance is evaluated once and every sum adds as a serial loop's.
+    /// Every pixel's sums run over its points in point order ([`PixelPoints`]), in parallel over pixels, so that
+    /// each point's radiance is evaluated once and every sum adds as a serial loop's would.
     fn error_and_image(
         &self,
         errors: &PointErrors,
         radiance: impl Fn(usize) -> [f64; 3] + Sync,
     ) -> Option<(ErrorImage, Image)> {
         let p = &self.points;
-        let spp = p.spp as usize;
-        let spread = spp >= 2 && p.sample_direct.len() == p.direct.len() * spp;
-        let (e, (acc, y)) = rayon::join(
-            || {
-                let mut e = crate::sppm::series_error_image(&errors.noise, p.width, p.height)?;
-                crate::sppm::set_bias(&mut e, &errors.bias);
-                Some(e)
-            },
-            || {
-                let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
-                let mut acc: Vec<[f64; 3]> = p.direct.iter().map(f64s).collect();
-                let mut y: Vec<[f64; 3]> = if spread { p.sample_direct.iter().map(f64s).collect() } else { Vec::new() };
-                for j in 0..p.position.len() {
-                    let l = radiance(j);
-                    let w = p.weight[j];
-                    let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
-                    let px = p.pixel[j] as usize;
-                    let a = &mut acc[px];
-                    (a[0], a[1], a[2]) = (a[0] + wl[0], a[1] + wl[1], a[2] + wl[2]);
-                    if spread {
-                        let s = &mut y[px * spp + (p.sample[j] as usize % spp)];
-                        (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
-                    }
-                }
-                (acc, y)
-            },
-        );
-        let mut e = e?;
-        if spread {
-            let k = spp as f64;
-            e.sampling_dof = k - 1.0;
-            (e.sampling_variance.par_iter_mut(), e.variance.par_iter_mut(), y.par_chunks(spp))
-                .into_par_iter()
-                .for_each(|(sv, v, samples)| {
-                    for c in 0..3 {
-                        let mean = samples.iter().map(|s| s[c]).sum::<f64>() / k;
-                        let ss: f64 = samples.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
-                        sv[c] = (ss / (k * (k - 1.0))) as f32;
-                        v[c] += sv[c];
-                    }
-                });
+        if errors.noise.fitted_passes() < 3 {
+            return None;
+        }
+        let spp = self.spread_samples();
+        let pixels: Vec<([f64; 3], PixelErrorF32)> = (0..p.direct.len())
+            .into_par_iter()
+            .with_min_len(PIXEL_CHUNK)
+            .map_init(|| vec![[0.0f64; 3]; spp], |y, i| self.pixel_error(errors, i, &radiance, y))
+            .collect();
+        let mut e = ErrorImage::zero(p.width, p.height);
+        e.noise_dof = errors.noise.noise_dof();
+        if spp > 0 {
+            e.sampling_dof = spp as f64 - 1.0;
+        }
+        for (i, (_, pe)) in pixels.iter().enumerate() {
+            (e.bias[i], e.variance[i], e.bias_variance[i], e.sampling_variance[i]) =
+                (pe.bias, pe.variance, pe.bias_variance, pe.sampling_variance);
         }
         let image = Image {
             width: p.width,
             height: p.height,
-            pixels: acc.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
+            pixels: pixels.iter().map(|(a, _)| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
         };
         Some((e, image))
+    }
+
+    /// The estimated relMSE of the image, [`ErrorImage::relmse`] of [`Core::error_and_image`], and the image, without
+    /// the error image's layers: each pixel's error is reduced to its share of the relMSE as it is found.
+    fn relmse_and_image(
+        &self,
+        errors: &PointErrors,
+        radiance: impl Fn(usize) -> [f64; 3] + Sync,
+    ) -> Option<(f64, Image)> {
+        let p = &self.points;
+        if errors.noise.fitted_passes() < 3 {
+            return None;
+        }
+        let spp = self.spread_samples();
+        let n = p.direct.len();
+        let mut pixels = vec![Rgb::BLACK; n];
+        let mut scratch = errors.relmse_scratch.lock().unwrap_or_else(|e| e.into_inner());
+        scratch.resize(n, 0.0);
+        (scratch.par_chunks_mut(PIXEL_CHUNK), pixels.par_chunks_mut(PIXEL_CHUNK)).into_par_iter().enumerate().for_each(
+            |(chunk, (e, out))| {
+                let mut y = vec![[0.0f64; 3]; spp];
+                for k in 0..e.len() {
+                    let (acc, pe) = self.pixel_error(errors, chunk * PIXEL_CHUNK + k, &radiance, &mut y);
+                    out[k] = Rgb::new(acc[0] as f32, acc[1] as f32, acc[2] as f32);
+                    e[k] = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, out[k]);
+                }
+            },
+        );
+        let relmse = crate::error::relmse_of_pixels(&scratch);
+        Some((relmse, Image { width: p.width, height: p.height, pixels }))
     }
 
     /// Frees the last pass's photons and the gather's copy of them, once no more passes will run.
@@ -394,24 +463,73 @@ impl<'a> Core<'a> {
     }
 }
 
-/// Per-pixel scratch of one pass's estimates, for the error estimate.
-#[derive(Clone, Debug, Default)]
+/// One pixel's sums over its points of one pass's estimates, for the error estimate.
+#[derive(Clone, Copy, Debug, Default)]
 struct PixelPass {
-    x: Vec<[f64; 3]>,
-    /// The pass's bias estimate.
-    beta: Vec<[f64; 3]>,
+    /// The pass's estimate, sum_j w_j l_j.
+    x: [f64; 3],
+    /// The pass's bias estimate, sum_j w_j b_j.
+    beta: [f64; 3],
     /// Throughput-weighted sum of the points' squared radii, and the sum of the weights.
-    r2w: Vec<f64>,
-    lw: Vec<f64>,
+    r2w: f64,
+    lw: f64,
 }
 
 impl PixelPass {
     /// The pixel's pass estimate and bias estimate, each with weight u = R^2 M (the photons its discs collect,
     /// to which both variances are inversely proportional).
-    fn samples(&self, i: usize, photons: f64) -> (PassSample, PassSample) {
-        let r2 = if self.lw[i] > 0.0 { self.r2w[i] / self.lw[i] } else { 0.0 };
+    fn samples(&self, photons: f64) -> (PassSample, PassSample) {
+        let r2 = if self.lw > 0.0 { self.r2w / self.lw } else { 0.0 };
         let u = r2 * photons;
-        (PassSample { x: self.x[i], r2, u }, PassSample { x: self.beta[i], r2: 0.0, u })
+        (PassSample { x: self.x, r2, u }, PassSample { x: self.beta, r2: 0.0, u })
+    }
+}
+
+/// Pixels per parallel work item of the error estimate's per-pixel loops.
+const PIXEL_CHUNK: usize = 1024;
+
+/// One pixel's error estimate, as [`ErrorImage`] stores it.
+#[derive(Clone, Copy, Debug, Default)]
+struct PixelErrorF32 {
+    bias: [f32; 3],
+    variance: [f32; 3],
+    bias_variance: [f32; 3],
+    sampling_variance: [f32; 3],
+}
+
+/// The measurement points of every pixel, in point order: those of pixel i are `index[start[i]..start[i + 1]]`.
+/// The points are ordered in space, not by pixel ([`MeasurementPoints::sort_spatially`]); this lets the error
+/// estimate sum every pixel over its points in parallel over pixels, each in the order of a serial loop over all
+/// points.
+#[derive(Clone, Debug, Default)]
+struct PixelPoints {
+    start: Vec<u32>,
+    index: Vec<u32>,
+}
+
+impl PixelPoints {
+    fn new(pixel: &[u32], pixels: usize) -> Self {
+        let mut start = vec![0u32; pixels + 1];
+        for &px in pixel {
+            start[px as usize + 1] += 1;
+        }
+        for i in 0..pixels {
+            start[i + 1] += start[i];
+        }
+        let mut next = start[..pixels].to_vec();
+        let mut index = vec![0u32; pixel.len()];
+        for (j, &px) in pixel.iter().enumerate() {
+            let at = &mut next[px as usize];
+            index[*at as usize] = j as u32;
+            *at += 1;
+        }
+        Self { start, index }
+    }
+
+    /// The points of pixel `i`, in ascending order.
+    #[inline]
+    fn of(&self, i: usize) -> &[u32] {
+        &self.index[self.start[i] as usize..self.start[i + 1] as usize]
     }
 }
 
@@ -432,21 +550,25 @@ pub(crate) fn pass_bias(phi: [f64; 3], moment: [f64; 3], r2: f64, photons: u64) 
 struct PointErrors {
     noise: PassSeries,
     bias: PassSeries,
-    scratch: PixelPass,
-    /// The radii of the pass being gathered (ppm updates them in place).
-    r2_before: Vec<f64>,
-    /// Per point, this pass's moment sums (pppm).
+    pixel_points: PixelPoints,
+    /// Per pixel, the sums of the pass being added.
+    pass: Vec<PixelPass>,
+    /// Per point, this pass's moment sums (pppm, pm).
     moment: Vec<[f64; 3]>,
+    /// Per pixel, its share of the estimated relMSE, kept from pass to pass.
+    relmse_scratch: std::sync::Mutex<Vec<f64>>,
 }
 
 impl PointErrors {
-    fn new(pixels: usize) -> Self {
+    fn new(points: &MeasurementPoints) -> Self {
+        let pixels = points.direct.len();
         Self {
             noise: PassSeries::new(pixels, true),
             bias: PassSeries::new(pixels, false),
-            scratch: PixelPass::default(),
-            r2_before: Vec::new(),
+            pixel_points: PixelPoints::new(&points.pixel, pixels),
+            pass: Vec::new(),
             moment: Vec::new(),
+            relmse_scratch: std::sync::Mutex::new(Vec::new()),
         }
     }
 }
@@ -475,7 +597,7 @@ impl<'a> Ppm<'a> {
         }
         let stats = ProgressiveStats::from_radii(r2);
         let scale2 = s.radius_scale * s.radius_scale;
-        let errors = options.error_estimate.then(|| PointErrors::new(core.points.direct.len()));
+        let errors = options.error_estimate.then(|| PointErrors::new(&core.points));
         Self { core, stats, alpha: s.alpha, full_pass: s.photons_per_pass, scale2, pilot, errors }
     }
 
@@ -556,7 +678,6 @@ impl Progressive for Ppm<'_> {
                 self.alpha,
             ),
             Some(e) => {
-                e.r2_before.clone_from(&self.stats.r2);
                 c.gatherer.accumulate_pass_moments(
                     &c.points.position,
                     &c.points.normal,
@@ -567,20 +688,14 @@ impl Progressive for Ppm<'_> {
                 );
                 // This pass's estimate at each point, l = Phi / (pi R^2 M), at the radius it gathered with, and
                 // its bias; ppm's estimate is the photon-weighted mean of these (caustic_estimator's `error`).
+                // A pass of a time budget's ramp, or one trimmed to the time left, is counted without being
+                // fitted: fitted beside the full passes it biased the fit (the pixel's mean radius follows its
+                // points' radii poorly while some of them still find no photon in a small pass), so its noise is
+                // taken from the model.
                 let t1 = std::time::Instant::now();
-                let (_, phi) = c.gatherer.last_pass();
-                let r2 = &e.r2_before;
-                c.pass_samples(&mut e.scratch, phi, c.gatherer.last_moments(), |j| r2[j], emitted);
-                let (scratch, m) = (&e.scratch, emitted as f64);
-                e.bias.add_pass(m, |i| scratch.samples(i, m).1);
-                if emitted == self.full_pass {
-                    e.noise.add_pass(m, |i| scratch.samples(i, m).0);
-                } else {
-                    // A pass of a time budget's ramp, or one trimmed to the time left: fitted beside the full
-                    // passes it biased the fit (the pixel's mean radius follows its points' radii poorly while
-                    // some of them still find no photon in a small pass), so its noise is taken from the model.
-                    e.noise.add_unfitted(m, |i| scratch.samples(i, m).0);
-                }
+                let (r2, phi, moment) = c.gatherer.last_pass();
+                let full = emitted == self.full_pass;
+                c.add_pass_errors(e, phi, moment, |j| r2[j], emitted, emitted as f64, full);
                 c.error_series_seconds += t1.elapsed().as_secs_f64();
             }
         }
@@ -629,6 +744,11 @@ impl Progressive for Ppm<'_> {
         let e = self.errors.as_ref()?;
         self.core.error_and_image(e, |i| self.stats.radiance(i, self.core.n_emitted))
     }
+
+    fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
+        let e = self.errors.as_ref()?;
+        self.core.relmse_and_image(e, |i| self.stats.radiance(i, self.core.n_emitted))
+    }
 }
 
 /// Probabilistic progressive photon mapping.
@@ -649,6 +769,7 @@ pub struct Pppm<'a> {
 impl<'a> Pppm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
         let (core, mut radii) = Core::new(scene, options, s);
+        let errors = options.error_estimate.then(|| PointErrors::new(&core.points));
         let r0_2 = if radii.is_empty() {
             1.0
         } else {
@@ -665,9 +786,7 @@ impl<'a> Pppm<'a> {
             m: vec![0; n],
             phi: vec![[0.0; 3]; n],
             passes: 0,
-            errors: options
-                .error_estimate
-                .then(|| PointErrors::new((scene.camera.width * scene.camera.height) as usize)),
+            errors,
         }
     }
 }
@@ -699,10 +818,9 @@ impl Progressive for Pppm<'_> {
         }
         if let Some(e) = &mut self.errors {
             // The image is the plain mean of the pass images: every pass weighs 1.
-            c.pass_samples(&mut e.scratch, &self.phi, &e.moment, |_| r2, emitted);
-            let (scratch, m) = (&e.scratch, emitted as f64);
-            e.noise.add_pass(1.0, |i| scratch.samples(i, m).0);
-            e.bias.add_pass(1.0, |i| scratch.samples(i, m).1);
+            let moment = std::mem::take(&mut e.moment);
+            c.add_pass_errors(e, &self.phi, &moment, |_| r2, emitted, 1.0, true);
+            e.moment = moment;
         }
         self.passes += 1;
         PassWork { paths: 0, photons: emitted }
@@ -725,6 +843,12 @@ impl Progressive for Pppm<'_> {
         let e = self.errors.as_ref()?;
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
         self.core.error_and_image(e, |i| self.sum[i].map(|v| v * inv))
+    }
+
+    fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
+        let e = self.errors.as_ref()?;
+        let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
+        self.core.relmse_and_image(e, |i| self.sum[i].map(|v| v * inv))
     }
 
     fn finish_stats(&self, stats: &mut RenderStats) {
@@ -757,6 +881,7 @@ pub struct Pm<'a> {
 impl<'a> Pm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
         let (core, radii) = Core::new(scene, options, s);
+        let errors = options.error_estimate.then(|| PointErrors::new(&core.points));
         let max_photons_stored = (s.max_photon_memory / std::mem::size_of::<Photon>() as u64) as usize;
         // One fixed radius per point: the automatic initial radius shrunk
         // as PPM's would be after the same number of photons, so that pm
@@ -775,14 +900,18 @@ impl<'a> Pm<'a> {
             truncated: false,
             gathered: false,
             batches: Vec::new(),
-            errors: options
-                .error_estimate
-                .then(|| PointErrors::new((scene.camera.width * scene.camera.height) as usize)),
+            errors,
         }
     }
 }
 
 impl Pm<'_> {
+    /// Point `i`'s radiance once the map is gathered, tau / (pi r^2 N_emitted).
+    fn radiance(&self, i: usize) -> [f64; 3] {
+        let k = 1.0 / (std::f64::consts::PI * self.radius_stats.r2[i] * self.core.n_emitted.max(1) as f64);
+        self.tau[i].map(|t| t * k)
+    }
+
     /// The single gather of standard photon mapping:
     /// tau_i = sum over the map's photons within r_i of f Phi.
     fn gather(&mut self) {
@@ -827,10 +956,9 @@ impl Pm<'_> {
                     c.gatherer.gather_moments(centres, normals, r2, f, photons, &mut m, &mut phi, &mut e.moment);
                     // The batch's estimate and bias at every point, at the fixed radius: pm's estimate is their
                     // photon-weighted mean, as ppm's is of its passes'.
-                    c.pass_samples(&mut e.scratch, &phi, &e.moment, |j| r2[j], emitted);
-                    let (scratch, w) = (&e.scratch, emitted as f64);
-                    e.noise.add_pass(w, |i| scratch.samples(i, w).0);
-                    e.bias.add_pass(w, |i| scratch.samples(i, w).1);
+                    let moment = std::mem::take(&mut e.moment);
+                    c.add_pass_errors(e, &phi, &moment, |j| r2[j], emitted, emitted as f64, true);
+                    e.moment = moment;
                 }
             }
             for (t, p) in self.tau.iter_mut().zip(&phi) {
@@ -915,10 +1043,34 @@ impl Progressive for Pm<'_> {
 
     fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
         let e = self.errors.as_ref().filter(|_| self.gathered)?;
-        let n_e = self.core.n_emitted.max(1) as f64;
-        self.core.error_and_image(e, |i| {
-            let k = 1.0 / (std::f64::consts::PI * self.radius_stats.r2[i] * n_e);
-            self.tau[i].map(|t| t * k)
-        })
+        self.core.error_and_image(e, |i| self.radiance(i))
+    }
+
+    fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
+        let e = self.errors.as_ref().filter(|_| self.gathered)?;
+        self.core.relmse_and_image(e, |i| self.radiance(i))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PixelPoints;
+
+    #[test]
+    fn pixel_points_list_every_point_once_in_point_order() {
+        // Pixels of 1000 points drawn from 37, some left without a point.
+        let pixel: Vec<u32> = (0..1000u32).map(|j| (j.wrapping_mul(2_654_435_761) >> 7) % 37 * 2 % 41).collect();
+        let pp = PixelPoints::new(&pixel, 41);
+        let mut seen = vec![false; pixel.len()];
+        for i in 0..41 {
+            let points = pp.of(i);
+            assert!(points.windows(2).all(|w| w[0] < w[1]), "pixel {i}'s points are in point order");
+            for &j in points {
+                assert_eq!(pixel[j as usize] as usize, i);
+                assert!(!seen[j as usize]);
+                seen[j as usize] = true;
+            }
+        }
+        assert!(seen.iter().all(|&s| s), "every point is listed");
     }
 }
