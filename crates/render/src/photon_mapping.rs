@@ -260,9 +260,6 @@ impl<'a> Core<'a> {
     /// moment sum `moment[j]` gathered with the squared radius `r2(j)` from the pass's `photons`, and the pixel's
     /// variance weight u = R^2 M (the photons its discs collect, to which both variances are inversely
     /// proportional), R^2 the mean of its points' squared radii weighted by their throughput.
-    ///
-    /// Each pixel's sums run over its points in point order ([`PixelPoints`]), in parallel over pixels, so they add
-    /// as one serial loop's would whatever the number of threads.
     #[allow(clippy::too_many_arguments)]
     fn add_pass_errors(
         &self,
@@ -275,32 +272,23 @@ impl<'a> Core<'a> {
         fitted: bool,
     ) {
         let p = &self.points;
-        let pp = &errors.pixel_points;
         let m = photons as f64;
-        // One loop over each pixel's points sums both the estimate and the bias, and the weights of u, into
-        // `errors.pass`; the two series then read it.
         let mut pass = std::mem::take(&mut errors.pass);
+        pass.clear();
         pass.resize(p.direct.len(), PixelPass::default());
-        pass.par_chunks_mut(PIXEL_CHUNK).enumerate().for_each(|(chunk, out)| {
-            for (k, o) in out.iter_mut().enumerate() {
-                let mut q = PixelPass::default();
-                for &j in pp.of(chunk * PIXEL_CHUNK + k) {
-                    let j = j as usize;
-                    let v = p.weight[j];
-                    let w = [v.r as f64, v.g as f64, v.b as f64];
-                    let r2 = r2(j);
-                    let l = pppm_pass_radiance(phi[j], r2, photons);
-                    let b = pass_bias(phi[j], moment[j], r2, photons);
-                    for c in 0..3 {
-                        q.x[c] += w[c] * l[c];
-                        q.beta[c] += w[c] * b[c];
-                    }
-                    let wsum = w[0] + w[1] + w[2];
-                    q.r2w += wsum * r2;
-                    q.lw += wsum;
-                }
-                *o = q;
+        self.for_pixel_bands(&mut pass, |_, j, q| {
+            let v = p.weight[j];
+            let w = [v.r as f64, v.g as f64, v.b as f64];
+            let r2 = r2(j);
+            let l = pppm_pass_radiance(phi[j], r2, photons);
+            let b = pass_bias(phi[j], moment[j], r2, photons);
+            for c in 0..3 {
+                q.x[c] += w[c] * l[c];
+                q.beta[c] += w[c] * b[c];
             }
+            let wsum = w[0] + w[1] + w[2];
+            q.r2w += wsum * r2;
+            q.lw += wsum;
         });
         let estimate = |i: usize| pass[i].samples(m).0;
         if fitted {
@@ -312,17 +300,75 @@ impl<'a> Core<'a> {
         errors.pass = pass;
     }
 
-    /// Pixel `i`'s value, sum_j w_j L_j over its points (`radiance(j)` = L_j) plus its direct emission, and its error
-    /// as [`Core::error_and_image`] describes it; `y` is scratch of one slot per camera sample of the pixel.
-    fn pixel_error(
+    /// Runs `add(i, j, &mut out[i])` for every point j, pixel i = its pixel, with the points of each pixel in point
+    /// order, so that every pixel's sums add as in one serial loop over the points whatever the number of threads.
+    ///
+    /// The pixels are split into as many bands as there are threads, and each band streams through all the points
+    /// and takes those of its pixels: the points are ordered in space ([`MeasurementPoints::sort_spatially`]), not
+    /// by pixel, and reading every pixel's points out of order through a list per pixel took 2-3 times as long as
+    /// streaming (torus-glass-cube, 4 points a pixel).
+    fn for_pixel_bands<T: Send>(&self, out: &mut [T], add: impl Fn(usize, usize, &mut T) + Sync) {
+        let pixel = &self.points.pixel;
+        let band = out.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
+        out.par_chunks_mut(band).enumerate().for_each(|(b, out)| {
+            let (lo, hi) = (b * band, b * band + out.len());
+            for (j, &px) in pixel.iter().enumerate() {
+                let px = px as usize;
+                if (lo..hi).contains(&px) {
+                    add(px, j, &mut out[px - lo]);
+                }
+            }
+        });
+    }
+
+    /// Every pixel's value, its direct emission plus sum_j w_j L_j over its points (`radiance(j)` = L_j), in
+    /// `sums[i]`, and with `spp` > 0 the same per camera sample in `samples[i * spp..(i + 1) * spp]`; in bands of
+    /// pixels as [`Core::for_pixel_bands`].
+    fn pixel_sums(
         &self,
-        errors: &PointErrors,
-        i: usize,
-        radiance: &impl Fn(usize) -> [f64; 3],
-        y: &mut [[f64; 3]],
-    ) -> ([f64; 3], PixelErrorF32) {
+        radiance: &(impl Fn(usize) -> [f64; 3] + Sync),
+        spp: usize,
+        sums: &mut Vec<[f64; 3]>,
+        samples: &mut Vec<[f64; 3]>,
+    ) {
         let p = &self.points;
-        let spp = y.len();
+        let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
+        sums.clear();
+        sums.extend(p.direct.iter().map(f64s));
+        samples.clear();
+        if spp > 0 {
+            samples.extend(p.sample_direct.iter().map(f64s));
+        }
+        let band = sums.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
+        // Without the camera samples' sums each band gets an empty slice of them.
+        let mut sample_bands: Vec<&mut [[f64; 3]]> = if spp > 0 {
+            samples.chunks_mut(band * spp).collect()
+        } else {
+            (0..sums.len().div_ceil(band)).map(|_| &mut [][..]).collect()
+        };
+        sums.par_chunks_mut(band).zip(sample_bands.par_iter_mut()).enumerate().for_each(|(b, (acc, y))| {
+            let (lo, hi) = (b * band, b * band + acc.len());
+            for (j, &px) in p.pixel.iter().enumerate() {
+                let px = px as usize;
+                if !(lo..hi).contains(&px) {
+                    continue;
+                }
+                let l = radiance(j);
+                let w = p.weight[j];
+                let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
+                let a = &mut acc[px - lo];
+                (a[0], a[1], a[2]) = (a[0] + wl[0], a[1] + wl[1], a[2] + wl[2]);
+                if spp > 0 {
+                    let s = &mut y[(px - lo) * spp + p.sample[j] as usize % spp];
+                    (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
+                }
+            }
+        });
+    }
+
+    /// Pixel `i`'s error, as [`Core::error_and_image`] describes it, from the sums of its camera samples `y` (empty
+    /// when their spread is not taken).
+    fn pixel_error(errors: &PointErrors, i: usize, y: &[[f64; 3]]) -> PixelErrorF32 {
         let mut e = PixelErrorF32::default();
         if let Some(pe) = errors.noise.pixel(i) {
             e.bias = pe.bias.map(|x| x as f32);
@@ -333,24 +379,8 @@ impl<'a> Core<'a> {
             e.bias = pe.mean.map(|v| v as f32);
             e.bias_variance = pe.variance.map(|v| v as f32);
         }
-        let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
-        let mut acc = f64s(&p.direct[i]);
-        for (s, d) in y.iter_mut().zip(&p.sample_direct[i * spp..(i + 1) * spp]) {
-            *s = f64s(d);
-        }
-        for &j in errors.pixel_points.of(i) {
-            let j = j as usize;
-            let l = radiance(j);
-            let w = p.weight[j];
-            let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
-            (acc[0], acc[1], acc[2]) = (acc[0] + wl[0], acc[1] + wl[1], acc[2] + wl[2]);
-            if spp > 0 {
-                let s = &mut y[p.sample[j] as usize % spp];
-                (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
-            }
-        }
-        if spp > 0 {
-            let k = spp as f64;
+        if !y.is_empty() {
+            let k = y.len() as f64;
             for c in 0..3 {
                 let mean = y.iter().map(|s| s[c]).sum::<f64>() / k;
                 let ss: f64 = y.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
@@ -358,7 +388,7 @@ impl<'a> Core<'a> {
                 e.variance[c] += e.sampling_variance[c];
             }
         }
-        (acc, e)
+        e
     }
 
     /// Camera samples per pixel whose spread the error estimate takes, or zero when it takes none (one sample per
@@ -376,10 +406,7 @@ impl<'a> Core<'a> {
     /// The error image of ppm, pppm and pm, and the image [`Core::image`]: the pass series' bias and noise, plus the
     /// spread of each pixel's fixed camera samples, sum_s (Y_s - mean Y)^2 / (S (S - 1)) over its S samples,
     /// Y_s = S times the sample's emission plus its points' w_j L_j (zero with one sample per pixel: the spread is
-    /// then unknown).
-    ///
-    /// Every pixel's sums run over its points in point order ([`PixelPoints`]), in parallel over pixels, so that
-    /// each point's radiance is evaluated once and every sum adds as a serial loop's would.
+    /// then unknown). Each point's radiance is evaluated once, and every sum adds as a serial loop's would.
     fn error_and_image(
         &self,
         errors: &PointErrors,
@@ -390,30 +417,37 @@ impl<'a> Core<'a> {
             return None;
         }
         let spp = self.spread_samples();
-        let pixels: Vec<([f64; 3], PixelErrorF32)> = (0..p.direct.len())
-            .into_par_iter()
-            .with_min_len(PIXEL_CHUNK)
-            .map_init(|| vec![[0.0f64; 3]; spp], |y, i| self.pixel_error(errors, i, &radiance, y))
-            .collect();
+        let (mut sums, mut samples) = (Vec::new(), Vec::new());
+        self.pixel_sums(&radiance, spp, &mut sums, &mut samples);
         let mut e = ErrorImage::zero(p.width, p.height);
         e.noise_dof = errors.noise.noise_dof();
         if spp > 0 {
             e.sampling_dof = spp as f64 - 1.0;
         }
-        for (i, (_, pe)) in pixels.iter().enumerate() {
-            (e.bias[i], e.variance[i], e.bias_variance[i], e.sampling_variance[i]) =
-                (pe.bias, pe.variance, pe.bias_variance, pe.sampling_variance);
-        }
+        let y = |i: usize| if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
+        (
+            e.bias.par_iter_mut(),
+            e.variance.par_iter_mut(),
+            e.bias_variance.par_iter_mut(),
+            e.sampling_variance.par_iter_mut(),
+        )
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(i, (b, v, bv, sv))| {
+                let pe = Self::pixel_error(errors, i, y(i));
+                (*b, *v, *bv, *sv) = (pe.bias, pe.variance, pe.bias_variance, pe.sampling_variance);
+            });
         let image = Image {
             width: p.width,
             height: p.height,
-            pixels: pixels.iter().map(|(a, _)| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
+            pixels: sums.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
         };
         Some((e, image))
     }
 
     /// The estimated relMSE of the image, [`ErrorImage::relmse`] of [`Core::error_and_image`], and the image, without
-    /// the error image's layers: each pixel's error is reduced to its share of the relMSE as it is found.
+    /// the error image's layers: each pixel's error is reduced to its share of the relMSE as it is found, in
+    /// buffers kept from pass to pass.
     fn relmse_and_image(
         &self,
         errors: &PointErrors,
@@ -424,21 +458,21 @@ impl<'a> Core<'a> {
             return None;
         }
         let spp = self.spread_samples();
+        let mut guard = errors.relmse_scratch.lock().unwrap_or_else(|e| e.into_inner());
+        let RelmseScratch { sums, samples, share } = &mut *guard;
+        self.pixel_sums(&radiance, spp, sums, samples);
         let n = p.direct.len();
+        share.resize(n, 0.0);
         let mut pixels = vec![Rgb::BLACK; n];
-        let mut scratch = errors.relmse_scratch.lock().unwrap_or_else(|e| e.into_inner());
-        scratch.resize(n, 0.0);
-        (scratch.par_chunks_mut(PIXEL_CHUNK), pixels.par_chunks_mut(PIXEL_CHUNK)).into_par_iter().enumerate().for_each(
-            |(chunk, (e, out))| {
-                let mut y = vec![[0.0f64; 3]; spp];
-                for k in 0..e.len() {
-                    let (acc, pe) = self.pixel_error(errors, chunk * PIXEL_CHUNK + k, &radiance, &mut y);
-                    out[k] = Rgb::new(acc[0] as f32, acc[1] as f32, acc[2] as f32);
-                    e[k] = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, out[k]);
-                }
+        (share.par_iter_mut(), pixels.par_iter_mut(), sums.par_iter()).into_par_iter().enumerate().for_each(
+            |(i, (e, out, acc))| {
+                let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
+                let pe = Self::pixel_error(errors, i, y);
+                *out = Rgb::new(acc[0] as f32, acc[1] as f32, acc[2] as f32);
+                *e = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, *out);
             },
         );
-        let relmse = crate::error::relmse_of_pixels(&scratch);
+        let relmse = crate::error::relmse_of_pixels(share);
         Some((relmse, Image { width: p.width, height: p.height, pixels }))
     }
 
@@ -485,9 +519,6 @@ impl PixelPass {
     }
 }
 
-/// Pixels per parallel work item of the error estimate's per-pixel loops.
-const PIXEL_CHUNK: usize = 1024;
-
 /// One pixel's error estimate, as [`ErrorImage`] stores it.
 #[derive(Clone, Copy, Debug, Default)]
 struct PixelErrorF32 {
@@ -497,40 +528,13 @@ struct PixelErrorF32 {
     sampling_variance: [f32; 3],
 }
 
-/// The measurement points of every pixel, in point order: those of pixel i are `index[start[i]..start[i + 1]]`.
-/// The points are ordered in space, not by pixel ([`MeasurementPoints::sort_spatially`]); this lets the error
-/// estimate sum every pixel over its points in parallel over pixels, each in the order of a serial loop over all
-/// points.
-#[derive(Clone, Debug, Default)]
-struct PixelPoints {
-    start: Vec<u32>,
-    index: Vec<u32>,
-}
-
-impl PixelPoints {
-    fn new(pixel: &[u32], pixels: usize) -> Self {
-        let mut start = vec![0u32; pixels + 1];
-        for &px in pixel {
-            start[px as usize + 1] += 1;
-        }
-        for i in 0..pixels {
-            start[i + 1] += start[i];
-        }
-        let mut next = start[..pixels].to_vec();
-        let mut index = vec![0u32; pixel.len()];
-        for (j, &px) in pixel.iter().enumerate() {
-            let at = &mut next[px as usize];
-            index[*at as usize] = j as u32;
-            *at += 1;
-        }
-        Self { start, index }
-    }
-
-    /// The points of pixel `i`, in ascending order.
-    #[inline]
-    fn of(&self, i: usize) -> &[u32] {
-        &self.index[self.start[i] as usize..self.start[i + 1] as usize]
-    }
+/// The buffers of [`Core::relmse_and_image`], kept from pass to pass: per pixel its value, per camera sample its
+/// sum, and per pixel its share of the relMSE.
+#[derive(Debug, Default)]
+struct RelmseScratch {
+    sums: Vec<[f64; 3]>,
+    samples: Vec<[f64; 3]>,
+    share: Vec<f64>,
 }
 
 /// The bias of one point's pass estimate l = Phi / (pi R^2 M), to leading order R^2 / 8 times the Laplacian of the
@@ -550,13 +554,11 @@ pub(crate) fn pass_bias(phi: [f64; 3], moment: [f64; 3], r2: f64, photons: u64) 
 struct PointErrors {
     noise: PassSeries,
     bias: PassSeries,
-    pixel_points: PixelPoints,
-    /// Per pixel, the sums of the pass being added.
+    /// Per pixel, the sums of the pass being added, kept from pass to pass.
     pass: Vec<PixelPass>,
     /// Per point, this pass's moment sums (pppm, pm).
     moment: Vec<[f64; 3]>,
-    /// Per pixel, its share of the estimated relMSE, kept from pass to pass.
-    relmse_scratch: std::sync::Mutex<Vec<f64>>,
+    relmse_scratch: std::sync::Mutex<RelmseScratch>,
 }
 
 impl PointErrors {
@@ -565,10 +567,9 @@ impl PointErrors {
         Self {
             noise: PassSeries::new(pixels, true),
             bias: PassSeries::new(pixels, false),
-            pixel_points: PixelPoints::new(&points.pixel, pixels),
             pass: Vec::new(),
             moment: Vec::new(),
-            relmse_scratch: std::sync::Mutex::new(Vec::new()),
+            relmse_scratch: std::sync::Mutex::new(RelmseScratch::default()),
         }
     }
 }
@@ -1049,28 +1050,5 @@ impl Progressive for Pm<'_> {
     fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
         let e = self.errors.as_ref().filter(|_| self.gathered)?;
         self.core.relmse_and_image(e, |i| self.radiance(i))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::PixelPoints;
-
-    #[test]
-    fn pixel_points_list_every_point_once_in_point_order() {
-        // Pixels of 1000 points drawn from 37, some left without a point.
-        let pixel: Vec<u32> = (0..1000u32).map(|j| (j.wrapping_mul(2_654_435_761) >> 7) % 37 * 2 % 41).collect();
-        let pp = PixelPoints::new(&pixel, 41);
-        let mut seen = vec![false; pixel.len()];
-        for i in 0..41 {
-            let points = pp.of(i);
-            assert!(points.windows(2).all(|w| w[0] < w[1]), "pixel {i}'s points are in point order");
-            for &j in points {
-                assert_eq!(pixel[j as usize] as usize, i);
-                assert!(!seen[j as usize]);
-                seen[j as usize] = true;
-            }
-        }
-        assert!(seen.iter().all(|&s| s), "every point is listed");
     }
 }
