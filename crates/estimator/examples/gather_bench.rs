@@ -3,7 +3,8 @@
 //! About one million measurement points lie on the plane z = 0.5 like a 512 x 512 camera view with four jittered
 //! points per pixel, each with a radius of about two pixel spacings, and 330 k photons land uniformly on the same
 //! plane with agreeing normals, so every photon is accepted by about fifty points.
-//! The benchmark times the crate's gather and a whole progressive pass, checks that one and two rayon threads give
+//! The benchmark times the crate's gather and a whole progressive pass, without and with the error estimate's
+//! moments (`accumulate_pass_moments`), checks that one and two rayon threads give
 //! the same bits, and prints nanoseconds per photon with each.
 //!
 //! Run it with `cargo run --release --example gather_bench -p caustic-estimator`; an optional argument sets the
@@ -90,7 +91,7 @@ fn main() {
         pool.install(|| {
             let mut gatherer = Gatherer::new();
             let (mut m, mut phi) = (vec![0u32; count], vec![[0.0f64; 3]; count]);
-            let (mut gather, mut pass) = (Duration::MAX, Duration::MAX);
+            let (mut gather, mut pass, mut pass_moments) = (Duration::MAX, Duration::MAX, Duration::MAX);
             let (c, n, f) = (&scene.centres, &scene.normals, &scene.factors);
             let photons = [&scene.photons];
             for _ in 0..repetitions {
@@ -103,6 +104,11 @@ fn main() {
                 let start = Instant::now();
                 gatherer.accumulate_pass(c, n, f, &mut stats, &photons, 0.7);
                 pass = pass.min(start.elapsed());
+                // The same pass with the error estimate's moments, kept per point.
+                let mut stats = scene.stats.clone();
+                let start = Instant::now();
+                gatherer.accumulate_pass_moments(c, n, f, &mut stats, &photons, 0.7);
+                pass_moments = pass_moments.min(start.elapsed());
             }
             match &expected {
                 None => expected = Some((m.clone(), bits(&phi))),
@@ -119,10 +125,11 @@ fn main() {
                 .chain(bits(&phi).into_iter().flatten())
                 .fold(0xCBF2_9CE4_8422_2325u64, |h, v| (h ^ v).wrapping_mul(0x0000_0100_0000_01B3));
             println!(
-                "{threads} thread(s): gather {:.0}, accumulate_pass (gather and update) {:.0} ({:.1} accepted per \
-                 photon)",
+                "{threads} thread(s): gather {:.0}, accumulate_pass (gather and update) {:.0}, with moments {:.0} \
+                 ({:.1} accepted per photon)",
                 per_photon(gather),
                 per_photon(pass),
+                per_photon(pass_moments),
                 accepted as f64 / PHOTONS as f64,
             );
             println!("{threads} thread(s) checksum of M and Phi: {checksum:016x}");

@@ -101,10 +101,16 @@ pub fn accepts(c: Vec3, n: Vec3, r2: f64, photon: &Photon) -> bool {
 /// photon-centric search of the synthetic gather benchmark went from 16.6 to 5.8 us per photon with this alone.
 #[inline]
 fn accepts_at(c: Vec3, n: Vec3, r2: f64, p: Vec3, photon_n: Vec3) -> bool {
+    distance2(c, p) < r2 && n.dot(photon_n) > MIN_NORMAL_COSINE
+}
+
+/// The squared distance of [`accepts_at`].
+#[inline(always)]
+fn distance2(c: Vec3, p: Vec3) -> f64 {
     let dx = f64::from(p.x) - f64::from(c.x);
     let dy = f64::from(p.y) - f64::from(c.y);
     let dz = f64::from(p.z) - f64::from(c.z);
-    dx * dx + dy * dy + dz * dz < r2 && n.dot(photon_n) > MIN_NORMAL_COSINE
+    dx * dx + dy * dy + dz * dz
 }
 
 /// The photons of a pass in Morton order, as a struct of arrays of what the gather reads.
@@ -419,14 +425,15 @@ impl PointTest {
         let mut sum = [0.0f64; 3];
         let mut power_moment = 0.0f64;
         for k in 0..run.x.len() {
-            if accepts_at(self.c, self.n, self.r2, run.p(k), run.n(k)) {
+            // `accepts_at` written out, so that the moment takes the squared distance it computed.
+            let d2 = distance2(self.c, run.p(k));
+            if d2 < self.r2 && self.n.dot(run.n(k)) > MIN_NORMAL_COSINE {
                 count += 1;
                 let f = [f64::from(run.fr[k]), f64::from(run.fg[k]), f64::from(run.fb[k])];
                 for a in 0..3 {
                     sum[a] += f[a];
                 }
                 if MOMENT {
-                    let d2 = (run.p(k).as_dvec3() - self.c.as_dvec3()).length_squared();
                     power_moment += d2;
                 }
             }
