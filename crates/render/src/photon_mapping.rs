@@ -260,6 +260,10 @@ impl<'a> Core<'a> {
     /// moment sum `moment[j]` gathered with the squared radius `r2(j)` from the pass's `photons`, and the pixel's
     /// variance weight u = R^2 M (the photons its discs collect, to which both variances are inversely
     /// proportional), R^2 the mean of its points' squared radii weighted by their throughput.
+    ///
+    /// With `radiance` (point j's radiance after the pass), the same stream through the points also sums the image
+    /// and its camera samples for the [`Core::relmse_and_image`] that follows the pass ([`Core::pixel_sums`]), which
+    /// then need not stream through the points again.
     #[allow(clippy::too_many_arguments)]
     fn add_pass_errors(
         &self,
@@ -270,26 +274,51 @@ impl<'a> Core<'a> {
         photons: u64,
         w: f64,
         fitted: bool,
+        radiance: Option<&(dyn Fn(usize) -> [f64; 3] + Sync)>,
     ) {
         let p = &self.points;
         let m = photons as f64;
+        let n = p.direct.len();
         let mut pass = std::mem::take(&mut errors.pass);
         pass.clear();
-        pass.resize(p.direct.len(), PixelPass::default());
-        self.for_pixel_bands(&mut pass, |_, j, q| {
-            let v = p.weight[j];
-            let w = [v.r as f64, v.g as f64, v.b as f64];
-            let r2 = r2(j);
-            let l = pppm_pass_radiance(phi[j], r2, photons);
-            let b = pass_bias(phi[j], moment[j], r2, photons);
-            for c in 0..3 {
-                q.x[c] += w[c] * l[c];
-                q.beta[c] += w[c] * b[c];
-            }
-            let wsum = w[0] + w[1] + w[2];
-            q.r2w += wsum * r2;
-            q.lw += wsum;
-        });
+        pass.resize(n, PixelPass::default());
+        let scratch = errors.relmse_scratch.get_mut().unwrap_or_else(|e| e.into_inner());
+        let spp = self.spread_samples();
+        let image = radiance.is_some();
+        scratch.fresh = image;
+        let RelmseScratch { sums, samples, .. } = scratch;
+        self.start_pixel_sums(spp, image, sums, samples);
+        let band = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
+        let mut sample_bands = Self::sample_bands(samples, band, spp, n);
+        let mut sum_bands: Vec<&mut [[f64; 3]]> =
+            if image { sums.chunks_mut(band).collect() } else { (0..n.div_ceil(band)).map(|_| &mut [][..]).collect() };
+        pass.par_chunks_mut(band).zip(sum_bands.par_iter_mut()).zip(sample_bands.par_iter_mut()).enumerate().for_each(
+            |(b, ((out, acc), y))| {
+                let (lo, hi) = (b * band, b * band + out.len());
+                for (j, &px) in p.pixel.iter().enumerate() {
+                    let px = px as usize;
+                    if !(lo..hi).contains(&px) {
+                        continue;
+                    }
+                    let q = &mut out[px - lo];
+                    let v = p.weight[j];
+                    let w = [v.r as f64, v.g as f64, v.b as f64];
+                    let r2 = r2(j);
+                    let l = pppm_pass_radiance(phi[j], r2, photons);
+                    let b = pass_bias(phi[j], moment[j], r2, photons);
+                    for c in 0..3 {
+                        q.x[c] += w[c] * l[c];
+                        q.beta[c] += w[c] * b[c];
+                    }
+                    let wsum = w[0] + w[1] + w[2];
+                    q.r2w += wsum * r2;
+                    q.lw += wsum;
+                    if let Some(radiance) = radiance {
+                        Self::add_point_sums(p, j, radiance(j), &mut acc[px - lo], y, (px - lo) * spp, spp);
+                    }
+                }
+            },
+        );
         let estimate = |i: usize| pass[i].samples(m).0;
         if fitted {
             errors.noise.add_pass(w, estimate);
@@ -300,30 +329,15 @@ impl<'a> Core<'a> {
         errors.pass = pass;
     }
 
-    /// Runs `add(i, j, &mut out[i])` for every point j, pixel i = its pixel, with the points of each pixel in point
-    /// order, so that every pixel's sums add as in one serial loop over the points whatever the number of threads.
-    ///
-    /// The pixels are split into as many bands as there are threads, and each band streams through all the points
-    /// and takes those of its pixels: the points are ordered in space ([`MeasurementPoints::sort_spatially`]), not
-    /// by pixel, and reading every pixel's points out of order through a list per pixel took 2-3 times as long as
-    /// streaming (torus-glass-cube, 4 points a pixel).
-    fn for_pixel_bands<T: Send>(&self, out: &mut [T], add: impl Fn(usize, usize, &mut T) + Sync) {
-        let pixel = &self.points.pixel;
-        let band = out.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
-        out.par_chunks_mut(band).enumerate().for_each(|(b, out)| {
-            let (lo, hi) = (b * band, b * band + out.len());
-            for (j, &px) in pixel.iter().enumerate() {
-                let px = px as usize;
-                if (lo..hi).contains(&px) {
-                    add(px, j, &mut out[px - lo]);
-                }
-            }
-        });
-    }
-
     /// Every pixel's value, its direct emission plus sum_j w_j L_j over its points (`radiance(j)` = L_j), in
-    /// `sums[i]`, and with `spp` > 0 the same per camera sample in `samples[i * spp..(i + 1) * spp]`; in bands of
-    /// pixels as [`Core::for_pixel_bands`].
+    /// `sums[i]`, and with `spp` > 0 the same per camera sample in `samples[i * spp..(i + 1) * spp]`.
+    ///
+    /// Every pixel's sums add its points in point order, as one serial loop over the points would, whatever the
+    /// number of threads: the pixels are split into as many bands as there are threads, and each band streams
+    /// through all the points and takes those of its pixels. The points are ordered in space
+    /// ([`MeasurementPoints::sort_spatially`]), not by pixel, and reading every pixel's points out of order through
+    /// a list per pixel took 1.5 times as long as streaming for the pass samples ([`Core::add_pass_errors`], which
+    /// streams the same way) on torus-glass-cube, 4 points a pixel.
     fn pixel_sums(
         &self,
         radiance: &(impl Fn(usize) -> [f64; 3] + Sync),
@@ -332,38 +346,63 @@ impl<'a> Core<'a> {
         samples: &mut Vec<[f64; 3]>,
     ) {
         let p = &self.points;
-        let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
-        sums.clear();
-        sums.extend(p.direct.iter().map(f64s));
-        samples.clear();
-        if spp > 0 {
-            samples.extend(p.sample_direct.iter().map(f64s));
-        }
+        self.start_pixel_sums(spp, true, sums, samples);
         let band = sums.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
-        // Without the camera samples' sums each band gets an empty slice of them.
-        let mut sample_bands: Vec<&mut [[f64; 3]]> = if spp > 0 {
-            samples.chunks_mut(band * spp).collect()
-        } else {
-            (0..sums.len().div_ceil(band)).map(|_| &mut [][..]).collect()
-        };
+        let mut sample_bands = Self::sample_bands(samples, band, spp, sums.len());
         sums.par_chunks_mut(band).zip(sample_bands.par_iter_mut()).enumerate().for_each(|(b, (acc, y))| {
             let (lo, hi) = (b * band, b * band + acc.len());
             for (j, &px) in p.pixel.iter().enumerate() {
                 let px = px as usize;
-                if !(lo..hi).contains(&px) {
-                    continue;
-                }
-                let l = radiance(j);
-                let w = p.weight[j];
-                let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
-                let a = &mut acc[px - lo];
-                (a[0], a[1], a[2]) = (a[0] + wl[0], a[1] + wl[1], a[2] + wl[2]);
-                if spp > 0 {
-                    let s = &mut y[(px - lo) * spp + p.sample[j] as usize % spp];
-                    (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
+                if (lo..hi).contains(&px) {
+                    Self::add_point_sums(p, j, radiance(j), &mut acc[px - lo], y, (px - lo) * spp, spp);
                 }
             }
         });
+    }
+
+    /// Starts the sums of [`Core::pixel_sums`] at the pixels' and camera samples' direct emission (when `image`;
+    /// otherwise empties them).
+    fn start_pixel_sums(&self, spp: usize, image: bool, sums: &mut Vec<[f64; 3]>, samples: &mut Vec<[f64; 3]>) {
+        let p = &self.points;
+        let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
+        sums.clear();
+        samples.clear();
+        if image {
+            sums.extend(p.direct.iter().map(f64s));
+            if spp > 0 {
+                samples.extend(p.sample_direct.iter().map(f64s));
+            }
+        }
+    }
+
+    /// The camera samples' sums of each band of `band` pixels, or an empty slice per band without them.
+    fn sample_bands(samples: &mut [[f64; 3]], band: usize, spp: usize, pixels: usize) -> Vec<&mut [[f64; 3]]> {
+        if spp > 0 && !samples.is_empty() {
+            samples.chunks_mut(band * spp).collect()
+        } else {
+            (0..pixels.div_ceil(band)).map(|_| &mut [][..]).collect()
+        }
+    }
+
+    /// Adds point j's w_j L_j, `l` = L_j, to its pixel's sum `acc` and, with `spp` > 0, to its camera sample's, of
+    /// the band's sample sums `y` whose pixel starts at `at`.
+    #[inline]
+    fn add_point_sums(
+        p: &MeasurementPoints,
+        j: usize,
+        l: [f64; 3],
+        acc: &mut [f64; 3],
+        y: &mut [[f64; 3]],
+        at: usize,
+        spp: usize,
+    ) {
+        let w = p.weight[j];
+        let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
+        (acc[0], acc[1], acc[2]) = (acc[0] + wl[0], acc[1] + wl[1], acc[2] + wl[2]);
+        if spp > 0 {
+            let s = &mut y[at + p.sample[j] as usize % spp];
+            (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
+        }
     }
 
     /// Pixel `i`'s error, as [`Core::error_and_image`] describes it, from the sums of its camera samples `y` (empty
@@ -459,8 +498,11 @@ impl<'a> Core<'a> {
         }
         let spp = self.spread_samples();
         let mut guard = errors.relmse_scratch.lock().unwrap_or_else(|e| e.into_inner());
-        let RelmseScratch { sums, samples, share } = &mut *guard;
-        self.pixel_sums(&radiance, spp, sums, samples);
+        let RelmseScratch { sums, samples, share, fresh } = &mut *guard;
+        // The sums of the pass just added, when it summed them; otherwise they are summed here.
+        if !std::mem::take(fresh) {
+            self.pixel_sums(&radiance, spp, sums, samples);
+        }
         let n = p.direct.len();
         share.resize(n, 0.0);
         let mut pixels = vec![Rgb::BLACK; n];
@@ -535,6 +577,9 @@ struct RelmseScratch {
     sums: Vec<[f64; 3]>,
     samples: Vec<[f64; 3]>,
     share: Vec<f64>,
+    /// Whether `sums` and `samples` are those of the image after the last pass, summed with its pass samples
+    /// ([`Core::add_pass_errors`]).
+    fresh: bool,
 }
 
 /// The bias of one point's pass estimate l = Phi / (pi R^2 M), to leading order R^2 / 8 times the Laplacian of the
@@ -696,7 +741,9 @@ impl Progressive for Ppm<'_> {
                 let t1 = std::time::Instant::now();
                 let (r2, phi, moment) = c.gatherer.last_pass();
                 let full = emitted == self.full_pass;
-                c.add_pass_errors(e, phi, moment, |j| r2[j], emitted, emitted as f64, full);
+                let (stats, n_emitted) = (&self.stats, c.n_emitted);
+                let radiance = |j: usize| stats.radiance(j, n_emitted);
+                c.add_pass_errors(e, phi, moment, |j| r2[j], emitted, emitted as f64, full, Some(&radiance));
                 c.error_series_seconds += t1.elapsed().as_secs_f64();
             }
         }
@@ -820,7 +867,10 @@ impl Progressive for Pppm<'_> {
         if let Some(e) = &mut self.errors {
             // The image is the plain mean of the pass images: every pass weighs 1.
             let moment = std::mem::take(&mut e.moment);
-            c.add_pass_errors(e, &self.phi, &moment, |_| r2, emitted, 1.0, true);
+            // The image after this pass, which the pass count below reaches.
+            let (sum, inv) = (&self.sum, 1.0 / (self.passes + 1) as f64);
+            let radiance = |j: usize| sum[j].map(|v| v * inv);
+            c.add_pass_errors(e, &self.phi, &moment, |_| r2, emitted, 1.0, true, Some(&radiance));
             e.moment = moment;
         }
         self.passes += 1;
@@ -958,7 +1008,7 @@ impl Pm<'_> {
                     // The batch's estimate and bias at every point, at the fixed radius: pm's estimate is their
                     // photon-weighted mean, as ppm's is of its passes'.
                     let moment = std::mem::take(&mut e.moment);
-                    c.add_pass_errors(e, &phi, &moment, |j| r2[j], emitted, emitted as f64, true);
+                    c.add_pass_errors(e, &phi, &moment, |j| r2[j], emitted, emitted as f64, true, None);
                     e.moment = moment;
                 }
             }
