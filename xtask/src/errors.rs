@@ -56,12 +56,16 @@ struct TargetRun {
 
 /// The cost of the estimate on one scene: the median pass with it off and on, over interleaved renders, and the
 /// median over the pairs of renders (one off, then one on) of the ratio of their median passes, which a slow change
-/// of the machine's load moves less.
+/// of the machine's load moves less; and the same for the CPU time of the process's threads per pass, which time
+/// the host gives to other machines does not inflate.
 struct Cost {
     scene: String,
     off: f64,
     on: f64,
     pair_ratio: f64,
+    cpu_off: f64,
+    cpu_on: f64,
+    cpu_pair_ratio: f64,
     passes: u64,
     reps: usize,
 }
@@ -70,6 +74,39 @@ impl Cost {
     /// The cost in percent of a pass, from the median passes and from the median of the pairs' ratios.
     fn percentages(&self) -> (f64, f64) {
         (100.0 * (self.on / self.off - 1.0), 100.0 * (self.pair_ratio - 1.0))
+    }
+
+    /// The same in CPU time.
+    fn cpu_percentages(&self) -> (f64, f64) {
+        (100.0 * (self.cpu_on / self.cpu_off - 1.0), 100.0 * (self.cpu_pair_ratio - 1.0))
+    }
+}
+
+/// Nanoseconds that every thread of this process has run on a CPU, from `/proc/self/task/*/schedstat` (Linux); the
+/// scheduler does not count time stolen by the hypervisor in it.
+fn process_cpu_ns() -> Option<u64> {
+    let mut total = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let path = task.ok()?.path().join("schedstat");
+        // A thread may end between the listing and the read; it has then no time left to count here.
+        if let Ok(text) = std::fs::read_to_string(path) {
+            total += text.split_whitespace().next()?.parse::<u64>().ok()?;
+        }
+    }
+    Some(total)
+}
+
+/// Records the process's CPU time at the end of every pass.
+#[derive(Default)]
+struct CpuClock {
+    at_pass: Vec<u64>,
+}
+
+impl Observer for CpuClock {
+    fn pass_done(&mut self, _report: &PassReport) {
+        if let Some(ns) = process_cpu_ns() {
+            self.at_pass.push(ns);
+        }
     }
 }
 
@@ -85,13 +122,16 @@ const COST_REPS: usize = 5;
 fn measure_cost(scene: &SuiteScene) -> Result<Cost> {
     let loaded = scene.load()?;
     let (mut off, mut on) = (Vec::new(), Vec::new());
+    let (mut cpu_off, mut cpu_on) = (Vec::new(), Vec::new());
     let mut ratios = Vec::new();
+    let mut cpu_ratios = Vec::new();
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
     for rep in 0..COST_REPS {
         let mut pair = [0.0; 2];
+        let mut cpu_pair = [0.0; 2];
         for estimate in [false, true] {
             eprintln!(
                 "{}: cost, render {} of {}, estimate {}",
@@ -107,20 +147,32 @@ fn measure_cost(scene: &SuiteScene) -> Result<Cost> {
                 error_estimate: estimate,
                 ..Default::default()
             };
-            let result =
-                caustic_render::render(&loaded, &options, &mut caustic_render::Silent, &AtomicBool::new(false))
-                    .map_err(|e| anyhow!(e))?;
+            let mut clock = CpuClock::default();
+            let result = caustic_render::render(&loaded, &options, &mut clock, &AtomicBool::new(false))
+                .map_err(|e| anyhow!(e))?;
             let target = if estimate { &mut on } else { &mut off };
             target.extend_from_slice(&result.stats.pass_seconds[1..]);
             pair[usize::from(estimate)] = median(&mut result.stats.pass_seconds[1..].to_vec());
+            // The CPU time of every pass after the first, from one pass's end to the next one's.
+            let mut cpu: Vec<f64> = clock.at_pass.windows(2).map(|w| (w[1] - w[0]) as f64 * 1e-9).collect();
+            if cpu.is_empty() {
+                bail!("the CPU time of the passes is unknown (no /proc/self/task/*/schedstat)");
+            }
+            let target = if estimate { &mut cpu_on } else { &mut cpu_off };
+            target.extend_from_slice(&cpu);
+            cpu_pair[usize::from(estimate)] = median(&mut cpu);
         }
         ratios.push(pair[1] / pair[0]);
+        cpu_ratios.push(cpu_pair[1] / cpu_pair[0]);
     }
     Ok(Cost {
         scene: scene.name.clone(),
         off: median(&mut off),
         on: median(&mut on),
         pair_ratio: median(&mut ratios),
+        cpu_off: median(&mut cpu_off),
+        cpu_on: median(&mut cpu_on),
+        cpu_pair_ratio: median(&mut cpu_ratios),
         passes: COST_PASSES,
         reps: COST_REPS,
     })
@@ -201,9 +253,10 @@ pub fn run(args: &[String]) -> Result<()> {
         }
         for c in &costs {
             let (cost, pairs) = c.percentages();
+            let (cpu, cpu_pairs) = c.cpu_percentages();
             eprintln!(
-                "{}: median pass {:.3} s without the estimate, {:.3} s with it ({cost:+.1}%; median of the pairs' ratios {pairs:+.1}%)",
-                c.scene, c.off, c.on
+                "{}: median pass {:.3} s without the estimate, {:.3} s with it ({cost:+.1}%; median of the pairs' ratios {pairs:+.1}%); CPU time {:.3} s and {:.3} s ({cpu:+.1}%; {cpu_pairs:+.1}%)",
+                c.scene, c.off, c.on, c.cpu_off, c.cpu_on
             );
         }
         if cost_only {
@@ -487,14 +540,22 @@ fn report(
         writeln!(s, "\n## What the estimate costs\n")?;
         writeln!(
             s,
-            "ppm with its default settings, {} full passes per render, renders with the estimate off and on alternating ({} of each); the median of all their passes but the first, side by side in one run, and the median over the pairs of renders (one off, then one on) of the ratio of their median passes.\n",
+            "ppm with its default settings, {} full passes per render, renders with the estimate off and on alternating ({} of each); the median of all their passes but the first, side by side in one run, and the median over the pairs of renders (one off, then one on) of the ratio of their median passes; in wall time and in the CPU time of the process's threads, which time the host gives to other machines does not inflate.\n",
             costs[0].passes, costs[0].reps
         )?;
-        writeln!(s, "| scene | pass without | pass with | cost | cost, median of pairs |")?;
-        writeln!(s, "|---|---:|---:|---:|---:|")?;
+        writeln!(
+            s,
+            "| scene | pass without | pass with | cost | cost, median of pairs | CPU without | CPU with | CPU cost | CPU cost, median of pairs |"
+        )?;
+        writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
         for c in costs {
             let (cost, pairs) = c.percentages();
-            writeln!(s, "| {} | {:.3} s | {:.3} s | {cost:+.1}% | {pairs:+.1}% |", c.scene, c.off, c.on)?;
+            let (cpu, cpu_pairs) = c.cpu_percentages();
+            writeln!(
+                s,
+                "| {} | {:.3} s | {:.3} s | {cost:+.1}% | {pairs:+.1}% | {:.3} s | {:.3} s | {cpu:+.1}% | {cpu_pairs:+.1}% |",
+                c.scene, c.off, c.on, c.cpu_off, c.cpu_on
+            )?;
         }
     }
     writeln!(s, "\n## Plots\n")?;

@@ -145,26 +145,32 @@ impl SortedPhotons {
         ]
     }
 
-    /// The photons in `start..end`.
+    /// The photons in `start..end`, in slices that extend to the next multiple of [`LANES`] photons (into the
+    /// photons after the run, or the [`LANES`] padding slots after the last photon).
     #[inline]
     fn run(&self, start: usize, end: usize) -> Run<'_> {
+        let len = end - start;
+        let padded = start + len.next_multiple_of(LANES);
         Run {
-            x: &self.x[start..end],
-            y: &self.y[start..end],
-            z: &self.z[start..end],
-            nx: &self.nx[start..end],
-            ny: &self.ny[start..end],
-            nz: &self.nz[start..end],
-            fr: &self.fr[start..end],
-            fg: &self.fg[start..end],
-            fb: &self.fb[start..end],
+            len,
+            x: &self.x[start..padded],
+            y: &self.y[start..padded],
+            z: &self.z[start..padded],
+            nx: &self.nx[start..padded],
+            ny: &self.ny[start..padded],
+            nz: &self.nz[start..padded],
+            fr: &self.fr[start..padded],
+            fg: &self.fg[start..padded],
+            fb: &self.fb[start..padded],
         }
     }
 }
 
-/// A contiguous run of sorted photons; all slices have the same length.
+/// A contiguous run of `len` sorted photons; all slices have the same length, `len` rounded up to a multiple of
+/// [`LANES`], and the photons after the first `len` are not the run's.
 #[derive(Clone, Copy, Debug)]
 struct Run<'a> {
+    len: usize,
     x: &'a [f32],
     y: &'a [f32],
     z: &'a [f32],
@@ -424,7 +430,7 @@ impl PointTest {
         let mut count = 0;
         let mut sum = [0.0f64; 3];
         let mut power_moment = 0.0f64;
-        for k in 0..run.x.len() {
+        for k in 0..run.len {
             // `accepts_at` written out, so that the moment takes the squared distance it computed.
             let d2 = distance2(self.c, run.p(k));
             if d2 < self.r2 && self.n.dot(run.n(k)) > MIN_NORMAL_COSINE {
@@ -445,64 +451,68 @@ impl PointTest {
     /// the band where only the exact test can decide.
     ///
     /// The loop has no branches, reads only contiguous f32 arrays and keeps its sums in lanes, so the compiler
-    /// evaluates several photons at a time; an accepted photon adds its flux times one, a rejected one adds zero.
+    /// evaluates several photons at a time; an accepted photon adds its flux, a rejected one adds zero.
     // Always inlined, so that the AVX2 clones of the per-point loops compile it with AVX2 (see `gather_chunk`).
     #[inline(always)]
     fn sum_run_prefiltered<const MOMENT: bool>(&self, run: Run<'_>) -> Option<(u32, [f64; 3], [f64; 3])> {
-        let l = run.x.len();
-        let (x, y, z) = (&run.x[..l], &run.y[..l], &run.z[..l]);
-        let (nx, ny, nz) = (&run.nx[..l], &run.ny[..l], &run.nz[..l]);
-        let (fr, fg, fb) = (&run.fr[..l], &run.fg[..l], &run.fb[..l]);
-        let (c, n) = (self.c, self.n);
-        let mut count = [0.0f32; LANES];
-        let mut sum = [[0.0f32; LANES]; 3];
-        let mut moment = [0.0f32; LANES];
-        let mut borderline = [0u32; LANES];
-        let (inside, outside) = (self.inside, self.outside);
-        let blocks = l / LANES;
-        for b in 0..blocks {
-            let at = b * LANES;
-            let (x, y, z) = (&x[at..at + LANES], &y[at..at + LANES], &z[at..at + LANES]);
-            let (nx, ny, nz) = (&nx[at..at + LANES], &ny[at..at + LANES], &nz[at..at + LANES]);
-            let (fr, fg, fb) = (&fr[at..at + LANES], &fg[at..at + LANES], &fb[at..at + LANES]);
-            for lane in 0..LANES {
-                let (dx, dy, dz) = (x[lane] - c.x, y[lane] - c.y, z[lane] - c.z);
-                let d2 = dx * dx + dy * dy + dz * dz;
-                let cosine = n.x * nx[lane] + n.y * ny[lane] + n.z * nz[lane];
-                let w = if (d2 < inside) & (cosine > MIN_NORMAL_COSINE) { 1.0f32 } else { 0.0 };
-                count[lane] += w;
-                sum[0][lane] += fr[lane] * w;
-                sum[1][lane] += fg[lane] * w;
-                sum[2][lane] += fb[lane] * w;
-                if MOMENT {
-                    moment[lane] += w * d2;
-                }
-                borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside));
-            }
+        let mut lanes = Lanes::default();
+        // Photon k of the run adds into lane k mod LANES; the last block, past the run's end, masks those lanes.
+        let full = run.len / LANES;
+        for b in 0..full {
+            self.scan_block::<MOMENT>(&run, b * LANES, LANES, &mut lanes);
         }
-        for k in blocks * LANES..l {
-            let lane = k - blocks * LANES;
-            let (dx, dy, dz) = (x[k] - c.x, y[k] - c.y, z[k] - c.z);
-            let d2 = dx * dx + dy * dy + dz * dz;
-            let cosine = n.x * nx[k] + n.y * ny[k] + n.z * nz[k];
-            let w = if (d2 < inside) & (cosine > MIN_NORMAL_COSINE) { 1.0f32 } else { 0.0 };
-            count[lane] += w;
-            sum[0][lane] += fr[k] * w;
-            sum[1][lane] += fg[k] * w;
-            sum[2][lane] += fb[k] * w;
-            if MOMENT {
-                moment[lane] += w * d2;
-            }
-            borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside));
+        if run.len > full * LANES {
+            self.scan_block::<MOMENT>(&run, full * LANES, run.len - full * LANES, &mut lanes);
         }
+        let Lanes { count, sum, moment, borderline } = lanes;
         if borderline.iter().any(|&b| b != 0) {
             return None;
         }
         let total = |lanes: &[f32; LANES]| lanes.iter().fold(0.0f64, |s, &v| s + f64::from(v));
         let sum = [total(&sum[0]), total(&sum[1]), total(&sum[2])];
-        let count = total(&count) as u32;
+        let count = count.iter().sum();
         Some((count, sum, share_moment(total(&moment), count, sum)))
     }
+
+    /// Adds the photons `at..at + LANES` of `run`, of which the first `valid` are the run's, into `lanes`: an
+    /// accepted photon adds its flux (and with `MOMENT` its squared distance) into its lane, a rejected one or one
+    /// past the run adds zero.
+    // Always inlined, so that the lanes stay in registers and the AVX2 clones compile it with AVX2: the same block
+    // as a closure called twice, not inlined, made a torus-glass-cube pass 1.54 times as long.
+    #[inline(always)]
+    fn scan_block<const MOMENT: bool>(&self, run: &Run<'_>, at: usize, valid: usize, lanes: &mut Lanes) {
+        let (c, n) = (self.c, self.n);
+        let (inside, outside) = (self.inside, self.outside);
+        let (x, y, z) = (&run.x[at..at + LANES], &run.y[at..at + LANES], &run.z[at..at + LANES]);
+        let (nx, ny, nz) = (&run.nx[at..at + LANES], &run.ny[at..at + LANES], &run.nz[at..at + LANES]);
+        let (fr, fg, fb) = (&run.fr[at..at + LANES], &run.fg[at..at + LANES], &run.fb[at..at + LANES]);
+        for lane in 0..LANES {
+            let (dx, dy, dz) = (x[lane] - c.x, y[lane] - c.y, z[lane] - c.z);
+            let d2 = dx * dx + dy * dy + dz * dz;
+            let cosine = n.x * nx[lane] + n.y * ny[lane] + n.z * nz[lane];
+            let ours = lane < valid;
+            let hit = (d2 < inside) & (cosine > MIN_NORMAL_COSINE) & ours;
+            let pick = |v: f32| if hit { v } else { 0.0 };
+            lanes.count[lane] += u32::from(hit);
+            lanes.sum[0][lane] += pick(fr[lane]);
+            lanes.sum[1][lane] += pick(fg[lane]);
+            lanes.sum[2][lane] += pick(fb[lane]);
+            if MOMENT {
+                lanes.moment[lane] += pick(d2);
+            }
+            lanes.borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside) & ours);
+        }
+    }
+}
+
+/// The partial sums of the scan of a run, one per lane ([`PointTest::sum_run_prefiltered`]).
+#[derive(Clone, Copy, Default)]
+struct Lanes {
+    count: [u32; LANES],
+    sum: [[f32; LANES]; 3],
+    moment: [f32; LANES],
+    /// Non-zero where a photon of the lane lies in the band that only the exact test decides.
+    borderline: [u32; LANES],
 }
 
 /// The flux moments from the sum `q` of the squared distances of `count` photons and their summed flux `sum`:
@@ -828,8 +838,10 @@ impl Gatherer {
         });
         sort_keys(&mut self.order, domain.key_bits() + index_bits, &mut self.bucket_starts);
         let n = self.order.len();
+        // LANES slots past the last photon, so that every run's last block of LANES photons can be read whole
+        // ([`SortedPhotons::run`]); what they hold is never counted.
         for v in self.sorted.arrays_mut() {
-            v.resize(n, 0.0);
+            v.resize(n + LANES, 0.0);
         }
         let s = &mut self.sorted;
         let photon = |j: u32| -> &Photon {
@@ -838,15 +850,16 @@ impl Gatherer {
         };
         let order = &self.order;
         let index_mask = (1u64 << index_bits) - 1;
-        s.x.par_chunks_mut(SORT_CHUNK)
-            .zip(s.y.par_chunks_mut(SORT_CHUNK))
-            .zip(s.z.par_chunks_mut(SORT_CHUNK))
-            .zip(s.nx.par_chunks_mut(SORT_CHUNK))
-            .zip(s.ny.par_chunks_mut(SORT_CHUNK))
-            .zip(s.nz.par_chunks_mut(SORT_CHUNK))
-            .zip(s.fr.par_chunks_mut(SORT_CHUNK))
-            .zip(s.fg.par_chunks_mut(SORT_CHUNK))
-            .zip(s.fb.par_chunks_mut(SORT_CHUNK))
+        s.x[..n]
+            .par_chunks_mut(SORT_CHUNK)
+            .zip(s.y[..n].par_chunks_mut(SORT_CHUNK))
+            .zip(s.z[..n].par_chunks_mut(SORT_CHUNK))
+            .zip(s.nx[..n].par_chunks_mut(SORT_CHUNK))
+            .zip(s.ny[..n].par_chunks_mut(SORT_CHUNK))
+            .zip(s.nz[..n].par_chunks_mut(SORT_CHUNK))
+            .zip(s.fr[..n].par_chunks_mut(SORT_CHUNK))
+            .zip(s.fg[..n].par_chunks_mut(SORT_CHUNK))
+            .zip(s.fb[..n].par_chunks_mut(SORT_CHUNK))
             .enumerate()
             .for_each(|(c, ((((((((x, y), z), nx), ny), nz), fr), fg), fb))| {
                 for k in 0..x.len() {

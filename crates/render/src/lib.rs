@@ -390,11 +390,11 @@ trait Progressive {
         Some((e, self.image()))
     }
 
-    /// [`ErrorImage::relmse`] of [`Progressive::error_estimate`], and [`Progressive::image`], which an integrator
-    /// may compute without the error image's layers; what the render asks for after every pass.
-    fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
+    /// [`ErrorImage::relmse`] of [`Progressive::error_estimate`] for [`Progressive::image`], which an integrator
+    /// may compute without the error image's layers or the image; what the render asks for after every pass.
+    fn estimated_relmse(&self) -> Option<f64> {
         let (e, image) = self.error_estimate_with_image()?;
-        Some((e.relmse(&image), image))
+        Some(e.relmse(&image))
     }
 }
 
@@ -506,13 +506,9 @@ fn run_passes(
         let work = integrator.run_pass(options.first_pass + pass);
         // The estimate counts as part of the pass: it is work the render does every pass.
         let mut estimated = None;
-        let mut image = None;
         if options.error_estimate {
             let t1 = Instant::now();
-            if let Some((e, im)) = integrator.estimated_relmse_with_image() {
-                estimated = Some(e);
-                image = Some(im);
-            }
+            estimated = integrator.estimated_relmse();
             error_image_seconds += t1.elapsed().as_secs_f64();
         }
         let seconds = t0.elapsed().as_secs_f64();
@@ -551,7 +547,7 @@ fn run_passes(
         observer.pass_done(&report);
         if observer.wants_image(&report) {
             let t0 = Instant::now();
-            let image = image.take().unwrap_or_else(|| integrator.image());
+            let image = integrator.image();
             observer.image(&report, &image);
             excluded += t0.elapsed();
         }

@@ -262,7 +262,7 @@ impl<'a> Core<'a> {
     /// proportional), R^2 the mean of its points' squared radii weighted by their throughput.
     ///
     /// With `radiance` (point j's radiance after the pass), the same stream through the points also sums the image
-    /// and its camera samples for the [`Core::relmse_and_image`] that follows the pass ([`Core::pixel_sums`]), which
+    /// and its camera samples for the [`Core::relmse`] that follows the pass ([`Core::pixel_sums`]), which
     /// then need not stream through the points again.
     #[allow(clippy::too_many_arguments)]
     fn add_pass_errors(
@@ -286,6 +286,7 @@ impl<'a> Core<'a> {
         let spp = self.spread_samples();
         let image = radiance.is_some();
         scratch.fresh = image;
+        scratch.current = image;
         let RelmseScratch { sums, samples, .. } = scratch;
         self.start_pixel_sums(spp, image, sums, samples);
         let band = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
@@ -476,46 +477,45 @@ impl<'a> Core<'a> {
                 let pe = Self::pixel_error(errors, i, y(i));
                 (*b, *v, *bv, *sv) = (pe.bias, pe.variance, pe.bias_variance, pe.sampling_variance);
             });
-        let image = Image {
-            width: p.width,
-            height: p.height,
-            pixels: sums.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
-        };
+        let image = Image { width: p.width, height: p.height, pixels: sums.iter().map(pixel_value).collect() };
         Some((e, image))
     }
 
-    /// The estimated relMSE of the image, [`ErrorImage::relmse`] of [`Core::error_and_image`], and the image, without
-    /// the error image's layers: each pixel's error is reduced to its share of the relMSE as it is found, in
-    /// buffers kept from pass to pass.
-    fn relmse_and_image(
-        &self,
-        errors: &PointErrors,
-        radiance: impl Fn(usize) -> [f64; 3] + Sync,
-    ) -> Option<(f64, Image)> {
+    /// The estimated relMSE of the image, [`ErrorImage::relmse`] of [`Core::error_and_image`], without the error
+    /// image's layers or the image: each pixel's error is reduced to its share of the relMSE as it is found, in
+    /// buffers kept from pass to pass. The image's sums stay in them for [`Core::cached_image`].
+    fn relmse(&self, errors: &PointErrors, radiance: impl Fn(usize) -> [f64; 3] + Sync) -> Option<f64> {
         let p = &self.points;
         if errors.noise.fitted_passes() < 3 {
             return None;
         }
         let spp = self.spread_samples();
         let mut guard = errors.relmse_scratch.lock().unwrap_or_else(|e| e.into_inner());
-        let RelmseScratch { sums, samples, share, fresh } = &mut *guard;
+        let RelmseScratch { sums, samples, share, fresh, current } = &mut *guard;
         // The sums of the pass just added, when it summed them; otherwise they are summed here.
         if !std::mem::take(fresh) {
             self.pixel_sums(&radiance, spp, sums, samples);
+            *current = true;
         }
-        let n = p.direct.len();
-        share.resize(n, 0.0);
-        let mut pixels = vec![Rgb::BLACK; n];
-        (share.par_iter_mut(), pixels.par_iter_mut(), sums.par_iter()).into_par_iter().enumerate().for_each(
-            |(i, (e, out, acc))| {
-                let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
-                let pe = Self::pixel_error(errors, i, y);
-                *out = Rgb::new(acc[0] as f32, acc[1] as f32, acc[2] as f32);
-                *e = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, *out);
-            },
-        );
-        let relmse = crate::error::relmse_of_pixels(share);
-        Some((relmse, Image { width: p.width, height: p.height, pixels }))
+        share.resize(p.direct.len(), 0.0);
+        (share.par_iter_mut(), sums.par_iter()).into_par_iter().enumerate().for_each(|(i, (e, acc))| {
+            let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
+            let pe = Self::pixel_error(errors, i, y);
+            *e = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, pixel_value(acc));
+        });
+        Some(crate::error::relmse_of_pixels(share))
+    }
+
+    /// The image from the sums [`Core::add_pass_errors`] or [`Core::relmse`] kept, when they are those of the image
+    /// now (the same as [`Core::image`]'s, which adds every pixel's points in the same order).
+    fn cached_image(&self, errors: &PointErrors) -> Option<Image> {
+        let p = &self.points;
+        let guard = errors.relmse_scratch.lock().unwrap_or_else(|e| e.into_inner());
+        (guard.current && guard.sums.len() == p.direct.len()).then(|| Image {
+            width: p.width,
+            height: p.height,
+            pixels: guard.sums.iter().map(pixel_value).collect(),
+        })
     }
 
     /// Frees the last pass's photons and the gather's copy of them, once no more passes will run.
@@ -570,7 +570,7 @@ struct PixelErrorF32 {
     sampling_variance: [f32; 3],
 }
 
-/// The buffers of [`Core::relmse_and_image`], kept from pass to pass: per pixel its value, per camera sample its
+/// The buffers of [`Core::relmse`], kept from pass to pass: per pixel its value, per camera sample its
 /// sum, and per pixel its share of the relMSE.
 #[derive(Debug, Default)]
 struct RelmseScratch {
@@ -578,8 +578,15 @@ struct RelmseScratch {
     samples: Vec<[f64; 3]>,
     share: Vec<f64>,
     /// Whether `sums` and `samples` are those of the image after the last pass, summed with its pass samples
-    /// ([`Core::add_pass_errors`]).
+    /// ([`Core::add_pass_errors`]) and not yet used by [`Core::relmse`].
     fresh: bool,
+    /// Whether `sums` are those of the image now, for [`Core::cached_image`].
+    current: bool,
+}
+
+/// A pixel's value from its f64 sum.
+fn pixel_value(a: &[f64; 3]) -> Rgb {
+    Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)
 }
 
 /// The bias of one point's pass estimate l = Phi / (pi R^2 M), to leading order R^2 / 8 times the Laplacian of the
@@ -753,7 +760,8 @@ impl Progressive for Ppm<'_> {
 
     /// L = tau / (pi R^2 N_emitted) per point, plus the direct emission.
     fn image(&self) -> Image {
-        self.core.image(|i| self.stats.radiance(i, self.core.n_emitted))
+        let cached = self.errors.as_ref().and_then(|e| self.core.cached_image(e));
+        cached.unwrap_or_else(|| self.core.image(|i| self.stats.radiance(i, self.core.n_emitted)))
     }
 
     fn finish(&mut self) {
@@ -793,9 +801,9 @@ impl Progressive for Ppm<'_> {
         self.core.error_and_image(e, |i| self.stats.radiance(i, self.core.n_emitted))
     }
 
-    fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
+    fn estimated_relmse(&self) -> Option<f64> {
         let e = self.errors.as_ref()?;
-        self.core.relmse_and_image(e, |i| self.stats.radiance(i, self.core.n_emitted))
+        self.core.relmse(e, |i| self.stats.radiance(i, self.core.n_emitted))
     }
 }
 
@@ -883,7 +891,8 @@ impl Progressive for Pppm<'_> {
 
     fn image(&self) -> Image {
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
-        self.core.image(|i| self.sum[i].map(|v| v * inv))
+        let cached = self.errors.as_ref().and_then(|e| self.core.cached_image(e));
+        cached.unwrap_or_else(|| self.core.image(|i| self.sum[i].map(|v| v * inv)))
     }
 
     fn error_estimate(&self) -> Option<ErrorImage> {
@@ -896,10 +905,10 @@ impl Progressive for Pppm<'_> {
         self.core.error_and_image(e, |i| self.sum[i].map(|v| v * inv))
     }
 
-    fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
+    fn estimated_relmse(&self) -> Option<f64> {
         let e = self.errors.as_ref()?;
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
-        self.core.relmse_and_image(e, |i| self.sum[i].map(|v| v * inv))
+        self.core.relmse(e, |i| self.sum[i].map(|v| v * inv))
     }
 
     fn finish_stats(&self, stats: &mut RenderStats) {
@@ -1097,8 +1106,8 @@ impl Progressive for Pm<'_> {
         self.core.error_and_image(e, |i| self.radiance(i))
     }
 
-    fn estimated_relmse_with_image(&self) -> Option<(f64, Image)> {
+    fn estimated_relmse(&self) -> Option<f64> {
         let e = self.errors.as_ref().filter(|_| self.gathered)?;
-        self.core.relmse_and_image(e, |i| self.radiance(i))
+        self.core.relmse(e, |i| self.radiance(i))
     }
 }
