@@ -401,7 +401,9 @@ impl<'a> Core<'a> {
         let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
         (acc[0], acc[1], acc[2]) = (acc[0] + wl[0], acc[1] + wl[1], acc[2] + wl[2]);
         if spp > 0 {
-            let s = &mut y[at + p.sample[j] as usize % spp];
+            // The index is below spp but for more than 2^16 samples a pixel; the test saves a division.
+            let k = usize::from(p.sample[j]);
+            let s = &mut y[at + if k < spp { k } else { k % spp }];
             (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
         }
     }
