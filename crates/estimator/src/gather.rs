@@ -577,6 +577,8 @@ pub struct Gatherer {
     sorted: SortedPhotons,
     /// Scratch of the sort: where each bucket of the first radix digit starts.
     bucket_starts: Vec<usize>,
+    /// Scratch of the sort: the packed keys in photon order (8 bytes a photon, kept from pass to pass).
+    unsorted: Vec<u64>,
     /// The pass of the last [`Gatherer::accumulate_pass_moments`], per point: the squared radius it gathered with,
     /// and its flux and moment sums.
     pass_r2: Vec<f64>,
@@ -812,8 +814,8 @@ impl Gatherer {
             })
             .collect();
         let index_bits = self.index_bits;
-        // The pairs are written in place, each piece of photons into its own range of `order` (counted first), so
-        // that no second copy of them is ever held.
+        // The pairs are written in photon order, each piece of photons into its own range of `order` (counted
+        // first); [`distribute`] then sorts them into the buffer of the last pass's unsorted pairs.
         let pieces: Vec<(u32, &[Photon])> = slices
             .iter()
             .flat_map(|&(first, s)| {
@@ -836,40 +838,21 @@ impl Gatherer {
                 *slot = domain.key(ph.p) << index_bits | u64::from(first + k as u32);
             }
         });
-        sort_keys(&mut self.order, domain.key_bits() + index_bits, &mut self.bucket_starts);
         let n = self.order.len();
+        let bits = domain.key_bits() + index_bits;
+        let index_mask = (1u64 << index_bits) - 1;
+        let keys = std::mem::take(&mut self.order);
+        let mut order = std::mem::take(&mut self.unsorted);
+        order.clear();
+        order.resize(n, 0);
         // LANES slots past the last photon, so that every run's last block of LANES photons can be read whole
         // ([`SortedPhotons::run`]); what they hold is never counted.
         for v in self.sorted.arrays_mut() {
             v.resize(n + LANES, 0.0);
         }
-        let s = &mut self.sorted;
-        let photon = |j: u32| -> &Photon {
-            let at = slices.partition_point(|&(first, _)| first <= j) - 1;
-            &slices[at].1[(j - slices[at].0) as usize]
-        };
-        let order = &self.order;
-        let index_mask = (1u64 << index_bits) - 1;
-        s.x[..n]
-            .par_chunks_mut(SORT_CHUNK)
-            .zip(s.y[..n].par_chunks_mut(SORT_CHUNK))
-            .zip(s.z[..n].par_chunks_mut(SORT_CHUNK))
-            .zip(s.nx[..n].par_chunks_mut(SORT_CHUNK))
-            .zip(s.ny[..n].par_chunks_mut(SORT_CHUNK))
-            .zip(s.nz[..n].par_chunks_mut(SORT_CHUNK))
-            .zip(s.fr[..n].par_chunks_mut(SORT_CHUNK))
-            .zip(s.fg[..n].par_chunks_mut(SORT_CHUNK))
-            .zip(s.fb[..n].par_chunks_mut(SORT_CHUNK))
-            .enumerate()
-            .for_each(|(c, ((((((((x, y), z), nx), ny), nz), fr), fg), fb))| {
-                for k in 0..x.len() {
-                    let j = (order[c * SORT_CHUNK + k] & index_mask) as u32;
-                    let ph = photon(j);
-                    (x[k], y[k], z[k]) = (ph.p.x, ph.p.y, ph.p.z);
-                    (nx[k], ny[k], nz[k]) = (ph.n.x, ph.n.y, ph.n.z);
-                    (fr[k], fg[k], fb[k]) = (ph.flux[0], ph.flux[1], ph.flux[2]);
-                }
-            });
+        distribute(&keys, bits, index_mask, &slices, &mut self.bucket_starts, &mut order, &mut self.sorted);
+        self.unsorted = keys;
+        self.order = order;
         let bits = domain.key_bits();
         let shift = bits.saturating_sub(TOP_BITS);
         let tops = 1usize << (bits - shift);
@@ -1143,42 +1126,141 @@ fn count_chunk(
     }
 }
 
-/// Sorts distinct keys below 2^`bits`: an in-place distribution by their top [`RADIX_BITS`] bits (American flag
-/// sort), then each bucket sorted on its own, in parallel.
+/// The slices of `order` and of the sorted photon arrays over one range of positions.
+struct SortedSlices<'a> {
+    order: &'a mut [u64],
+    /// x, y, z, nx, ny, nz, fr, fg, fb, as [`SortedPhotons::arrays_mut`] lists them.
+    arrays: [&'a mut [f32]; 9],
+}
+
+impl<'a> SortedSlices<'a> {
+    fn split_at(self, at: usize) -> (Self, Self) {
+        let (o, rest) = self.order.split_at_mut(at);
+        let mut left: [&'a mut [f32]; 9] = Default::default();
+        let mut right: [&'a mut [f32]; 9] = Default::default();
+        for (k, a) in self.arrays.into_iter().enumerate() {
+            (left[k], right[k]) = a.split_at_mut(at);
+        }
+        (Self { order: o, arrays: left }, Self { order: rest, arrays: right })
+    }
+
+    /// Splits into consecutive pieces of the given lengths.
+    fn split_lengths(self, lengths: impl Iterator<Item = usize>) -> Vec<Self> {
+        let mut parts = Vec::new();
+        let mut rest = self;
+        for l in lengths {
+            let (part, tail) = rest.split_at(l);
+            parts.push(part);
+            rest = tail;
+        }
+        parts
+    }
+
+    #[inline]
+    fn write(&mut self, i: usize, packed: u64, ph: &Photon) {
+        self.order[i] = packed;
+        let v = [ph.p.x, ph.p.y, ph.p.z, ph.n.x, ph.n.y, ph.n.z, ph.flux[0], ph.flux[1], ph.flux[2]];
+        for (a, v) in self.arrays.iter_mut().zip(v) {
+            a[i] = v;
+        }
+    }
+}
+
+/// Sorts the distinct packed keys `keys` (below 2^`bits`, in increasing order of their photon index, the bits of
+/// `index_mask`) into `order`, and copies the photon of each key (photon j of the concatenation of `slices`, each
+/// with the index of its first photon) into the first `order.len()` slots of `sorted`'s arrays at the same
+/// position: a distribution by the top [`RADIX_BITS`] bits, then each bucket sorted on its own, in parallel.
 ///
-/// The keys are distinct, so the sorted order is unique and independent of the number of threads.
-fn sort_keys(keys: &mut [u64], bits: u32, starts: &mut Vec<usize>) {
+/// The distribution reads the keys and their photons in the order given, photon order, and writes each into the
+/// next slot of its bucket, so that the photons, which a random read by sorted position took 10% of a
+/// torus-glass-cube render's CPU time to copy, are read in order and only the writes are spread, over the buckets
+/// of one thread's range. The keys are distinct, so the sorted order is unique and independent of the number of
+/// threads; `starts` is scratch.
+fn distribute(
+    keys: &[u64],
+    bits: u32,
+    index_mask: u64,
+    slices: &[(u32, &[Photon])],
+    starts: &mut Vec<usize>,
+    order: &mut [u64],
+    sorted: &mut SortedPhotons,
+) {
+    let n = keys.len();
     let shift = bits.saturating_sub(RADIX_BITS);
     let buckets = 1usize << (bits - shift);
-    let digit = |p: &u64| (*p >> shift) as usize;
+    let digit = |p: u64| (p >> shift) as usize;
+    let counts = keys
+        .par_chunks(SORT_CHUNK)
+        .map(|c| {
+            let mut h = vec![0usize; buckets];
+            for &p in c {
+                h[digit(p)] += 1;
+            }
+            h
+        })
+        .reduce(
+            || vec![0usize; buckets],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        );
     starts.clear();
-    starts.resize(buckets + 1, 0);
-    for p in keys.iter() {
-        starts[digit(p) + 1] += 1;
-    }
+    starts.push(0);
     for b in 0..buckets {
-        starts[b + 1] += starts[b];
+        starts.push(starts[b] + counts[b]);
     }
-    let mut next: Vec<usize> = starts[..buckets].to_vec();
-    for b in 0..buckets {
-        while next[b] < starts[b + 1] {
-            let d = digit(&keys[next[b]]);
-            if d == b {
-                next[b] += 1;
-            } else {
-                keys.swap(next[b], next[d]);
-                next[d] += 1;
+    let whole = {
+        let [x, y, z, nx, ny, nz, fr, fg, fb] = sorted.arrays_mut();
+        SortedSlices { order, arrays: [x, y, z, nx, ny, nz, fr, fg, fb].map(|v| &mut v[..n]) }
+    };
+    // One range of buckets per thread, of about equal photons; each thread reads every key and writes those of
+    // its buckets, each at its bucket's next slot, so that every bucket holds its photons in photon order.
+    let groups = rayon::current_num_threads().clamp(1, buckets);
+    let mut bounds = vec![0usize];
+    for g in 1..groups {
+        let target = n * g / groups;
+        let b = starts.partition_point(|&s| s < target).min(buckets);
+        bounds.push(b.max(*bounds.last().unwrap_or(&0)));
+    }
+    bounds.push(buckets);
+    let lengths = bounds.windows(2).map(|w| starts[w[1]] - starts[w[0]]);
+    let parts = whole.split_lengths(lengths);
+    let starts = &starts[..];
+    parts.into_par_iter().zip(bounds.par_windows(2)).for_each(|(mut part, w)| {
+        let (b0, b1) = (w[0], w[1]);
+        let mut next: Vec<usize> = (b0..b1).map(|b| starts[b] - starts[b0]).collect();
+        // The slice of the photon at hand: the indices only grow.
+        let mut at = 0;
+        for &p in keys {
+            let d = digit(p);
+            if (b0..b1).contains(&d) {
+                let j = (p & index_mask) as u32;
+                while at + 1 < slices.len() && slices[at + 1].0 <= j {
+                    at += 1;
+                }
+                let slot = &mut next[d - b0];
+                part.write(*slot, p, &slices[at].1[(j - slices[at].0) as usize]);
+                *slot += 1;
             }
         }
-    }
-    let mut parts = Vec::with_capacity(buckets);
-    let mut rest = keys;
-    for b in 0..buckets {
-        let (part, tail) = std::mem::take(&mut rest).split_at_mut(starts[b + 1] - starts[b]);
-        if part.len() > 1 {
-            parts.push(part);
-        }
-        rest = tail;
-    }
-    parts.into_par_iter().for_each(|part| part.sort_unstable());
+        // Each bucket of the range sorted on its own, with its photons.
+        let lengths = (b0..b1).map(|b| starts[b + 1] - starts[b]);
+        part.split_lengths(lengths).into_par_iter().filter(|b| b.order.len() > 1).for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(perm, tmp): &mut (Vec<(u64, u32)>, Vec<f32>), bucket| {
+                perm.clear();
+                perm.extend(bucket.order.iter().enumerate().map(|(i, &p)| (p, i as u32)));
+                perm.sort_unstable_by_key(|e| e.0);
+                for (o, &(p, _)) in bucket.order.iter_mut().zip(perm.iter()) {
+                    *o = p;
+                }
+                for a in bucket.arrays {
+                    tmp.clear();
+                    tmp.extend(perm.iter().map(|&(_, from)| a[from as usize]));
+                    a.copy_from_slice(tmp);
+                }
+            },
+        );
+    });
 }

@@ -111,6 +111,10 @@ fn gather_is_bit_identical_across_thread_counts_and_agrees_with_brute_force() {
     let (m2, phi2) = gather_with_threads(2, &points, &photons);
     assert_eq!(m1, m2);
     assert_eq!(bits(&phi1), bits(&phi2));
+    // Three threads split the sort's buckets unevenly.
+    let (m3, phi3) = gather_with_threads(3, &points, &photons);
+    assert_eq!(m1, m3);
+    assert_eq!(bits(&phi1), bits(&phi3));
     let (m_ref, phi_ref) = brute_force(&points, &photons);
     assert_matches(&m1, &phi1, &m_ref, &phi_ref);
     assert!(m1.iter().sum::<u32>() > 10 * points.centres.len() as u32, "too few photons were gathered");
