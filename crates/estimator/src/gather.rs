@@ -924,6 +924,7 @@ impl Gatherer {
     /// Point (c, n, r2)'s photon count M, and its flux sum Phi and moment sum (when `MOMENT`) times `factor`.
     // Always inlined, so that the AVX2 clones of the per-point loops compile it with AVX2 (see `gather_chunk`).
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn point_sums<const MOMENT: bool>(
         &self,
         domain: &Domain,
@@ -931,15 +932,20 @@ impl Gatherer {
         n: Vec3,
         r2: f64,
         factor: Rgb,
+        cache: &mut RunCache,
     ) -> (u32, [f64; 3], [f64; 3]) {
         let (mut count, mut sum, mut moment) = (0u32, [0.0f64; 3], [0.0f64; 3]);
         if let Some(radius) = padded_radius(c, r2) {
             let test = PointTest::new(c, n, r2);
             let (level, lo, hi) = domain.cell_box(c, radius, domain.coarse);
             let at = if level > domain.coarse && finer_pays(level, lo, hi) { level - 1 } else { level };
-            let mut runs = [(0usize, 0usize); 64];
-            let k = self.runs_at_level(domain, at, lo, hi, &mut runs);
-            for &(start, end) in &runs[..k] {
+            // Consecutive points are neighbours and often scan the same cells: their runs are found once.
+            let key = (at, lo.map(|v| v >> at), hi.map(|v| v >> at));
+            if cache.key != Some(key) {
+                cache.len = self.runs_at_level(domain, at, lo, hi, &mut cache.runs);
+                cache.key = Some(key);
+            }
+            for &(start, end) in &cache.runs[..cache.len] {
                 let (k, s, q) = test.sum_run::<MOMENT>(self.sorted.run(start, end));
                 count += k;
                 for a in 0..3 {
@@ -1023,6 +1029,20 @@ impl Gatherer {
     }
 }
 
+/// The runs of the last cell box scanned in a chunk of points ([`Gatherer::point_sums`]): its level and its cells'
+/// range per axis at that level, and the runs of sorted photons they hold.
+struct RunCache {
+    key: Option<(u32, [u64; 3], [u64; 3])>,
+    runs: [(usize, usize); 64],
+    len: usize,
+}
+
+impl Default for RunCache {
+    fn default() -> Self {
+        Self { key: None, runs: [(0, 0); 64], len: 0 }
+    }
+}
+
 /// Whether the cells of `level - 1` that a box with base cells `lo` to `hi` per axis overlaps cover less than its
 /// cells of `level` do: then they hold fewer photons to test, at the cost of more runs to find.
 #[inline]
@@ -1060,9 +1080,11 @@ fn gather_chunk<'a, const MOMENT: bool>(
     mut moment: Option<&mut [[f64; 3]]>,
 ) {
     let ChunkInput { gatherer, domain, first, centres, normals, factors } = *input;
+    let mut cache = RunCache::default();
     for k in 0..m.len() {
         let i = first + k;
-        let (count, p, q) = gatherer.point_sums::<MOMENT>(domain, centres[i], normals[i], r2[k], factors[i]);
+        let (count, p, q) =
+            gatherer.point_sums::<MOMENT>(domain, centres[i], normals[i], r2[k], factors[i], &mut cache);
         m[k] = count;
         phi[k] = p;
         if let Some(moment) = moment.as_mut() {
@@ -1075,9 +1097,10 @@ fn gather_chunk<'a, const MOMENT: bool>(
 #[multiversion::multiversion(targets("x86_64+avx2"))]
 fn update_chunk<'a>(input: &ChunkInput<'a>, n: &mut [f64], r2: &mut [f64], tau: &mut [[f64; 3]], alpha: f64) {
     let ChunkInput { gatherer, domain, first, centres, normals, factors } = *input;
+    let mut cache = RunCache::default();
     for k in 0..n.len() {
         let i = first + k;
-        let (m, phi, _) = gatherer.point_sums::<false>(domain, centres[i], normals[i], r2[k], factors[i]);
+        let (m, phi, _) = gatherer.point_sums::<false>(domain, centres[i], normals[i], r2[k], factors[i], &mut cache);
         update_point(&mut n[k], &mut r2[k], &mut tau[k], f64::from(m), phi, alpha);
     }
 }
@@ -1100,9 +1123,10 @@ fn update_chunk_moments<'a, 'b>(
 ) {
     let ChunkInput { gatherer, domain, first, centres, normals, factors } = *input;
     let UpdateChunk { n, r2, tau } = stats;
+    let mut cache = RunCache::default();
     for k in 0..n.len() {
         let i = first + k;
-        let (m, p, q) = gatherer.point_sums::<true>(domain, centres[i], normals[i], r2[k], factors[i]);
+        let (m, p, q) = gatherer.point_sums::<true>(domain, centres[i], normals[i], r2[k], factors[i], &mut cache);
         update_point(&mut n[k], &mut r2[k], &mut tau[k], f64::from(m), p, alpha);
         phi[k] = p;
         moment[k] = q;
@@ -1120,9 +1144,10 @@ fn count_chunk(
     r2: &[f64],
     m: &mut [u32],
 ) {
+    let mut cache = RunCache::default();
     for k in 0..m.len() {
         let i = first + k;
-        m[k] = gatherer.point_sums::<false>(domain, centres[i], normals[i], r2[k], Rgb::WHITE).0;
+        m[k] = gatherer.point_sums::<false>(domain, centres[i], normals[i], r2[k], Rgb::WHITE, &mut cache).0;
     }
 }
 
