@@ -7,10 +7,18 @@
 //! (default 1).
 
 use caustic_benches::{reference_scene, with_threads};
-use caustic_estimator::Photon;
 use caustic_geometry::AccelBackend;
+use caustic_math::Vec3;
 use caustic_tracer::{PhotonHit, PhotonSettings, PhotonTracer};
 use std::time::Instant;
+
+/// What a deposit keeps, the same in this tree and in the older one that `cargo xtask bench` builds this program
+/// in to compare (see docs/performance.md, "What the effects cost"), whose estimator's photon had other fields.
+struct Deposit {
+    p: Vec3,
+    n: Vec3,
+    flux: [f32; 3],
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -22,7 +30,7 @@ fn main() {
     let settings = PhotonSettings { photons_per_pass: photons, max_depth: 64, rr_depth: 0, seed: 1 };
     let mut tracer = PhotonTracer::default();
     let mut out = Vec::new();
-    let to_photon = |h: &PhotonHit| Photon { p: h.p, n: h.n, flux: h.flux.to_array() };
+    let to_photon = |h: &PhotonHit| Deposit { p: h.p, n: h.n, flux: h.flux.to_array() };
     let (deposits, seconds) = with_threads(threads, || {
         let t = Instant::now();
         let mut deposits = 0;
@@ -31,10 +39,13 @@ fn main() {
         }
         (deposits, t.elapsed().as_secs_f64())
     });
+    // Reading the last pass's deposits keeps them from being optimised away.
+    let check: f64 = out.iter().map(|d: &Deposit| f64::from(d.p.x + d.n.y + d.flux[0])).sum();
     let emitted = photons * passes;
     println!(
         "{name}: {emitted} photons, {deposits} deposits, {seconds:.3} s, {:.3} M photons/s on {}",
         emitted as f64 / seconds / 1e6,
         if threads == 1 { "one thread".to_string() } else { format!("{threads} threads") }
     );
+    eprintln!("checksum of the last pass's deposits: {check:.6e}");
 }

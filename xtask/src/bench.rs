@@ -170,13 +170,11 @@ fn effects_cost(root: &Path, cargo: &str, quick: bool, embree: bool) -> Result<V
             Command::new("git").env("GIT_CEILING_DIRECTORIES", &base_dir).args(["apply", "-"]).current_dir(&tree),
             &patch.stdout,
         )?;
-        std::fs::create_dir_all(tree.join("benches/examples"))?;
-        std::fs::copy(
-            root.join("benches/examples/photon_profile.rs"),
-            tree.join("benches/examples/photon_profile.rs"),
-        )?;
         std::fs::write(tree.join(".complete"), "")?;
     }
+    // This tree's program, copied on every run so that an extraction made before it changed builds it too.
+    std::fs::create_dir_all(tree.join("benches/examples"))?;
+    std::fs::copy(root.join("benches/examples/photon_profile.rs"), tree.join("benches/examples/photon_profile.rs"))?;
     // The same features as the benches, so that cargo reuses this tree's build and both programs dispatch alike.
     let features: &[&str] = if embree { &["--features", "embree"] } else { &[] };
     let build = |dir: &Path, target: Option<&Path>| -> Result<()> {
