@@ -58,6 +58,9 @@ const FINE_POINTS: usize = 1000;
 /// Bits of the first radix digit of the sort.
 const RADIX_BITS: u32 = 12;
 
+/// The first radix digit of a photon outside the domain, which the sort leaves out; digits are below 2^[`RADIX_BITS`].
+const OUTSIDE: u16 = u16::MAX;
+
 /// Relative enlargement of every radius, which absorbs the rounding of the distance test.
 const RELATIVE_PAD: f64 = 1e-9;
 
@@ -577,8 +580,9 @@ pub struct Gatherer {
     sorted: SortedPhotons,
     /// Scratch of the sort: where each bucket of the first radix digit starts.
     bucket_starts: Vec<usize>,
-    /// Scratch of the sort: the packed keys in photon order (8 bytes a photon, kept from pass to pass).
-    unsorted: Vec<u64>,
+    /// Scratch of the sort: every photon's first radix digit, in photon order, [`OUTSIDE`] for a photon outside the
+    /// domain (2 bytes a photon, kept from pass to pass).
+    digits: Vec<u16>,
     /// The pass of the last [`Gatherer::accumulate_pass_moments`], per point: the squared radius it gathered with,
     /// and its flux and moment sums.
     pass_r2: Vec<f64>,
@@ -814,45 +818,36 @@ impl Gatherer {
             })
             .collect();
         let index_bits = self.index_bits;
-        // The pairs are written in photon order, each piece of photons into its own range of `order` (counted
-        // first); [`distribute`] then sorts them into the buffer of the last pass's unsorted pairs.
-        let pieces: Vec<(u32, &[Photon])> = slices
-            .iter()
-            .flat_map(|&(first, s)| {
-                s.chunks(SORT_CHUNK).enumerate().map(move |(c, chunk)| (first + (c * SORT_CHUNK) as u32, chunk))
-            })
-            .collect();
-        let counts: Vec<usize> =
-            pieces.par_iter().map(|(_, chunk)| chunk.iter().filter(|ph| domain.contains(ph.p)).count()).collect();
-        self.order.resize(counts.iter().sum(), 0);
-        let mut ranges = Vec::with_capacity(pieces.len());
-        let mut rest = &mut self.order[..];
-        for &c in &counts {
-            let (range, tail) = std::mem::take(&mut rest).split_at_mut(c);
-            ranges.push(range);
-            rest = tail;
+        let bits = domain.key_bits() + index_bits;
+        let shift = bits.saturating_sub(RADIX_BITS);
+        let total = start as usize;
+        // Every photon's first radix digit, in photon order; [`distribute`] computes the keys of the photons again
+        // as it writes them, so that the pass's keys are not held twice (8 bytes a photon).
+        let mut digits = std::mem::take(&mut self.digits);
+        digits.clear();
+        digits.resize(total, OUTSIDE);
+        let mut rest = &mut digits[..];
+        let mut pieces = Vec::new();
+        for &(first, s) in &slices {
+            for (c, chunk) in s.chunks(SORT_CHUNK).enumerate() {
+                let (d, tail) = std::mem::take(&mut rest).split_at_mut(chunk.len());
+                rest = tail;
+                pieces.push((first + (c * SORT_CHUNK) as u32, chunk, d));
+            }
         }
-        pieces.par_iter().zip(ranges).for_each(|(&(first, chunk), range)| {
-            let inside = chunk.iter().enumerate().filter(|(_, ph)| domain.contains(ph.p));
-            for (slot, (k, ph)) in range.iter_mut().zip(inside) {
-                *slot = domain.key(ph.p) << index_bits | u64::from(first + k as u32);
+        let key = |p: Vec3, j: u32| domain.key(p) << index_bits | u64::from(j);
+        pieces.into_par_iter().for_each(|(first, chunk, d)| {
+            for (k, (ph, d)) in chunk.iter().zip(d).enumerate() {
+                if domain.contains(ph.p) {
+                    *d = (key(ph.p, first + k as u32) >> shift) as u16;
+                }
             }
         });
-        let n = self.order.len();
-        let bits = domain.key_bits() + index_bits;
-        let index_mask = (1u64 << index_bits) - 1;
-        let keys = std::mem::take(&mut self.order);
-        let mut order = std::mem::take(&mut self.unsorted);
-        order.clear();
-        order.resize(n, 0);
-        // LANES slots past the last photon, so that every run's last block of LANES photons can be read whole
-        // ([`SortedPhotons::run`]); what they hold is never counted.
-        for v in self.sorted.arrays_mut() {
-            v.resize(n + LANES, 0.0);
-        }
-        distribute(&keys, bits, index_mask, &slices, &mut self.bucket_starts, &mut order, &mut self.sorted);
-        self.unsorted = keys;
+        let mut order = std::mem::take(&mut self.order);
+        distribute(&digits, bits, &slices, &key, &mut self.bucket_starts, &mut order, &mut self.sorted);
+        self.digits = digits;
         self.order = order;
+        let n = self.order.len();
         let bits = domain.key_bits();
         let shift = bits.saturating_sub(TOP_BITS);
         let tops = 1usize << (bits - shift);
@@ -1191,35 +1186,35 @@ impl<'a> SortedSlices<'a> {
     }
 }
 
-/// Sorts the distinct packed keys `keys` (below 2^`bits`, in increasing order of their photon index, the bits of
-/// `index_mask`) into `order`, and copies the photon of each key (photon j of the concatenation of `slices`, each
-/// with the index of its first photon) into the first `order.len()` slots of `sorted`'s arrays at the same
-/// position: a distribution by the top [`RADIX_BITS`] bits, then each bucket sorted on its own, in parallel.
+/// Sorts the photons of `slices` (photon j of their concatenation, each slice with the index of its first photon)
+/// whose first radix digit `digits[j]` is not [`OUTSIDE`] by their distinct packed keys `key(p, j)` (below
+/// 2^`bits`, whose top [`RADIX_BITS`] bits are the digit): the keys into `order`, resized to their number, and each
+/// photon into the same slot of `sorted`'s arrays, resized to it and [`LANES`] slots more: a distribution by the
+/// digit, then each bucket sorted on its own, in parallel.
 ///
-/// The distribution reads the keys and their photons in the order given, photon order, and writes each into the
-/// next slot of its bucket, so that the photons, which a random read by sorted position took 10% of a
-/// torus-glass-cube render's CPU time to copy, are read in order and only the writes are spread, over the buckets
-/// of one thread's range. The keys are distinct, so the sorted order is unique and independent of the number of
-/// threads; `starts` is scratch.
+/// The distribution reads the digits and their photons in photon order and writes each photon, with its key
+/// computed again, into the next slot of its bucket, so that the photons, which a random read by sorted position
+/// took 10% of a torus-glass-cube render's CPU time to copy, are read in order and only the writes are spread,
+/// over the buckets of one thread's range. The keys are distinct, so the sorted order is unique and independent of
+/// the number of threads; `starts` is scratch.
 fn distribute(
-    keys: &[u64],
+    digits: &[u16],
     bits: u32,
-    index_mask: u64,
     slices: &[(u32, &[Photon])],
+    key: &(impl Fn(Vec3, u32) -> u64 + Sync),
     starts: &mut Vec<usize>,
-    order: &mut [u64],
+    order: &mut Vec<u64>,
     sorted: &mut SortedPhotons,
 ) {
-    let n = keys.len();
-    let shift = bits.saturating_sub(RADIX_BITS);
-    let buckets = 1usize << (bits - shift);
-    let digit = |p: u64| (p >> shift) as usize;
-    let counts = keys
+    let buckets = 1usize << (bits - bits.saturating_sub(RADIX_BITS));
+    let counts = digits
         .par_chunks(SORT_CHUNK)
         .map(|c| {
             let mut h = vec![0usize; buckets];
-            for &p in c {
-                h[digit(p)] += 1;
+            for &d in c {
+                if d != OUTSIDE {
+                    h[usize::from(d)] += 1;
+                }
             }
             h
         })
@@ -1235,12 +1230,21 @@ fn distribute(
     for b in 0..buckets {
         starts.push(starts[b] + counts[b]);
     }
+    let n = starts[buckets];
+    // Every slot is written below.
+    order.resize(n, 0);
+    // LANES slots past the last photon, so that every run's last block of LANES photons can be read whole
+    // ([`SortedPhotons::run`]); what they hold is never counted.
+    for v in sorted.arrays_mut() {
+        v.resize(n + LANES, 0.0);
+    }
     let whole = {
         let [x, y, z, nx, ny, nz, fr, fg, fb] = sorted.arrays_mut();
-        SortedSlices { order, arrays: [x, y, z, nx, ny, nz, fr, fg, fb].map(|v| &mut v[..n]) }
+        SortedSlices { order: &mut order[..], arrays: [x, y, z, nx, ny, nz, fr, fg, fb].map(|v| &mut v[..n]) }
     };
-    // One range of buckets per thread, of about equal photons; each thread reads every key and writes those of
-    // its buckets, each at its bucket's next slot, so that every bucket holds its photons in photon order.
+    // One range of buckets per thread, of about equal photons; each thread reads every digit and writes the
+    // photons of its buckets, each at its bucket's next slot, so that every bucket holds its photons in photon
+    // order.
     let groups = rayon::current_num_threads().clamp(1, buckets);
     let mut bounds = vec![0usize];
     for g in 1..groups {
@@ -1255,18 +1259,15 @@ fn distribute(
     parts.into_par_iter().zip(bounds.par_windows(2)).for_each(|(mut part, w)| {
         let (b0, b1) = (w[0], w[1]);
         let mut next: Vec<usize> = (b0..b1).map(|b| starts[b] - starts[b0]).collect();
-        // The slice of the photon at hand: the indices only grow.
-        let mut at = 0;
-        for &p in keys {
-            let d = digit(p);
-            if (b0..b1).contains(&d) {
-                let j = (p & index_mask) as u32;
-                while at + 1 < slices.len() && slices[at + 1].0 <= j {
-                    at += 1;
+        for &(first, slice) in slices {
+            let d = &digits[first as usize..first as usize + slice.len()];
+            for (k, (&d, ph)) in d.iter().zip(slice).enumerate() {
+                let d = usize::from(d);
+                if (b0..b1).contains(&d) {
+                    let slot = &mut next[d - b0];
+                    part.write(*slot, key(ph.p, first + k as u32), ph);
+                    *slot += 1;
                 }
-                let slot = &mut next[d - b0];
-                part.write(*slot, p, &slices[at].1[(j - slices[at].0) as usize]);
-                *slot += 1;
             }
         }
         // Each bucket of the range sorted on its own, with its photons.
