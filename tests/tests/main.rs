@@ -5,6 +5,7 @@ mod agreement;
 mod analytic;
 mod backends;
 mod budget;
+mod checkpoint;
 mod convergence;
 mod determinism;
 mod dielectrics;

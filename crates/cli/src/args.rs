@@ -16,11 +16,46 @@ pub struct Cli {
 pub enum Command {
     /// Render a scene (the built-in default scene when none is given).
     Render(Box<RenderArgs>),
-    /// Print what a scene contains and which effects it calls for.
+    /// Print what a scene contains and which effects it calls for, or what a checkpoint holds.
     Info(InfoArgs),
+    /// Continue a render from its checkpoint (`render --checkpoint PATH`): the same scene, options and outputs;
+    /// the image is the one an uninterrupted render of the same passes makes, bit for bit.
+    Resume(ResumeArgs),
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug, Default)]
+#[derive(Args, Debug)]
+pub struct ResumeArgs {
+    /// The checkpoint to continue; it is updated as the render goes on.
+    pub checkpoint: PathBuf,
+    /// Passes in all, those of the checkpoint included. Any of --passes, --time and --target-error replaces the
+    /// budget of the original render; without them it is kept, and an original --time counts the seconds
+    /// already rendered.
+    #[arg(long, value_parser = parse_count, allow_negative_numbers = true)]
+    pub passes: Option<u64>,
+    /// Seconds for this process, from its start.
+    #[arg(long, allow_negative_numbers = true)]
+    pub time: Option<f64>,
+    /// Stop when the estimated relMSE falls to E (the original render must have estimated its error).
+    #[arg(long, value_name = "E", allow_negative_numbers = true)]
+    pub target_error: Option<f64>,
+    /// Seconds between checkpoints (default: the original render's).
+    #[arg(long, value_name = "SECS", allow_negative_numbers = true)]
+    pub checkpoint_every: Option<f64>,
+    /// Output images instead of the original render's. May be repeated.
+    #[arg(short, long)]
+    pub output: Vec<PathBuf>,
+    /// Write a JSON summary here instead of where the original render did.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// Worker threads (0: every core); the image does not depend on it.
+    #[arg(long, allow_negative_numbers = true)]
+    pub threads: Option<usize>,
+    /// No progress bar or summary.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub enum LightUnitsArg {
     /// glTF punctual lights are photometric (candela, lux) and converted at 683 lm/W.
     #[default]
@@ -40,14 +75,16 @@ impl From<LightUnitsArg> for caustic_scene::LightUnits {
 
 #[derive(Args, Debug)]
 pub struct InfoArgs {
-    /// Scene file (.toml, .gltf, .glb, .obj); the built-in scene when omitted.
+    /// Scene file (.toml, .gltf, .glb, .obj), or a checkpoint (what render it holds and how far it got); the
+    /// built-in scene when omitted.
     pub scene: Option<PathBuf>,
     /// How glTF punctual light intensities are read.
     #[arg(long, value_enum, default_value_t = LightUnitsArg::Photometric)]
     pub light_units: LightUnitsArg,
 }
 
-#[derive(Args, Debug)]
+/// The options of a render; a checkpoint keeps them (as JSON) for `caustic resume`.
+#[derive(Args, Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct RenderArgs {
     /// Scene file (.toml, .gltf, .glb, .obj); the built-in scene when omitted.
     pub scene: Option<PathBuf>,
@@ -152,6 +189,14 @@ pub struct RenderArgs {
     /// Path prefix of the snapshots (default: the first output without its extension).
     #[arg(long)]
     pub snapshot_prefix: Option<PathBuf>,
+    /// Keep the render's whole state in this file, written atomically every --checkpoint-every seconds and after
+    /// the last pass; `caustic resume PATH` continues it. An existing file is not overwritten: resume it or
+    /// remove it.
+    #[arg(long, value_name = "PATH")]
+    pub checkpoint: Option<PathBuf>,
+    /// Seconds between checkpoints (0: after every pass).
+    #[arg(long, value_name = "SECS", default_value_t = 60.0, allow_negative_numbers = true)]
+    pub checkpoint_every: f64,
     /// Exposure of the PNG in stops.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub exposure: f32,

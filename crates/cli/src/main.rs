@@ -8,8 +8,8 @@ mod args;
 mod progress;
 
 use anyhow::{anyhow, Context, Result};
-use args::{Cli, Command, InfoArgs, RenderArgs};
-use caustic_render::{output, render, RenderOptions};
+use args::{Cli, Command, InfoArgs, RenderArgs, ResumeArgs};
+use caustic_render::{output, render, Checkpoint, CheckpointSettings, RenderOptions};
 use caustic_scene::{LoadOptions, Scene};
 use clap::Parser;
 use std::path::{Path, PathBuf};
@@ -68,9 +68,10 @@ fn main() -> ExitCode {
     }));
     let cli = Cli::parse();
     let result = match cli.command {
-        Some(Command::Render(a)) => run_render(a, started),
+        Some(Command::Render(a)) => run_render(a, started, None),
         Some(Command::Info(a)) => run_info(a),
-        None => run_render(cli.render, started),
+        Some(Command::Resume(r)) => run_resume(r, started),
+        None => run_render(cli.render, started, None),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -98,6 +99,12 @@ fn load_scene(path: Option<&Path>, options: &LoadOptions) -> Result<Scene> {
 }
 
 fn run_info(a: InfoArgs) -> Result<()> {
+    use std::io::Write;
+    if let Some(path) = a.scene.as_deref().filter(|p| caustic_render::checkpoint::is_checkpoint(p)) {
+        let ck = Checkpoint::read(path).map_err(input_error)?;
+        let _ = std::io::stdout().write_all(ck.to_string().as_bytes());
+        return Ok(());
+    }
     let options = LoadOptions { light_units: a.light_units.into(), ..Default::default() };
     let scene = load_scene(a.scene.as_deref(), &options)?;
     let c = &scene.camera;
@@ -118,14 +125,80 @@ fn run_info(a: InfoArgs) -> Result<()> {
         hi.z
     );
     // A closed pipe (`caustic info | head`) is not an error worth a panic.
-    use std::io::Write;
     let _ = std::io::stdout().write_all(text.as_bytes());
     Ok(())
 }
 
+/// What a checkpoint's context holds for `caustic resume`: the render's options, and the directory its relative
+/// paths were given in.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct ResumeContext {
+    cwd: PathBuf,
+    args: RenderArgs,
+}
+
+/// Continues the render of a checkpoint: its options, with the budget, outputs and threads `r` gives instead.
+/// Relative paths of the original command are taken from the directory it ran in when that still exists, and
+/// from the current one otherwise.
+fn run_resume(r: ResumeArgs, started: std::time::Instant) -> Result<()> {
+    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let path = absolute(&r.checkpoint);
+    let ck = Checkpoint::read(&path).map_err(input_error)?;
+    let ctx: ResumeContext = serde_json::from_str(&ck.header.context).map_err(|e| {
+        input_error(format!(
+            "{}: the checkpoint holds no `caustic render` command line to continue ({e})",
+            path.display()
+        ))
+    })?;
+    let mut a = Box::new(ctx.args);
+    if r.passes.is_some() || r.time.is_some() || r.target_error.is_some() {
+        (a.passes, a.time, a.target_error) = (r.passes, r.time, r.target_error);
+    } else if let Some(t) = a.time {
+        // The original budget, less what was spent on it: a render that had used it up writes its image and ends.
+        let left = t - ck.header.progress.render_seconds;
+        if left > 0.0 {
+            a.time = Some(left);
+        } else {
+            (a.passes, a.time) = (Some(ck.header.progress.passes.max(1)), None);
+        }
+    }
+    if !r.output.is_empty() {
+        a.output = r.output.iter().map(|p| absolute(p)).collect();
+    }
+    if let Some(s) = &r.stats {
+        a.stats = Some(absolute(s));
+    }
+    if let Some(t) = r.threads {
+        a.threads = t;
+    }
+    if let Some(e) = r.checkpoint_every {
+        a.checkpoint_every = e;
+    }
+    a.quiet |= r.quiet;
+    a.checkpoint = Some(path);
+    if ctx.cwd.is_dir() {
+        std::env::set_current_dir(&ctx.cwd)
+            .with_context(|| format!("cannot enter {}, where the render ran", ctx.cwd.display()))?;
+    }
+    run_render(a, started, Some(ck))
+}
+
+/// What identifies the scene of a render in its checkpoint: the scene file's name, length and CRC-32 (or the
+/// built-in scene's), and the ray-tracing backend, which can move a hit by a rounding.
+fn scene_id(path: Option<&Path>, accel: &str) -> Result<String> {
+    let (name, bytes) = match path {
+        Some(p) => {
+            let bytes = std::fs::read(p).map_err(|e| input_error(format!("{}: {e}", p.display())))?;
+            (p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned()), bytes)
+        }
+        None => ("the built-in scene".to_string(), caustic_scene::DEFAULT_SCENE_TOML.as_bytes().to_vec()),
+    };
+    Ok(format!("{name} ({} bytes, CRC-32 {:08x}), accel {accel}", bytes.len(), crc32fast::hash(&bytes)))
+}
+
 /// Renders as `a` says; a time budget counts from `started`, the start of
-/// the process.
-fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
+/// the process. With `resume`, continues the render of that checkpoint, whose options `a` holds.
+fn run_render(a: Box<RenderArgs>, started: std::time::Instant, resume: Option<Checkpoint>) -> Result<()> {
     let accel = a.accel.parse().map_err(input_error)?;
     let load = LoadOptions { light_units: a.light_units.into(), accel };
     let mut scene = load_scene(a.scene.as_deref(), &load)?;
@@ -164,8 +237,18 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
             return Err(input_error(format!("{}: --error-output writes EXR layers; name a .exr file", e.display())));
         }
     }
-    for o in outputs.iter().chain(&a.stats).chain(&a.error_output) {
+    for o in outputs.iter().chain(&a.stats).chain(&a.error_output).chain(&a.checkpoint) {
         output::check_writable(o).map_err(input_error)?;
+    }
+    if !(a.checkpoint_every >= 0.0 && a.checkpoint_every.is_finite()) {
+        return Err(input_error("--checkpoint-every must be a number of seconds, 0 or more"));
+    }
+    if let Some(c) = a.checkpoint.as_ref().filter(|c| resume.is_none() && c.exists()) {
+        return Err(input_error(format!(
+            "{}: a checkpoint is already there; continue it with `caustic resume {}`, or remove it to start afresh",
+            c.display(),
+            c.display()
+        )));
     }
     if a.target_error.is_some_and(|e| !(e > 0.0 && e.is_finite())) {
         return Err(input_error("--target-error must be a positive relMSE, such as 0.01"));
@@ -237,7 +320,20 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant) -> Result<()> {
         snapshot_prefix: a.snapshot_prefix.clone().unwrap_or_else(|| snapshot_prefix(&outputs)),
         error_estimate: estimate,
         target_error: a.target_error,
+        checkpoint: None,
+        resume: resume.map(Arc::new),
+        scene_id: scene_id(a.scene.as_deref(), &a.accel)?,
     };
+    let options = match &a.checkpoint {
+        Some(path) => {
+            let cwd = std::env::current_dir().context("cannot read the current directory")?;
+            let context = serde_json::to_string(&ResumeContext { cwd, args: (*a).clone() })?;
+            let checkpoint = CheckpointSettings { path: path.clone(), every_seconds: a.checkpoint_every, context };
+            RenderOptions { checkpoint: Some(checkpoint), ..options }
+        }
+        None => options,
+    };
+    caustic_render::check_resume(&scene, &options).map_err(input_error)?;
     if options.snapshot_every.is_some() {
         let first = PathBuf::from(format!("{}-{:06}.exr", options.snapshot_prefix.display(), 0));
         output::check_writable(&first).map_err(|e| input_error(format!("snapshots: {e}")))?;

@@ -1,4 +1,5 @@
 //! The integration tests of this package, as modules of one executable:
 //! each file directly under `tests/` would otherwise be linked on its own.
 
+mod checkpoint;
 mod cli;

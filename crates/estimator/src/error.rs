@@ -71,7 +71,7 @@ impl PixelError {
 }
 
 /// Per-pixel sums of a series of pass estimates; see the module documentation.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct PassSeries {
     biased: bool,
     passes: u64,

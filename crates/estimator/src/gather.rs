@@ -77,7 +77,7 @@ pub const MIN_NORMAL_COSINE: f32 = 1e-3;
 ///
 /// It keeps no direction: photons are stored only on Lambertian surfaces and gathered only by points on them, whose
 /// BSDF does not depend on it, and leaving it out makes a deposit 36 bytes instead of 48.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Photon {
     /// Hit position.
     pub p: Vec3,

@@ -14,7 +14,7 @@ const UPDATE_CHUNK: usize = 4096;
 /// fraction alpha of each pass's photons is kept), the squared gather radius `r2[i]` and the accumulated,
 /// radius-corrected flux `tau[i]` per RGB channel.
 /// All three are f64 because they accumulate over millions of passes.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ProgressiveStats {
     /// Accumulated photon count N of every point.
     pub n: Vec<f64>,

@@ -3,6 +3,7 @@
 //! image of all completed passes is available, so a render can stop on a
 //! budget, a deadline or a Ctrl-C without losing finished work.
 
+pub mod checkpoint;
 pub mod error;
 mod film;
 pub mod output;
@@ -11,6 +12,7 @@ mod pt;
 mod sppm;
 mod stats;
 
+pub use checkpoint::{fingerprint, Checkpoint, CheckpointSettings, CHECKPOINT_FORMAT};
 pub use error::{forecast_seconds, ErrorImage, MIN_ESTIMATE_PASSES};
 pub use film::{Film, Image};
 use photon_mapping::initial_radius2;
@@ -24,6 +26,7 @@ pub use stats::{peak_rss_bytes, RenderStats};
 use caustic_sampling::PathRng;
 use caustic_scene::Scene;
 use rayon::prelude::*;
+use std::borrow::Cow;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -169,6 +172,14 @@ pub struct RenderOptions {
     /// Stop once the estimated relMSE has fallen to this, after at least
     /// [`MIN_ESTIMATE_PASSES`] passes; needs `error_estimate`.
     pub target_error: Option<f64>,
+    /// Write the render's whole state here, now and then and after the last pass ([`checkpoint`]).
+    pub checkpoint: Option<CheckpointSettings>,
+    /// Continue the render this checkpoint holds instead of starting afresh: its options and scene must be these
+    /// ([`check_resume`]); `passes` then counts every pass, those of the checkpoint included.
+    pub resume: Option<std::sync::Arc<Checkpoint>>,
+    /// The caller's identity of the scene (for example a hash of its file), kept in checkpoints and compared on
+    /// resume.
+    pub scene_id: String,
 }
 
 impl Default for RenderOptions {
@@ -180,6 +191,9 @@ impl Default for RenderOptions {
             transport: Transport::Auto,
             error_estimate: false,
             target_error: None,
+            checkpoint: None,
+            resume: None,
+            scene_id: String::new(),
             passes: None,
             time: None,
             started: None,
@@ -396,6 +410,37 @@ trait Progressive {
         let (e, image) = self.error_estimate_with_image()?;
         Some(e.relmse(&image))
     }
+
+    /// Writes the state that [`Progressive::restore_state`] needs to continue after the passes run so far.
+    fn save_state(&self, out: &mut dyn std::io::Write) -> Result<(), postcard::Error>;
+
+    /// Continues from a state [`Progressive::save_state`] wrote, into an integrator just made with the same scene
+    /// and options.
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), String>;
+}
+
+/// Checks that `options.resume` can continue a render of `scene` with `options`: the same scene and every
+/// option that decides the image ([`fingerprint`]) the same. Nothing to check without a checkpoint.
+pub fn check_resume(scene: &Scene, options: &RenderOptions) -> Result<(), String> {
+    let Some(ck) = &options.resume else { return Ok(()) };
+    let h = &ck.header;
+    if h.scene_id != options.scene_id {
+        return Err(format!(
+            "{}: the checkpoint is of another scene, or the scene file has changed since ({} then, {} now)",
+            ck.path.display(),
+            h.scene_id,
+            options.scene_id
+        ));
+    }
+    let now = fingerprint(scene, options);
+    if h.fingerprint != now {
+        return Err(format!(
+            "{}: the checkpoint is of a render with other options\n  checkpoint:  {}\n  this render: {now}",
+            ck.path.display(),
+            h.fingerprint
+        ));
+    }
+    Ok(())
 }
 
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
@@ -427,6 +472,7 @@ pub fn render(
     if options.target_error.is_some() && !options.error_estimate {
         return Err("a target error needs the error estimate (RenderOptions::error_estimate)".into());
     }
+    check_resume(scene, options)?;
     pool.install(|| {
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
@@ -467,6 +513,19 @@ fn run_passes(
         stats.extra.insert("transport".into(), "spectral".into());
     }
     let mut pass = 0u64;
+    // What earlier processes did, when this render continues a checkpoint.
+    let mut before = checkpoint::Progress::default();
+    if let Some(ck) = &options.resume {
+        integrator.restore_state(ck.state()).map_err(|e| format!("{}: {e}", ck.path.display()))?;
+        before = ck.header.progress.clone();
+        pass = before.passes;
+        stats.passes = pass;
+        stats.photons_emitted = before.photons_emitted;
+        stats.paths_traced = before.paths_traced;
+        stats.pass_seconds = before.pass_seconds.clone();
+        stats.estimated_relmse = before.estimated_relmse.clone();
+        stats.extra.insert("resumed_at_pass".into(), pass.into());
+    }
     // Time spent making images for the observer, which is not render time.
     let mut excluded = std::time::Duration::ZERO;
     let render_time = |excluded: std::time::Duration| start.elapsed().saturating_sub(excluded).as_secs_f64();
@@ -481,10 +540,40 @@ fn run_passes(
     let full = integrator.sized_passes().filter(|_| options.time.is_some());
     let mut model = PassModel::default();
     // (seconds, estimated relMSE) after every pass with an estimate.
-    let mut history: Vec<(f64, f64)> = Vec::new();
+    let mut history: Vec<(f64, f64)> = std::mem::take(&mut before.history);
     let mut reached_target = false;
     // Seconds spent on the error image and its relMSE after the passes.
-    let mut error_image_seconds = 0.0;
+    let mut error_image_seconds = before.error_image_seconds;
+    let mut last_checkpoint = (Instant::now(), pass);
+    let mut checkpoint_seconds = 0.0;
+    let mut write_checkpoint = |integrator: &(dyn Progressive + Send),
+                                stats: &RenderStats,
+                                history: &[(f64, f64)],
+                                error_image_seconds: f64,
+                                render_seconds: f64|
+     -> Result<(), String> {
+        let Some(c) = &options.checkpoint else { return Ok(()) };
+        let t0 = Instant::now();
+        let header = checkpoint::CheckpointHeader {
+            caustic_version: env!("CARGO_PKG_VERSION").into(),
+            scene_id: options.scene_id.clone(),
+            fingerprint: fingerprint(scene, options),
+            context: c.context.clone(),
+            progress: checkpoint::Progress {
+                passes: stats.passes,
+                render_seconds: before.render_seconds + render_seconds,
+                photons_emitted: stats.photons_emitted,
+                paths_traced: stats.paths_traced,
+                pass_seconds: stats.pass_seconds.clone(),
+                estimated_relmse: stats.estimated_relmse.clone(),
+                history: history.to_vec(),
+                error_image_seconds,
+            },
+        };
+        checkpoint::write(&c.path, &header, |out| integrator.save_state(out))?;
+        checkpoint_seconds += t0.elapsed().as_secs_f64();
+        Ok(())
+    };
     loop {
         if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() || reached_target {
             break;
@@ -525,7 +614,7 @@ fn run_passes(
         }
         let mut forecast = None;
         if let Some(e) = estimated.filter(|_| pass >= MIN_ESTIMATE_PASSES) {
-            history.push((elapsed, e));
+            history.push((before.render_seconds + elapsed, e));
             if let Some(target) = options.target_error {
                 reached_target = e <= target;
                 forecast = forecast_seconds(&history, target);
@@ -558,12 +647,23 @@ fn run_passes(
                 observer.note(&format!("snapshot written to {}", path.display()));
             }
         }
+        if options.checkpoint.as_ref().is_some_and(|c| last_checkpoint.0.elapsed().as_secs_f64() >= c.every_seconds) {
+            write_checkpoint(integrator, &stats, &history, error_image_seconds, render_time(excluded))?;
+            last_checkpoint = (Instant::now(), pass);
+        }
+    }
+    // The last passes are kept whatever the interval, so that a render that ends (or is stopped) can be continued.
+    if last_checkpoint.1 != pass {
+        write_checkpoint(integrator, &stats, &history, error_image_seconds, render_time(excluded))?;
     }
     integrator.finish();
     // `None` when the render had too few passes to estimate its error.
     let error = if options.error_estimate { integrator.error_estimate() } else { None };
-    stats.seconds = render_time(excluded);
+    stats.seconds = before.render_seconds + render_time(excluded);
     integrator.finish_stats(&mut stats);
+    if options.checkpoint.is_some() {
+        stats.extra.insert("checkpoint_seconds".into(), checkpoint_seconds.into());
+    }
     if options.error_estimate {
         stats.extra.insert("error_image_seconds".into(), error_image_seconds.into());
     }
@@ -673,4 +773,37 @@ impl Progressive for PtRender<'_> {
         let (series, _) = self.errors.as_ref()?;
         sppm::series_error_image(series, self.film.width, self.film.height)
     }
+
+    fn save_state(&self, out: &mut dyn std::io::Write) -> Result<(), postcard::Error> {
+        let state = PtState {
+            sum: Cow::Borrowed(&self.film.sum),
+            passes: self.passes,
+            nonfinite: self.nonfinite,
+            series: self.errors.as_ref().map(|e| Cow::Borrowed(&e.0)),
+        };
+        checkpoint::encode(out, &state)
+    }
+
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), String> {
+        let s: PtState = checkpoint::decode(state)?;
+        if s.sum.len() != self.film.sum.len() || s.series.is_some() != self.errors.is_some() {
+            return Err("the checkpoint's film does not match this render's".into());
+        }
+        self.film.sum = s.sum.into_owned();
+        self.passes = s.passes;
+        self.nonfinite = s.nonfinite;
+        if let (Some(e), Some(series)) = (&mut self.errors, s.series) {
+            e.0 = series.into_owned();
+        }
+        Ok(())
+    }
+}
+
+/// What a path-tracing render carries from pass to pass.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct PtState<'a> {
+    sum: Cow<'a, [[f64; 3]]>,
+    passes: u64,
+    nonfinite: u64,
+    series: Option<Cow<'a, caustic_estimator::PassSeries>>,
 }

@@ -47,8 +47,9 @@ pub fn write_error_exr(
             channels.push(AnyChannel::new(format!("{name}.{suffix}").as_str(), FlatSamples::F32(samples)));
         }
     }
+    // The exr crate keeps custom attributes in hash maps, which write in an order that changes from process to
+    // process: one attribute in the image's map and one in the layer's keeps the file the same every run.
     let mut attributes = LayerAttributes::default();
-    attributes.other.insert(Text::from("confidence"), AttributeValue::F32(confidence as f32));
     attributes.other.insert(Text::from("estimatedRelMSE"), AttributeValue::F32(estimated_relmse as f32));
     let layer = Layer::new(
         (error.width as usize, error.height as usize),
@@ -57,7 +58,9 @@ pub fn write_error_exr(
         AnyChannels::sort(SmallVec::from_vec(channels)),
     );
     let mut bytes = std::io::Cursor::new(Vec::new());
-    exr::image::Image::from_layer(layer).write().to_buffered(&mut bytes).map_err(|e| exr_error(path, e))?;
+    let mut image = exr::image::Image::from_layer(layer);
+    image.attributes.other.insert(Text::from("confidence"), AttributeValue::F32(confidence as f32));
+    image.write().to_buffered(&mut bytes).map_err(|e| exr_error(path, e))?;
     write_file_atomically(path, bytes.get_ref())
 }
 

@@ -9,7 +9,7 @@
 //! - `pm`: standard photon mapping; one photon map of all photons, as many
 //!   as the memory cap allows, gathered once with a fixed radius.
 
-use crate::{ErrorImage, Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
+use crate::{checkpoint, ErrorImage, Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
 use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
@@ -17,6 +17,8 @@ use caustic_tracer::{
     trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer, Spectral,
 };
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 /// Default initial radius in pixel footprints at the point.
 pub const RADIUS_FOOTPRINTS: f32 = 2.0;
@@ -208,6 +210,35 @@ impl<'a> Core<'a> {
             error_series_seconds: 0.0,
         };
         (core, radii)
+    }
+
+    /// The counters a checkpoint keeps; the points are made again from the seed.
+    fn state(&self) -> CoreState {
+        CoreState {
+            points: self.points.position.len() as u64,
+            n_emitted: self.n_emitted,
+            nonfinite: self.nonfinite,
+            deposited: self.deposited,
+            dropped_branches: self.dropped_branches,
+            trace_seconds: self.trace_seconds,
+            estimate_seconds: self.estimate_seconds,
+            error_series_seconds: self.error_series_seconds,
+        }
+    }
+
+    fn restore(&mut self, s: &CoreState) -> Result<(), String> {
+        if s.points != self.points.position.len() as u64 {
+            return Err(format!(
+                "the checkpoint has {} measurement points and this render {}",
+                s.points,
+                self.points.position.len()
+            ));
+        }
+        (self.n_emitted, self.nonfinite, self.deposited) = (s.n_emitted, s.nonfinite, s.deposited);
+        self.dropped_branches = s.dropped_branches;
+        (self.trace_seconds, self.estimate_seconds) = (s.trace_seconds, s.estimate_seconds);
+        self.error_series_seconds = s.error_series_seconds;
+        Ok(())
     }
 
     /// Traces photon pass `pass` into the tracer's chunks, [`Core::photons`].
@@ -603,6 +634,43 @@ pub(crate) fn pass_bias(phi: [f64; 3], moment: [f64; 3], r2: f64, photons: u64) 
     [0, 1, 2].map(|c| k * (moment[c] - 0.5 * r2 * phi[c]))
 }
 
+/// The counters of [`Core`] a checkpoint keeps, and the number of points, to check against the points made again.
+#[derive(Serialize, Deserialize)]
+struct CoreState {
+    points: u64,
+    n_emitted: u64,
+    nonfinite: u64,
+    deposited: u64,
+    dropped_branches: u64,
+    trace_seconds: f64,
+    estimate_seconds: f64,
+    error_series_seconds: f64,
+}
+
+/// True when `s` holds `n` points in each of its arrays.
+pub(crate) fn stats_fit(s: &ProgressiveStats, n: usize) -> bool {
+    s.n.len() == n && s.r2.len() == n && s.tau.len() == n
+}
+
+/// The series of [`PointErrors`], as a checkpoint keeps them.
+type SeriesState<'a> = Option<(Cow<'a, PassSeries>, Cow<'a, PassSeries>)>;
+
+fn series_state(e: &Option<PointErrors>) -> SeriesState<'_> {
+    e.as_ref().map(|e| (Cow::Borrowed(&e.noise), Cow::Borrowed(&e.bias)))
+}
+
+/// Puts the series of a checkpoint back into `e`, which must estimate the error exactly when the checkpoint did.
+fn restore_series(e: &mut Option<PointErrors>, s: SeriesState<'_>) -> Result<(), String> {
+    match (e, s) {
+        (None, None) => Ok(()),
+        (Some(e), Some((noise, bias))) if noise.len() == e.noise.len() && bias.len() == e.bias.len() => {
+            (e.noise, e.bias) = (noise.into_owned(), bias.into_owned());
+            Ok(())
+        }
+        _ => Err("the checkpoint's error estimate does not match this render's".into()),
+    }
+}
+
 /// What ppm and pppm keep for the error estimate: per pixel the series of pass estimates, for the noise, and of
 /// pass bias estimates, for the bias.
 struct PointErrors {
@@ -807,6 +875,40 @@ impl Progressive for Ppm<'_> {
         let e = self.errors.as_ref()?;
         self.core.relmse(e, |i| self.stats.radiance(i, self.core.n_emitted))
     }
+
+    fn save_state(&self, out: &mut dyn std::io::Write) -> Result<(), postcard::Error> {
+        let state = PpmState {
+            core: self.core.state(),
+            stats: Cow::Borrowed(&self.stats),
+            radii_chosen: self.pilot.is_none(),
+            errors: series_state(&self.errors),
+        };
+        checkpoint::encode(out, &state)
+    }
+
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), String> {
+        let s: PpmState = checkpoint::decode(state)?;
+        self.core.restore(&s.core)?;
+        if !stats_fit(&s.stats, self.core.points.position.len()) {
+            return Err("the checkpoint's statistics do not match this render's points".into());
+        }
+        restore_series(&mut self.errors, s.errors)?;
+        self.stats = s.stats.into_owned();
+        if s.radii_chosen {
+            self.pilot = None;
+        }
+        Ok(())
+    }
+}
+
+/// What ppm carries from pass to pass besides its points.
+#[derive(Serialize, Deserialize)]
+struct PpmState<'a> {
+    core: CoreState,
+    stats: Cow<'a, ProgressiveStats>,
+    /// The density rule has chosen the initial radii (or was not asked to).
+    radii_chosen: bool,
+    errors: SeriesState<'a>,
 }
 
 /// Probabilistic progressive photon mapping.
@@ -923,6 +1025,37 @@ impl Progressive for Pppm<'_> {
     fn rate_unit(&self) -> &'static str {
         "photons/s"
     }
+
+    fn save_state(&self, out: &mut dyn std::io::Write) -> Result<(), postcard::Error> {
+        let state = PppmState {
+            core: self.core.state(),
+            sum: Cow::Borrowed(&self.sum),
+            passes: self.passes,
+            errors: series_state(&self.errors),
+        };
+        checkpoint::encode(out, &state)
+    }
+
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), String> {
+        let s: PppmState = checkpoint::decode(state)?;
+        self.core.restore(&s.core)?;
+        if s.sum.len() != self.sum.len() {
+            return Err("the checkpoint's sums do not match this render's points".into());
+        }
+        restore_series(&mut self.errors, s.errors)?;
+        self.sum = s.sum.into_owned();
+        self.passes = s.passes;
+        Ok(())
+    }
+}
+
+/// What pppm carries from pass to pass: the sums of its pass estimates.
+#[derive(Serialize, Deserialize)]
+struct PppmState<'a> {
+    core: CoreState,
+    sum: Cow<'a, [[f64; 3]]>,
+    passes: u64,
+    errors: SeriesState<'a>,
 }
 
 /// Standard photon mapping with a memory-capped photon map.
@@ -1112,4 +1245,44 @@ impl Progressive for Pm<'_> {
         let e = self.errors.as_ref().filter(|_| self.gathered)?;
         self.core.relmse(e, |i| self.radiance(i))
     }
+
+    fn save_state(&self, out: &mut dyn std::io::Write) -> Result<(), postcard::Error> {
+        let state = PmState {
+            core: self.core.state(),
+            map: Cow::Borrowed(&self.map),
+            batches: Cow::Borrowed(&self.batches),
+            tau: Cow::Borrowed(&self.tau),
+            truncated: self.truncated,
+            gathered: self.gathered,
+            errors: series_state(&self.errors),
+        };
+        checkpoint::encode(out, &state)
+    }
+
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), String> {
+        let s: PmState = checkpoint::decode(state)?;
+        self.core.restore(&s.core)?;
+        let batches_fit = s.batches.iter().all(|b| b.0 <= s.map.len());
+        if s.tau.len() != self.tau.len() || !batches_fit {
+            return Err("the checkpoint's photon map does not match this render's points".into());
+        }
+        restore_series(&mut self.errors, s.errors)?;
+        self.map = s.map.into_owned();
+        self.batches = s.batches.into_owned();
+        self.tau = s.tau.into_owned();
+        (self.truncated, self.gathered) = (s.truncated, s.gathered);
+        Ok(())
+    }
+}
+
+/// What pm carries from pass to pass: its photon map, and once gathered, the gathered flux.
+#[derive(Serialize, Deserialize)]
+struct PmState<'a> {
+    core: CoreState,
+    map: Cow<'a, [Photon]>,
+    batches: Cow<'a, [(usize, u64)]>,
+    tau: Cow<'a, [[f64; 3]]>,
+    truncated: bool,
+    gathered: bool,
+    errors: SeriesState<'a>,
 }

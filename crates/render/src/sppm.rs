@@ -29,6 +29,7 @@ use caustic_tracer::{
     trace_visible_points, trace_visible_points_with, PhotonHit, PhotonSettings, PhotonTracer, Spectral, VisiblePoints,
     VisibleSettings,
 };
+use std::borrow::Cow;
 
 fn to_photon(h: &PhotonHit) -> Photon {
     Photon { p: h.p, n: h.n, flux: h.flux.to_array() }
@@ -238,6 +239,54 @@ impl Progressive for Sppm<'_> {
         set_bias(&mut e, bias);
         Some(e)
     }
+
+    fn save_state(&self, out: &mut dyn std::io::Write) -> Result<(), postcard::Error> {
+        let state = SppmState {
+            stats: Cow::Borrowed(&self.stats),
+            direct: Cow::Borrowed(&self.direct),
+            passes: self.passes,
+            n_emitted: self.n_emitted,
+            camera_paths: self.camera_paths,
+            deposited: self.deposited,
+            nonfinite: self.nonfinite,
+            errors: self.errors.as_ref().map(|(noise, bias, _)| (Cow::Borrowed(noise), Cow::Borrowed(bias))),
+        };
+        crate::checkpoint::encode(out, &state)
+    }
+
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), String> {
+        let s: SppmState = crate::checkpoint::decode(state)?;
+        let n = self.direct.len();
+        let series_fit = match (&s.errors, &self.errors) {
+            (None, None) => true,
+            (Some((noise, bias)), Some(_)) => noise.len() == n && bias.len() == n,
+            _ => false,
+        };
+        if !crate::photon_mapping::stats_fit(&s.stats, n) || s.direct.len() != n || !series_fit {
+            return Err("the checkpoint's pixels do not match this render's".into());
+        }
+        self.stats = s.stats.into_owned();
+        self.direct = s.direct.into_owned();
+        (self.passes, self.n_emitted, self.camera_paths) = (s.passes, s.n_emitted, s.camera_paths);
+        (self.deposited, self.nonfinite) = (s.deposited, s.nonfinite);
+        if let (Some(e), Some((noise, bias))) = (&mut self.errors, s.errors) {
+            (e.0, e.1) = (noise.into_owned(), bias.into_owned());
+        }
+        Ok(())
+    }
+}
+
+/// What sppm carries from pass to pass: the visible points, photons and gather sums are made anew every pass.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SppmState<'a> {
+    stats: Cow<'a, ProgressiveStats>,
+    direct: Cow<'a, [[f64; 3]]>,
+    passes: u64,
+    n_emitted: u64,
+    camera_paths: u64,
+    deposited: u64,
+    nonfinite: u64,
+    errors: Option<(Cow<'a, PassSeries>, Cow<'a, PassSeries>)>,
 }
 
 /// Sets the bias of `e` from a series of per-pass bias estimates: the bias is their mean, weighted as the image's

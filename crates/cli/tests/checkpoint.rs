@@ -1,0 +1,229 @@
+//! Checkpoints as a user meets them: a render resumed from its checkpoint, even after being killed again and
+//! again, ends in the image of an uninterrupted render, bit for bit; a checkpoint that is cut short, corrupt, of
+//! another format or of another scene is refused with exit status 2.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+fn caustic() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_caustic"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("caustic-checkpoint-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn run(c: &mut Command) -> Output {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    o
+}
+
+fn assert_input_error(o: &Output, what: &str) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert!(err.contains(what), "`{what}` not in: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+}
+
+/// The built-in scene, small, with the integrator's options for a quick render.
+fn small(integrator: &str) -> Vec<String> {
+    let mut args: Vec<String> =
+        ["--integrator", integrator, "--resolution", "24x16", "--seed", "7", "-q"].map(String::from).to_vec();
+    // pm's passes are batches of a full pass's photons, a million; a few batches in all.
+    let photons = if integrator == "pm" { "3M" } else { "20k" };
+    args.extend(["--photons".into(), photons.into()]);
+    args
+}
+
+fn passes_of(checkpoint: &Path) -> u64 {
+    let o = run(caustic().arg("info").arg(checkpoint));
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let line = text.lines().find(|l| l.starts_with("passes:")).unwrap_or_else(|| panic!("no passes in {text}"));
+    line["passes:".len()..].trim().parse().unwrap()
+}
+
+#[test]
+fn every_integrator_resumes_to_the_uninterrupted_image() {
+    for integrator in ["ppm", "pppm", "pm", "sppm", "pt"] {
+        let (whole, part, ck) = (
+            tmp(&format!("{integrator}-whole.exr")),
+            tmp(&format!("{integrator}-part.exr")),
+            tmp(&format!("{integrator}.ckpt")),
+        );
+        let total = if integrator == "pm" { "3" } else { "6" };
+        run(caustic().args(small(integrator)).args(["--passes", total, "-o"]).arg(&whole));
+        run(caustic().args(small(integrator)).args(["--passes", "2", "-o"]).arg(&part).arg("--checkpoint").arg(&ck));
+        assert_eq!(passes_of(&ck), 2, "{integrator}");
+        // A different thread count, and the budget of the whole render: the same passes, so the same image.
+        run(caustic().arg("resume").arg(&ck).args(["--passes", total, "--threads", "1"]));
+        let (a, b) = (std::fs::read(&whole).unwrap(), std::fs::read(&part).unwrap());
+        assert!(a == b, "{integrator}: the resumed image differs from the uninterrupted one");
+        assert_eq!(passes_of(&ck), total.parse::<u64>().unwrap(), "{integrator}");
+    }
+}
+
+#[test]
+fn the_error_estimate_and_its_stats_resume_too() {
+    let (whole, part) = (tmp("est-whole.exr"), tmp("est-part.exr"));
+    let (whole_e, part_e, ck) = (tmp("est-whole-error.exr"), tmp("est-part-error.exr"), tmp("est.ckpt"));
+    let (whole_s, part_s) = (tmp("est-whole.json"), tmp("est-part.json"));
+    run(caustic()
+        .args(small("ppm"))
+        .args(["--passes", "8", "-o"])
+        .arg(&whole)
+        .arg("--error-output")
+        .arg(&whole_e)
+        .arg("--stats")
+        .arg(&whole_s));
+    run(caustic()
+        .args(small("ppm"))
+        .args(["--passes", "5", "-o"])
+        .arg(&part)
+        .arg("--error-output")
+        .arg(&part_e)
+        .arg("--checkpoint")
+        .arg(&ck));
+    run(caustic().arg("resume").arg(&ck).args(["--passes", "8", "--stats"]).arg(&part_s));
+    assert!(std::fs::read(&whole).unwrap() == std::fs::read(&part).unwrap());
+    assert!(std::fs::read(&whole_e).unwrap() == std::fs::read(&part_e).unwrap());
+    let json = |p: &Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
+    let (a, b) = (json(&whole_s), json(&part_s));
+    for key in ["passes", "photons_emitted", "estimated_relmse", "nonfinite_samples"] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+    assert_eq!(a["pass_seconds"].as_array().unwrap().len(), b["pass_seconds"].as_array().unwrap().len());
+    assert_eq!(b["extra"]["resumed_at_pass"], 5);
+}
+
+/// A small deterministic sequence for the kill times, so that a failure can be reproduced.
+struct Lcg(u64);
+
+impl Lcg {
+    fn millis(&mut self, lo: u64, hi: u64) -> u64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        lo + (self.0 >> 33) % (hi - lo)
+    }
+}
+
+/// Killed with SIGKILL at arbitrary moments, several times in a row, and resumed each time until done: the image
+/// is the uninterrupted one bit for bit, every checkpoint found after a kill is whole, and the passes it holds
+/// never go back.
+#[test]
+fn a_render_killed_again_and_again_resumes_to_the_same_image() {
+    let (whole, part, ck) = (tmp("kill-whole.exr"), tmp("kill-part.exr"), tmp("kill.ckpt"));
+    let base = |c: &mut Command| {
+        c.args(small("ppm")).args(["--passes", "200", "--checkpoint-every", "0"]);
+    };
+    let mut c = caustic();
+    base(&mut c);
+    run(c.arg("-o").arg(&whole));
+    let mut rng = Lcg(0x5eed);
+    let mut kills = 0;
+    let mut last_passes = 0;
+    for _ in 0..10 {
+        let mut c = if ck.exists() {
+            let mut c = caustic();
+            c.arg("resume").arg(&ck);
+            c
+        } else {
+            let mut c = caustic();
+            base(&mut c);
+            c.arg("-o").arg(&part).arg("--checkpoint").arg(&ck);
+            c
+        };
+        let mut child = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(rng.millis(150, 700)));
+        if child.try_wait().unwrap().is_some() {
+            let o = child.wait_with_output().unwrap();
+            assert!(o.status.success(), "{}", stderr(&o));
+            break;
+        }
+        child.kill().unwrap();
+        let _ = child.wait();
+        kills += 1;
+        if ck.exists() {
+            let p = passes_of(&ck);
+            assert!(p >= last_passes, "the checkpoint went back from {last_passes} to {p} passes");
+            last_passes = p;
+        }
+    }
+    // Whatever is left, unkilled.
+    if passes_of(&ck) < 200 {
+        run(caustic().arg("resume").arg(&ck));
+    }
+    assert!(kills >= 3, "only {kills} kills: the render finished too soon to test anything");
+    assert_eq!(passes_of(&ck), 200);
+    assert!(std::fs::read(&whole).unwrap() == std::fs::read(&part).unwrap(), "after {kills} kills the image differs");
+}
+
+#[test]
+fn damaged_foreign_and_stale_checkpoints_are_refused() {
+    let ck = tmp("good.ckpt");
+    run(caustic().args(small("pppm")).args(["--passes", "2", "-o"]).arg(tmp("good.exr")).arg("--checkpoint").arg(&ck));
+    let good = std::fs::read(&ck).unwrap();
+    let bad = tmp("bad.ckpt");
+    let resume_bad = |bytes: &[u8], what: &str| {
+        std::fs::write(&bad, bytes).unwrap();
+        let o = caustic().arg("resume").arg(&bad).output().unwrap();
+        assert_input_error(&o, what);
+        assert_input_error(&o, "bad.ckpt");
+    };
+    resume_bad(&good[..good.len() / 2], "cut short");
+    resume_bad(&good[..good.len() - 1], "cut short");
+    resume_bad(&good[..10], "cut short");
+    let mut flipped = good.clone();
+    flipped[good.len() / 2] ^= 0x10;
+    resume_bad(&flipped, "corrupt");
+    let mut flipped = good.clone();
+    flipped[30] ^= 0x01;
+    resume_bad(&flipped, "corrupt");
+    let mut other_version = good.clone();
+    other_version[8] = 99;
+    resume_bad(&other_version, "format version 99");
+    resume_bad(b"P6\n1 1\n255\n\0\0\0", "not a Caustic checkpoint");
+    resume_bad(b"", "not a Caustic checkpoint");
+    let o = caustic().arg("resume").arg(tmp("missing.ckpt")).output().unwrap();
+    assert_input_error(&o, "missing.ckpt");
+
+    // A render does not overwrite a checkpoint: it says how to continue it.
+    let o = caustic()
+        .args(small("pppm"))
+        .args(["--passes", "2", "-o"])
+        .arg(tmp("again.exr"))
+        .arg("--checkpoint")
+        .arg(&ck)
+        .output()
+        .unwrap();
+    assert_input_error(&o, "caustic resume");
+    assert!(std::fs::read(&ck).unwrap() == good);
+
+    // The scene file changed after the checkpoint was written.
+    let scene = tmp("scene.toml");
+    std::fs::write(&scene, caustic_scene_text()).unwrap();
+    let ck = tmp("scene.ckpt");
+    run(caustic()
+        .arg(&scene)
+        .args(small("pt"))
+        .args(["--passes", "2", "-o"])
+        .arg(tmp("scene.exr"))
+        .arg("--checkpoint")
+        .arg(&ck));
+    std::fs::write(&scene, caustic_scene_text() + "\n# edited\n").unwrap();
+    let o = caustic().arg("resume").arg(&ck).output().unwrap();
+    assert_input_error(&o, "scene file has changed");
+}
+
+/// A scene file of the native format: the built-in scene's text, which `caustic` prints nowhere, so a copy of a
+/// repository scene.
+fn caustic_scene_text() -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    std::fs::read_to_string(root.join("scenes/cornell-area/scene.toml")).unwrap()
+}
