@@ -21,6 +21,9 @@ pub enum Command {
     /// Continue a render from its checkpoint (`render --checkpoint PATH`): the same scene, options and outputs;
     /// the image is the one an uninterrupted render of the same passes makes, bit for bit.
     Resume(ResumeArgs),
+    /// Join checkpoints of slices of a pppm or pt render into the image one render of all their passes makes,
+    /// bit for bit.
+    Merge(MergeArgs),
 }
 
 #[derive(Args, Debug)]
@@ -51,6 +54,32 @@ pub struct ResumeArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub threads: Option<usize>,
     /// No progress bar or summary.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Checkpoints of slices of one pppm or pt render (`render --passes A..B --checkpoint PART`): the same scene
+    /// and options, disjoint passes. Merged checkpoints can be merged again.
+    #[arg(required = true)]
+    pub parts: Vec<PathBuf>,
+    /// Output image; .exr or .png. May be repeated.
+    #[arg(short, long, required = true)]
+    pub output: Vec<PathBuf>,
+    /// Also write the merged checkpoint here, to merge again or to resume (when its passes have no gap).
+    #[arg(long, value_name = "PATH")]
+    pub checkpoint: Option<PathBuf>,
+    /// Merge even when passes are missing between the slices (they are named), for an image of the passes so far.
+    #[arg(long)]
+    pub partial: bool,
+    /// Write a JSON summary here.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// Worker threads for the eye pass and the image (0: every core).
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    pub threads: usize,
+    /// No summary.
     #[arg(short, long)]
     pub quiet: bool,
 }
@@ -107,8 +136,10 @@ pub struct RenderArgs {
     pub transport: String,
     /// Number of passes (pt: samples per pixel; ppm, sppm, pppm: photon passes).
     /// Accepts 1e3, 4k, 1M. Default: 32 photon passes, or 256 samples for pt.
-    #[arg(long, value_parser = parse_count, allow_negative_numbers = true)]
-    pub passes: Option<u64>,
+    /// A range A..B renders passes A to B-1 alone (as --first-pass A --passes B-A): with --checkpoint, a slice
+    /// of a pppm or pt render that `caustic merge` joins to others.
+    #[arg(long, value_parser = parse_passes, value_name = "N|A..B", allow_negative_numbers = true)]
+    pub passes: Option<PassesArg>,
     /// Index of the first pass: renders of disjoint pass ranges are
     /// independent, so pppm and pt images of ranges can be averaged.
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
@@ -210,6 +241,26 @@ pub struct RenderArgs {
     /// No progress bar or summary.
     #[arg(short, long)]
     pub quiet: bool,
+}
+
+/// `--passes N` or `--passes A..B`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct PassesArg {
+    /// The first pass of a range.
+    pub start: Option<u64>,
+    /// The number of passes, or the end of a range (exclusive).
+    pub end: u64,
+}
+
+/// Parses `--passes`: a count, or a range `A..B` of pass indices (A may be 0).
+pub fn parse_passes(s: &str) -> Result<PassesArg, String> {
+    let Some((a, b)) = s.split_once("..") else { return parse_count(s).map(|end| PassesArg { start: None, end }) };
+    let start = if a.trim() == "0" { 0 } else { parse_count(a)? };
+    let end = parse_count(b)?;
+    if end <= start {
+        return Err(format!("`{s}`: a range of passes A..B needs B greater than A"));
+    }
+    Ok(PassesArg { start: Some(start), end })
 }
 
 /// Parses counts such as `1000`, `1e6`, `4k`, `2.5M`, `1G`.

@@ -8,7 +8,7 @@ mod args;
 mod progress;
 
 use anyhow::{anyhow, Context, Result};
-use args::{Cli, Command, InfoArgs, RenderArgs, ResumeArgs};
+use args::{Cli, Command, InfoArgs, MergeArgs, PassesArg, RenderArgs, ResumeArgs};
 use caustic_render::{output, render, Checkpoint, CheckpointSettings, RenderOptions};
 use caustic_scene::{LoadOptions, Scene};
 use clap::Parser;
@@ -71,6 +71,7 @@ fn main() -> ExitCode {
         Some(Command::Render(a)) => run_render(a, started, None),
         Some(Command::Info(a)) => run_info(a),
         Some(Command::Resume(r)) => run_resume(r, started),
+        Some(Command::Merge(m)) => run_merge(m, started),
         None => run_render(cli.render, started, None),
     };
     match result {
@@ -152,14 +153,16 @@ fn run_resume(r: ResumeArgs, started: std::time::Instant) -> Result<()> {
     })?;
     let mut a = Box::new(ctx.args);
     if r.passes.is_some() || r.time.is_some() || r.target_error.is_some() {
-        (a.passes, a.time, a.target_error) = (r.passes, r.time, r.target_error);
+        let passes = r.passes.map(|end| PassesArg { start: None, end });
+        (a.passes, a.time, a.target_error) = (passes, r.time, r.target_error);
     } else if let Some(t) = a.time {
         // The original budget, less what was spent on it: a render that had used it up writes its image and ends.
         let left = t - ck.header.progress.render_seconds;
         if left > 0.0 {
             a.time = Some(left);
         } else {
-            (a.passes, a.time) = (Some(ck.header.progress.passes.max(1)), None);
+            let done = PassesArg { start: None, end: ck.header.progress.passes.max(1) };
+            (a.passes, a.time) = (Some(done), None);
         }
     }
     if !r.output.is_empty() {
@@ -183,6 +186,54 @@ fn run_resume(r: ResumeArgs, started: std::time::Instant) -> Result<()> {
     run_render(a, started, Some(ck))
 }
 
+/// Merges checkpoints of slices into the image of one render of all their passes: the merged state is made into
+/// a checkpoint (where `--checkpoint` says, or a temporary file), which a render of no further passes turns into
+/// the outputs.
+fn run_merge(m: MergeArgs, started: std::time::Instant) -> Result<()> {
+    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let parts: Vec<Checkpoint> =
+        m.parts.iter().map(|p| Checkpoint::read(&absolute(p))).collect::<Result<_, _>>().map_err(input_error)?;
+    let outputs: Vec<PathBuf> = m.output.iter().map(|p| absolute(p)).collect();
+    let target = match &m.checkpoint {
+        Some(p) => absolute(p),
+        None => {
+            let dir = outputs[0].parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+            dir.join(format!(".caustic-merge-{}.ckpt", std::process::id()))
+        }
+    };
+    output::check_writable(&target).map_err(input_error)?;
+    // The merged render's options: the earliest slice's, over every merged pass, writing this command's outputs;
+    // resumed, it continues into the merged checkpoint.
+    let first_part = m.parts[0].display().to_string();
+    let edit = |p: &caustic_render::checkpoint::Progress, context: &str| -> Result<String, String> {
+        let mut ctx: ResumeContext = serde_json::from_str(context)
+            .map_err(|e| format!("{first_part}: the slices hold no `caustic render` command line ({e})"))?;
+        let a = &mut ctx.args;
+        a.first_pass = p.ranges.first().map_or(0, |r| r.0);
+        a.passes = Some(PassesArg { start: None, end: p.passes.max(1) });
+        (a.time, a.target_error, a.error_output, a.snapshot_every) = (None, None, None, None);
+        a.output = outputs.clone();
+        a.stats = m.stats.as_deref().map(absolute);
+        a.checkpoint = m.checkpoint.as_ref().map(|_| target.clone());
+        serde_json::to_string(&ctx).map_err(|e| e.to_string())
+    };
+    let header = caustic_render::merge(&parts, &target, m.partial, edit).map_err(input_error)?;
+    drop(parts);
+    let ck = Checkpoint::read(&target).map_err(input_error);
+    if m.checkpoint.is_none() {
+        let _ = std::fs::remove_file(&target);
+    }
+    let ck = ck?;
+    let ctx: ResumeContext = serde_json::from_str(&header.context)?;
+    let mut a = Box::new(ctx.args);
+    (a.threads, a.quiet) = (m.threads, m.quiet);
+    if ctx.cwd.is_dir() {
+        std::env::set_current_dir(&ctx.cwd)
+            .with_context(|| format!("cannot enter {}, where the render ran", ctx.cwd.display()))?;
+    }
+    run_render(a, started, Some(ck))
+}
+
 /// What identifies the scene of a render in its checkpoint: the scene file's name, length and CRC-32 (or the
 /// built-in scene's), and the ray-tracing backend, which can move a hit by a rounding.
 fn scene_id(path: Option<&Path>, accel: &str) -> Result<String> {
@@ -198,7 +249,18 @@ fn scene_id(path: Option<&Path>, accel: &str) -> Result<String> {
 
 /// Renders as `a` says; a time budget counts from `started`, the start of
 /// the process. With `resume`, continues the render of that checkpoint, whose options `a` holds.
-fn run_render(a: Box<RenderArgs>, started: std::time::Instant, resume: Option<Checkpoint>) -> Result<()> {
+fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Option<Checkpoint>) -> Result<()> {
+    // A range of passes is a first pass and a count, which is how the options (and a checkpoint) keep it.
+    if let Some(PassesArg { start: Some(start), end }) = a.passes {
+        if a.first_pass != 0 && a.first_pass != start {
+            return Err(input_error(format!(
+                "--passes {start}..{end} and --first-pass {} disagree on the first pass",
+                a.first_pass
+            )));
+        }
+        a.first_pass = start;
+        a.passes = Some(PassesArg { start: None, end: end - start });
+    }
     let accel = a.accel.parse().map_err(input_error)?;
     let load = LoadOptions { light_units: a.light_units.into(), accel };
     let mut scene = load_scene(a.scene.as_deref(), &load)?;
@@ -265,7 +327,8 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant, resume: Option<Ch
     if a.threads > MAX_THREADS {
         return Err(input_error(format!("--threads {} is more than the {MAX_THREADS} Caustic can use", a.threads)));
     }
-    if a.first_pass > MAX_PASS_INDEX || a.passes.is_some_and(|p| p > MAX_PASS_INDEX) {
+    let passes = a.passes.map(|p| p.end);
+    if a.first_pass > MAX_PASS_INDEX || passes.is_some_and(|p| p > MAX_PASS_INDEX) {
         return Err(input_error(format!("--first-pass and --passes must each be at most {MAX_PASS_INDEX}")));
     }
     if a.time.is_some_and(|t| !(t > 0.0 && t.is_finite())) {
@@ -310,7 +373,7 @@ fn run_render(a: Box<RenderArgs>, started: std::time::Instant, resume: Option<Ch
         photon_mapping: pm,
         first_pass: a.first_pass,
         integrator,
-        passes: a.passes.or(built_in_default.then_some(BUILT_IN_SCENE_PASSES)),
+        passes: passes.or(built_in_default.then_some(BUILT_IN_SCENE_PASSES)),
         time: a.time,
         started: Some(started),
         seed: a.seed,

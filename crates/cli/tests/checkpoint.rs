@@ -35,8 +35,12 @@ fn assert_input_error(o: &Output, what: &str) {
 
 /// The built-in scene, small, with the integrator's options for a quick render.
 fn small(integrator: &str) -> Vec<String> {
+    small_seeded(integrator, "7")
+}
+
+fn small_seeded(integrator: &str, seed: &str) -> Vec<String> {
     let mut args: Vec<String> =
-        ["--integrator", integrator, "--resolution", "24x16", "--seed", "7", "-q"].map(String::from).to_vec();
+        ["--integrator", integrator, "--resolution", "24x16", "--seed", seed, "-q"].map(String::from).to_vec();
     // pm's passes are batches of a full pass's photons, a million; a few batches in all.
     let photons = if integrator == "pm" { "3M" } else { "20k" };
     args.extend(["--photons".into(), photons.into()]);
@@ -47,7 +51,7 @@ fn passes_of(checkpoint: &Path) -> u64 {
     let o = run(caustic().arg("info").arg(checkpoint));
     let text = String::from_utf8_lossy(&o.stdout).into_owned();
     let line = text.lines().find(|l| l.starts_with("passes:")).unwrap_or_else(|| panic!("no passes in {text}"));
-    line["passes:".len()..].trim().parse().unwrap()
+    line["passes:".len()..].split_whitespace().next().unwrap().parse().unwrap()
 }
 
 #[test]
@@ -226,4 +230,75 @@ fn damaged_foreign_and_stale_checkpoints_are_refused() {
 fn caustic_scene_text() -> String {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     std::fs::read_to_string(root.join("scenes/cornell-area/scene.toml")).unwrap()
+}
+
+/// A slice of passes, written as a checkpoint.
+fn slice(integrator: &str, range: &str, name: &str) -> PathBuf {
+    let ck = tmp(&format!("{name}.ckpt"));
+    let _ = std::fs::remove_file(&ck);
+    run(caustic()
+        .args(small(integrator))
+        .args(["--passes", range, "-o"])
+        .arg(tmp(&format!("{name}.exr")))
+        .arg("--checkpoint")
+        .arg(&ck));
+    ck
+}
+
+#[test]
+fn slices_merge_to_the_image_of_one_render_in_any_order_and_grouping() {
+    for integrator in ["pppm", "pt"] {
+        let whole = tmp(&format!("{integrator}-9.exr"));
+        run(caustic().args(small(integrator)).args(["--passes", "9", "-o"]).arg(&whole));
+        let a = slice(integrator, "0..3", &format!("{integrator}-a"));
+        let b = slice(integrator, "3..4", &format!("{integrator}-b"));
+        let c = slice(integrator, "4..9", &format!("{integrator}-c"));
+        let merged = tmp(&format!("{integrator}-merged.exr"));
+        run(caustic().arg("merge").arg(&c).arg(&a).arg(&b).arg("-q").arg("-o").arg(&merged));
+        assert!(std::fs::read(&whole).unwrap() == std::fs::read(&merged).unwrap(), "{integrator}: merged differs");
+
+        // A gap is named, and merged only when asked; the partial result merges again with what was missing.
+        let o = caustic().arg("merge").arg(&a).arg(&c).arg("-o").arg(tmp("gap.exr")).output().unwrap();
+        assert_input_error(&o, "passes 3..4 are missing");
+        let ac = tmp(&format!("{integrator}-ac.ckpt"));
+        run(caustic()
+            .arg("merge")
+            .arg(&a)
+            .arg(&c)
+            .args(["--partial", "-q", "-o"])
+            .arg(tmp("gap.exr"))
+            .arg("--checkpoint")
+            .arg(&ac));
+        let info = String::from_utf8_lossy(&run(caustic().arg("info").arg(&ac)).stdout).into_owned();
+        assert!(info.contains("0..3, 4..9"), "{info}");
+        let (again, abc) = (tmp(&format!("{integrator}-again.exr")), tmp(&format!("{integrator}-abc.ckpt")));
+        run(caustic().arg("merge").arg(&b).arg(&ac).args(["-q", "-o"]).arg(&again).arg("--checkpoint").arg(&abc));
+        assert!(std::fs::read(&whole).unwrap() == std::fs::read(&again).unwrap(), "{integrator}: merged twice differs");
+
+        // Overlapping slices, and slices of another render, are refused.
+        let o = caustic().arg("merge").arg(&a).arg(&abc).arg("-o").arg(tmp("overlap.exr")).output().unwrap();
+        assert_input_error(&o, "passes 0..3 are in both");
+        let other = tmp(&format!("{integrator}-other.ckpt"));
+        let _ = std::fs::remove_file(&other);
+        run(caustic()
+            .args(small_seeded(integrator, "8"))
+            .args(["--passes", "3..4", "-o"])
+            .arg(tmp("other.exr"))
+            .arg("--checkpoint")
+            .arg(&other));
+        let o = caustic().arg("merge").arg(&a).arg(&other).arg("-o").arg(tmp("other-merged.exr")).output().unwrap();
+        assert_input_error(&o, "options differ");
+
+        // The merged checkpoint, with no gap, resumes into more passes.
+        let (more, twelve) = (tmp(&format!("{integrator}-more.exr")), tmp(&format!("{integrator}-12.exr")));
+        run(caustic().arg("resume").arg(&abc).args(["--passes", "12", "-o"]).arg(&more));
+        run(caustic().args(small(integrator)).args(["--passes", "12", "-o"]).arg(&twelve));
+        assert!(
+            std::fs::read(&twelve).unwrap() == std::fs::read(&more).unwrap(),
+            "{integrator}: resumed merge differs"
+        );
+    }
+    let p = slice("ppm", "0..2", "ppm-slice");
+    let o = caustic().arg("merge").arg(&p).arg("-o").arg(tmp("ppm-merged.exr")).output().unwrap();
+    assert_input_error(&o, "cannot be merged");
 }

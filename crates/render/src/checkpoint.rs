@@ -39,6 +39,9 @@ pub struct CheckpointSettings {
 /// The render loop's own progress, carried across processes.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Progress {
+    /// The passes done, as ranges of pass indices `[start, end)`, ascending and disjoint: one range for a render,
+    /// several for a merge of slices with gaps between them.
+    pub ranges: Vec<(u64, u64)>,
     pub passes: u64,
     /// Seconds of rendering over every process so far.
     pub render_seconds: f64,
@@ -60,6 +63,8 @@ pub struct CheckpointHeader {
     pub scene_id: String,
     /// Every option that decides the image ([`fingerprint`]).
     pub fingerprint: String,
+    /// The integrator, resolved (`auto` is never stored).
+    pub integrator: String,
     /// [`CheckpointSettings::context`].
     pub context: String,
     pub progress: Progress,
@@ -164,7 +169,9 @@ impl std::fmt::Display for Checkpoint {
         )?;
         writeln!(f, "scene:           {}", h.scene_id)?;
         writeln!(f, "options:         {}", h.fingerprint)?;
-        writeln!(f, "passes:          {}", p.passes)?;
+        let ranges: Vec<String> = p.ranges.iter().map(|(a, b)| format!("{a}..{b}")).collect();
+        writeln!(f, "integrator:      {}", h.integrator)?;
+        writeln!(f, "passes:          {} ({})", p.passes, ranges.join(", "))?;
         writeln!(f, "photons:         {}", p.photons_emitted)?;
         if p.paths_traced > 0 {
             writeln!(f, "camera paths:    {}", p.paths_traced)?;
@@ -175,6 +182,11 @@ impl std::fmt::Display for Checkpoint {
         }
         Ok(())
     }
+}
+
+/// True when `ranges` is one range, or none: a render that can go on with the next pass.
+pub(crate) fn contiguous(ranges: &[(u64, u64)]) -> bool {
+    ranges.len() <= 1
 }
 
 /// Counts and checksums what passes through it.
@@ -250,19 +262,19 @@ pub(crate) fn decode<'a, T: Deserialize<'a>>(state: &'a [u8]) -> Result<T, Strin
 }
 
 /// Every option that decides the image of a render of `scene`, in words: two renders with the same fingerprint
-/// and the same scene make the same passes. The thread count, budgets, outputs and snapshots are left out, and so
-/// is the ray-tracing backend, which the caller's [`crate::RenderOptions::scene_id`] may name.
+/// and the same scene make the same pass of the same index. The thread count, budgets, outputs and snapshots are
+/// left out, and so is the first pass (the header's ranges say which passes were made), and the ray-tracing
+/// backend, which the caller's [`crate::RenderOptions::scene_id`] may name.
 pub fn fingerprint(scene: &caustic_scene::Scene, options: &crate::RenderOptions) -> String {
     let c = &scene.camera;
     let integrator = options.integrator.resolve(scene);
     let transport = options.transport.resolve(scene);
     format!(
-        "integrator {}, transport {}, seed {}, max depth {}, first pass {}, error estimate {}, camera {}x{} aperture {:?} focus {:?}, photon mapping {:?}",
+        "integrator {}, transport {}, seed {}, max depth {}, error estimate {}, camera {}x{} aperture {:?} focus {:?}, photon mapping {:?}",
         integrator.name(),
         transport.name(),
         options.seed,
         options.max_depth,
-        options.first_pass,
         options.error_estimate,
         c.width,
         c.height,

@@ -31,18 +31,46 @@ impl Image {
     }
 }
 
-/// Per-pixel sums in f64, so that millions of samples add up without the
-/// drift of f32 accumulation.
+/// A sum of f64 values kept exactly, in fixed point with 64 fractional bits in an i128.
+///
+/// Integer addition is associative, so the sums of disjoint ranges of passes, added in any grouping, are the same
+/// bits as one sum over their union: pt and pppm slices rendered apart (`caustic merge`) make the image of one
+/// render. Each value is cut to a multiple of 2^-64 (5.4e-20) toward zero before it is added, and a sum holds
+/// magnitudes up to 2^63 (9.2e18); beyond that it saturates rather than wrap. An f64 sum of the same values would
+/// lose more to rounding once it held millions of them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ExactSum(i128);
+
+impl ExactSum {
+    const SCALE: f64 = 18_446_744_073_709_551_616.0;
+
+    /// Adds `x`, finite (a non-finite value adds nothing).
+    pub fn add(&mut self, x: f64) {
+        self.0 = self.0.saturating_add((x * Self::SCALE) as i128);
+    }
+
+    /// Adds another sum.
+    pub fn merge(&mut self, other: ExactSum) {
+        self.0 = self.0.saturating_add(other.0);
+    }
+
+    /// The sum, rounded to the nearest f64.
+    pub fn value(self) -> f64 {
+        self.0 as f64 / Self::SCALE
+    }
+}
+
+/// Per-pixel exact sums ([`ExactSum`]), so that millions of samples add up without drift, in any grouping.
 #[derive(Clone, Debug)]
 pub struct Film {
     pub width: u32,
     pub height: u32,
-    pub sum: Vec<[f64; 3]>,
+    pub sum: Vec<[ExactSum; 3]>,
 }
 
 impl Film {
     pub fn new(width: u32, height: u32) -> Self {
-        Self { width, height, sum: vec![[0.0; 3]; (width * height) as usize] }
+        Self { width, height, sum: vec![[ExactSum::default(); 3]; (width * height) as usize] }
     }
 
     /// The image of the sums divided by `samples` per pixel.
@@ -54,7 +82,9 @@ impl Film {
             pixels: self
                 .sum
                 .iter()
-                .map(|s| Rgb::new((s[0] * inv) as f32, (s[1] * inv) as f32, (s[2] * inv) as f32))
+                .map(|s| {
+                    Rgb::new((s[0].value() * inv) as f32, (s[1].value() * inv) as f32, (s[2].value() * inv) as f32)
+                })
                 .collect(),
         }
     }

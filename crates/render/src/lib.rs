@@ -12,9 +12,9 @@ mod pt;
 mod sppm;
 mod stats;
 
-pub use checkpoint::{fingerprint, Checkpoint, CheckpointSettings, CHECKPOINT_FORMAT};
+pub use checkpoint::{fingerprint, Checkpoint, CheckpointHeader, CheckpointSettings, CHECKPOINT_FORMAT};
 pub use error::{forecast_seconds, ErrorImage, MIN_ESTIMATE_PASSES};
-pub use film::{Film, Image};
+pub use film::{ExactSum, Film, Image};
 use photon_mapping::initial_radius2;
 pub use photon_mapping::{
     initial_radii, PhotonMappingSettings, RadiusRule, DENSITY_GROW, DENSITY_SHRINK, DENSITY_TARGET_PHOTONS,
@@ -432,6 +432,14 @@ pub fn check_resume(scene: &Scene, options: &RenderOptions) -> Result<(), String
             options.scene_id
         ));
     }
+    let first = h.progress.ranges.first().map_or(options.first_pass, |r| r.0);
+    if first != options.first_pass && checkpoint::contiguous(&h.progress.ranges) {
+        return Err(format!(
+            "{}: the checkpoint's passes start at {first}, and this render's at {}",
+            ck.path.display(),
+            options.first_pass
+        ));
+    }
     let now = fingerprint(scene, options);
     if h.fingerprint != now {
         return Err(format!(
@@ -554,12 +562,19 @@ fn run_passes(
      -> Result<(), String> {
         let Some(c) = &options.checkpoint else { return Ok(()) };
         let t0 = Instant::now();
+        let ranges = if checkpoint::contiguous(&before.ranges) {
+            vec![(options.first_pass, options.first_pass + stats.passes)]
+        } else {
+            before.ranges.clone()
+        };
         let header = checkpoint::CheckpointHeader {
             caustic_version: env!("CARGO_PKG_VERSION").into(),
             scene_id: options.scene_id.clone(),
             fingerprint: fingerprint(scene, options),
+            integrator: options.integrator.name().into(),
             context: c.context.clone(),
             progress: checkpoint::Progress {
+                ranges,
                 passes: stats.passes,
                 render_seconds: before.render_seconds + render_seconds,
                 photons_emitted: stats.photons_emitted,
@@ -574,8 +589,18 @@ fn run_passes(
         checkpoint_seconds += t0.elapsed().as_secs_f64();
         Ok(())
     };
+    // A merge of slices with gaps between them is an image, but no next pass continues it.
+    let gapped = !checkpoint::contiguous(&before.ranges);
+    if gapped && total.is_none_or(|t| pass < t) {
+        observer.note("the checkpoint's passes have gaps between them: its image is written, and no pass is added");
+    }
     loop {
-        if total.is_some_and(|t| pass >= t) || cancel.load(Ordering::Relaxed) || integrator.done() || reached_target {
+        if total.is_some_and(|t| pass >= t)
+            || cancel.load(Ordering::Relaxed)
+            || integrator.done()
+            || reached_target
+            || gapped
+        {
             break;
         }
         if let Some(t) = options.time {
@@ -738,9 +763,9 @@ impl Progressive for PtRender<'_> {
                         dropped += 1;
                         [0.0; 3]
                     };
-                    acc[0] += v[0];
-                    acc[1] += v[1];
-                    acc[2] += v[2];
+                    for c in 0..3 {
+                        acc[c].add(v[c]);
+                    }
                     if let Some(k) = kept.as_mut() {
                         k[x] = v;
                     }
@@ -799,10 +824,140 @@ impl Progressive for PtRender<'_> {
     }
 }
 
+/// Merges the encoded states of slices into `out`.
+type MergeStates = fn(&[&[u8]], &mut dyn std::io::Write) -> Result<(), String>;
+
+/// The states of pt slices of one render merged, as [`photon_mapping::merge_pppm_states`] does for pppm.
+fn merge_pt_states(states: &[&[u8]], out: &mut dyn std::io::Write) -> Result<(), String> {
+    let mut merged: Option<PtState> = None;
+    for state in states {
+        let s: PtState = checkpoint::decode(state)?;
+        if s.series.is_some() {
+            return Err(photon_mapping::SLICES_WITH_ERRORS.into());
+        }
+        let Some(m) = merged.as_mut() else {
+            merged = Some(s);
+            continue;
+        };
+        if s.sum.len() != m.sum.len() {
+            return Err("the slices' films differ in size".into());
+        }
+        for (a, b) in m.sum.to_mut().iter_mut().zip(s.sum.iter()) {
+            for c in 0..3 {
+                a[c].merge(b[c]);
+            }
+        }
+        m.passes += s.passes;
+        m.nonfinite += s.nonfinite;
+    }
+    let merged = merged.ok_or("nothing to merge")?;
+    checkpoint::encode(out, &merged).map_err(|e| e.to_string())
+}
+
+/// Merges checkpoints of slices of one pppm or pt render (the same scene and options, disjoint pass ranges) into
+/// the checkpoint `out` of one render of all their passes, which `render` with it as `resume` turns into that
+/// render's image, bit for bit. A gap between the ranges is an error naming the missing passes unless
+/// `allow_gaps`; the merged checkpoint then has several ranges, and can be merged again with the missing slices.
+/// Its context is `context` of the merged progress and the context of the slice with the earliest passes.
+pub fn merge(
+    parts: &[Checkpoint],
+    out: &std::path::Path,
+    allow_gaps: bool,
+    context: impl FnOnce(&checkpoint::Progress, &str) -> Result<String, String>,
+) -> Result<checkpoint::CheckpointHeader, String> {
+    let first = parts.first().ok_or("no slices to merge")?;
+    let h0 = &first.header;
+    for p in parts {
+        let h = &p.header;
+        let differ = |what: &str, a: &str, b: &str| {
+            Err(format!(
+                "{} and {} are slices of different renders: their {what} differ\n  {}: {a}\n  {}: {b}",
+                first.path.display(),
+                p.path.display(),
+                first.path.display(),
+                p.path.display()
+            ))
+        };
+        if h.scene_id != h0.scene_id {
+            return differ("scenes", &h0.scene_id, &h.scene_id);
+        }
+        if h.fingerprint != h0.fingerprint {
+            return differ("options", &h0.fingerprint, &h.fingerprint);
+        }
+    }
+    let merge_states: MergeStates = match h0.integrator.as_str() {
+        "pppm" => photon_mapping::merge_pppm_states,
+        "pt" => merge_pt_states,
+        other => {
+            return Err(format!(
+                "{}: a {other} render cannot be merged: each of its passes depends on the ones before; only pppm and pt slices are independent",
+                first.path.display()
+            ))
+        }
+    };
+    // Every range with the part it came from, in pass order, to find overlaps and gaps.
+    let mut ranges: Vec<((u64, u64), usize)> =
+        parts.iter().enumerate().flat_map(|(i, p)| p.header.progress.ranges.iter().map(move |&r| (r, i))).collect();
+    ranges.sort();
+    let mut union: Vec<(u64, u64)> = Vec::new();
+    let mut missing = Vec::new();
+    for w in ranges.windows(2) {
+        let (((a0, a1), i), ((b0, b1), j)) = (w[0], w[1]);
+        if b0 < a1 {
+            return Err(format!(
+                "passes {}..{} are in both {} ({a0}..{a1}) and {} ({b0}..{b1}): slices must be disjoint",
+                b0,
+                a1.min(b1),
+                parts[i].path.display(),
+                parts[j].path.display()
+            ));
+        }
+        if b0 > a1 {
+            missing.push(format!("{a1}..{b0}"));
+        }
+    }
+    for &((a, b), _) in &ranges {
+        match union.last_mut() {
+            Some(last) if last.1 == a => last.1 = b,
+            _ => union.push((a, b)),
+        }
+    }
+    if !missing.is_empty() && !allow_gaps {
+        return Err(format!(
+            "passes {} are missing: merge their slices too, or ask for a partial result (caustic merge --partial)",
+            missing.join(", ")
+        ));
+    }
+    // Progress in pass order of the parts.
+    let mut order: Vec<usize> = (0..parts.len()).collect();
+    order.sort_by_key(|&i| parts[i].header.progress.ranges.first().copied());
+    let mut progress = checkpoint::Progress { ranges: union, ..Default::default() };
+    for &i in &order {
+        let p = &parts[i].header.progress;
+        progress.passes += p.passes;
+        progress.render_seconds += p.render_seconds;
+        progress.photons_emitted += p.photons_emitted;
+        progress.paths_traced += p.paths_traced;
+        progress.pass_seconds.extend_from_slice(&p.pass_seconds);
+    }
+    let context = context(&progress, &parts[order[0]].header.context)?;
+    let header = checkpoint::CheckpointHeader { progress, context, ..h0.clone() };
+    let states: Vec<&[u8]> = order.iter().map(|&i| parts[i].state()).collect();
+    let mut failure = None;
+    checkpoint::write(out, &header, |w| {
+        merge_states(&states, w).map_err(|e| {
+            failure = Some(e);
+            postcard::Error::SerializeBufferFull
+        })
+    })
+    .map_err(|e| failure.take().unwrap_or(e))?;
+    Ok(header)
+}
+
 /// What a path-tracing render carries from pass to pass.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct PtState<'a> {
-    sum: Cow<'a, [[f64; 3]]>,
+    sum: Cow<'a, [[ExactSum; 3]]>,
     passes: u64,
     nonfinite: u64,
     series: Option<Cow<'a, caustic_estimator::PassSeries>>,

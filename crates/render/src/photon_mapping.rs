@@ -9,7 +9,7 @@
 //! - `pm`: standard photon mapping; one photon map of all photons, as many
 //!   as the memory cap allows, gathered once with a fixed radius.
 
-use crate::{checkpoint, ErrorImage, Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
+use crate::{checkpoint, ErrorImage, ExactSum, Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
 use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, ProgressiveStats};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
@@ -160,6 +160,8 @@ struct Core<'a> {
     gatherer: Gatherer,
     n_emitted: u64,
     nonfinite: u64,
+    /// Of `nonfinite`, the eye pass's.
+    eye_nonfinite: u64,
     deposited: u64,
     eye_paths: u64,
     dropped_branches: u64,
@@ -202,6 +204,7 @@ impl<'a> Core<'a> {
             gatherer: Gatherer::new(),
             n_emitted: 0,
             nonfinite: eye_stats.nonfinite,
+            eye_nonfinite: eye_stats.nonfinite,
             deposited: 0,
             eye_paths: eye_stats.camera_paths,
             dropped_branches: eye_stats.dropped_branches,
@@ -218,6 +221,7 @@ impl<'a> Core<'a> {
             points: self.points.position.len() as u64,
             n_emitted: self.n_emitted,
             nonfinite: self.nonfinite,
+            eye_nonfinite: self.eye_nonfinite,
             deposited: self.deposited,
             dropped_branches: self.dropped_branches,
             trace_seconds: self.trace_seconds,
@@ -640,6 +644,7 @@ struct CoreState {
     points: u64,
     n_emitted: u64,
     nonfinite: u64,
+    eye_nonfinite: u64,
     deposited: u64,
     dropped_branches: u64,
     trace_seconds: f64,
@@ -917,8 +922,9 @@ pub struct Pppm<'a> {
     /// The radius of the first pass (global: the median of the automatic radii).
     r0_2: f64,
     alpha: f64,
-    /// Sum over passes of each point's per-pass radiance estimate.
-    sum: Vec<[f64; 3]>,
+    /// Sum over passes of each point's per-pass radiance estimate, exact, so that slices of passes merge to the
+    /// same bits.
+    sum: Vec<[ExactSum; 3]>,
     pass_stats: ProgressiveStats,
     m: Vec<u32>,
     phi: Vec<[f64; 3]>,
@@ -941,7 +947,7 @@ impl<'a> Pppm<'a> {
             core,
             r0_2,
             alpha: s.alpha,
-            sum: vec![[0.0; 3]; n],
+            sum: vec![[ExactSum::default(); 3]; n],
             pass_stats: ProgressiveStats::new(r0_2, n),
             m: vec![0; n],
             phi: vec![[0.0; 3]; n],
@@ -972,16 +978,16 @@ impl Progressive for Pppm<'_> {
         }
         for (s, phi) in self.sum.iter_mut().zip(&self.phi) {
             let l = pppm_pass_radiance(*phi, r2, emitted);
-            s[0] += l[0];
-            s[1] += l[1];
-            s[2] += l[2];
+            for c in 0..3 {
+                s[c].add(l[c]);
+            }
         }
         if let Some(e) = &mut self.errors {
             // The image is the plain mean of the pass images: every pass weighs 1.
             let moment = std::mem::take(&mut e.moment);
             // The image after this pass, which the pass count below reaches.
             let (sum, inv) = (&self.sum, 1.0 / (self.passes + 1) as f64);
-            let radiance = |j: usize| sum[j].map(|v| v * inv);
+            let radiance = |j: usize| sum[j].map(|v| v.value() * inv);
             c.add_pass_errors(e, &self.phi, &moment, |_| r2, emitted, 1.0, true, Some(&radiance));
             e.moment = moment;
         }
@@ -996,7 +1002,7 @@ impl Progressive for Pppm<'_> {
     fn image(&self) -> Image {
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
         let cached = self.errors.as_ref().and_then(|e| self.core.cached_image(e));
-        cached.unwrap_or_else(|| self.core.image(|i| self.sum[i].map(|v| v * inv)))
+        cached.unwrap_or_else(|| self.core.image(|i| self.sum[i].map(|v| v.value() * inv)))
     }
 
     fn error_estimate(&self) -> Option<ErrorImage> {
@@ -1006,13 +1012,13 @@ impl Progressive for Pppm<'_> {
     fn error_estimate_with_image(&self) -> Option<(ErrorImage, Image)> {
         let e = self.errors.as_ref()?;
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
-        self.core.error_and_image(e, |i| self.sum[i].map(|v| v * inv))
+        self.core.error_and_image(e, |i| self.sum[i].map(|v| v.value() * inv))
     }
 
     fn estimated_relmse(&self) -> Option<f64> {
         let e = self.errors.as_ref()?;
         let inv = if self.passes > 0 { 1.0 / self.passes as f64 } else { 0.0 };
-        self.core.relmse(e, |i| self.sum[i].map(|v| v * inv))
+        self.core.relmse(e, |i| self.sum[i].map(|v| v.value() * inv))
     }
 
     fn finish_stats(&self, stats: &mut RenderStats) {
@@ -1049,11 +1055,60 @@ impl Progressive for Pppm<'_> {
     }
 }
 
+impl CoreState {
+    /// The counters of slices of one render merged: their passes' counts added, the eye pass, which every slice
+    /// traced alike, counted once.
+    fn merge(&mut self, other: &CoreState) -> Result<(), String> {
+        if other.points != self.points || other.eye_nonfinite != self.eye_nonfinite {
+            return Err("the slices' measurement points differ".into());
+        }
+        self.n_emitted += other.n_emitted;
+        self.nonfinite += other.nonfinite - other.eye_nonfinite.min(other.nonfinite);
+        self.deposited += other.deposited;
+        self.trace_seconds += other.trace_seconds;
+        self.estimate_seconds += other.estimate_seconds;
+        self.error_series_seconds += other.error_series_seconds;
+        Ok(())
+    }
+}
+
+/// The states of pppm slices of one render (disjoint sets of passes) merged into the state of one render of all
+/// their passes; the sums are exact, so it is the same bits whatever the slices.
+pub(crate) fn merge_pppm_states(states: &[&[u8]], out: &mut dyn std::io::Write) -> Result<(), String> {
+    let mut merged: Option<PppmState> = None;
+    for state in states {
+        let s: PppmState = checkpoint::decode(state)?;
+        if s.errors.is_some() {
+            return Err(SLICES_WITH_ERRORS.into());
+        }
+        let Some(m) = merged.as_mut() else {
+            merged = Some(s);
+            continue;
+        };
+        m.core.merge(&s.core)?;
+        if s.sum.len() != m.sum.len() {
+            return Err("the slices' measurement points differ".into());
+        }
+        for (a, b) in m.sum.to_mut().iter_mut().zip(s.sum.iter()) {
+            for c in 0..3 {
+                a[c].merge(b[c]);
+            }
+        }
+        m.passes += s.passes;
+    }
+    let merged = merged.ok_or("nothing to merge")?;
+    checkpoint::encode(out, &merged).map_err(|e| e.to_string())
+}
+
+/// Why slices with an error estimate do not merge.
+pub(crate) const SLICES_WITH_ERRORS: &str =
+    "the slices estimated their error, and the estimate's per-pixel series do not add up across slices: render them without --error-output and --target-error";
+
 /// What pppm carries from pass to pass: the sums of its pass estimates.
 #[derive(Serialize, Deserialize)]
 struct PppmState<'a> {
     core: CoreState,
-    sum: Cow<'a, [[f64; 3]]>,
+    sum: Cow<'a, [[ExactSum; 3]]>,
     passes: u64,
     errors: SeriesState<'a>,
 }
