@@ -15,10 +15,14 @@ fi
 [ -x "${caustic:-}" ] || { echo "error: no caustic binary; build one or name it" >&2; exit 1; }
 caustic=$(realpath "$caustic")
 
+sudo=""; [ "$(id -u)" -ne 0 ] && sudo="sudo"
+if ! command -v pgrep >/dev/null || ! command -v ps >/dev/null; then
+    $sudo apt-get install -y procps || { $sudo apt-get update -qq && $sudo apt-get install -y procps; }
+fi
+
 venv=${RAY_VENV:-target/ray-venv}
 if [ ! -x "$venv/bin/python" ]; then
     if ! python3 -m venv "$venv" 2>/dev/null; then
-        sudo=""; [ "$(id -u)" -ne 0 ] && sudo="sudo"
         $sudo apt-get install -y python3-venv || { $sudo apt-get update -qq && $sudo apt-get install -y python3-venv; }
         python3 -m venv "$venv"
     fi

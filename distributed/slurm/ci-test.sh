@@ -17,14 +17,15 @@ fi
 caustic=$(realpath "$caustic")
 [ "$(id -u)" -eq 0 ] || { echo "error: this test runs Slurm's daemons and needs root" >&2; exit 1; }
 
-if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
+if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null || ! command -v pkill >/dev/null; then
     export DEBIAN_FRONTEND=noninteractive
-    apt-get install -y -q slurm-wlm munge >/dev/null || { apt-get update -qq && apt-get install -y -q slurm-wlm munge >/dev/null; }
+    packages="slurm-wlm munge procps"
+    apt-get install -y -q $packages >/dev/null || { apt-get update -qq && apt-get install -y -q $packages >/dev/null; }
 fi
 
 dir=$(mktemp -d /tmp/caustic-slurm-XXXXXX)
 chmod 755 "$dir"
-node=$(hostname -s)
+node=$(uname -n | cut -d. -f1)
 cpus=$(nproc)
 mkdir -p "$dir/state" "$dir/spool" /run/munge
 cat >"$dir/slurm.conf" <<CONF
