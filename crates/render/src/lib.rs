@@ -553,14 +553,15 @@ fn run_passes(
     // Seconds spent on the error image and its relMSE after the passes.
     let mut error_image_seconds = before.error_image_seconds;
     let mut last_checkpoint = (Instant::now(), pass);
-    let mut checkpoint_seconds = 0.0;
-    let mut write_checkpoint = |integrator: &(dyn Progressive + Send),
-                                stats: &RenderStats,
-                                history: &[(f64, f64)],
-                                error_image_seconds: f64,
-                                render_seconds: f64|
-     -> Result<(), String> {
-        let Some(c) = &options.checkpoint else { return Ok(()) };
+    // Seconds spent writing checkpoints, and on the last one: a budget keeps room for one more after the last pass.
+    let (mut checkpoint_seconds, mut last_write_seconds) = (0.0, 0.0);
+    let write_checkpoint = |integrator: &(dyn Progressive + Send),
+                            stats: &RenderStats,
+                            history: &[(f64, f64)],
+                            error_image_seconds: f64,
+                            render_seconds: f64|
+     -> Result<f64, String> {
+        let Some(c) = &options.checkpoint else { return Ok(0.0) };
         let t0 = Instant::now();
         let ranges = if checkpoint::contiguous(&before.ranges) {
             vec![(options.first_pass, options.first_pass + stats.passes)]
@@ -586,8 +587,7 @@ fn run_passes(
             },
         };
         checkpoint::write(&c.path, &header, |out| integrator.save_state(out))?;
-        checkpoint_seconds += t0.elapsed().as_secs_f64();
-        Ok(())
+        Ok(t0.elapsed().as_secs_f64())
     };
     // A merge of slices with gaps between them is an image, but no next pass continues it.
     let gapped = !checkpoint::contiguous(&before.ranges);
@@ -604,7 +604,7 @@ fn run_passes(
             break;
         }
         if let Some(t) = options.time {
-            let remaining = t - budget_time(excluded) - observer.finishing_seconds();
+            let remaining = t - budget_time(excluded) - observer.finishing_seconds() - last_write_seconds;
             match full {
                 // `fit_pass` gives the first pass its planned size, so the first pass always runs.
                 Some(full) => match fit_pass(&model, ramp_photons(pass, full), full, remaining) {
@@ -673,13 +673,16 @@ fn run_passes(
             }
         }
         if options.checkpoint.as_ref().is_some_and(|c| last_checkpoint.0.elapsed().as_secs_f64() >= c.every_seconds) {
-            write_checkpoint(integrator, &stats, &history, error_image_seconds, render_time(excluded))?;
+            last_write_seconds =
+                write_checkpoint(integrator, &stats, &history, error_image_seconds, render_time(excluded))?;
+            checkpoint_seconds += last_write_seconds;
             last_checkpoint = (Instant::now(), pass);
         }
     }
     // The last passes are kept whatever the interval, so that a render that ends (or is stopped) can be continued.
     if last_checkpoint.1 != pass {
-        write_checkpoint(integrator, &stats, &history, error_image_seconds, render_time(excluded))?;
+        checkpoint_seconds +=
+            write_checkpoint(integrator, &stats, &history, error_image_seconds, render_time(excluded))?;
     }
     integrator.finish();
     // `None` when the render had too few passes to estimate its error.
