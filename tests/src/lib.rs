@@ -151,3 +151,40 @@ impl SceneToml {
         scene(&self.text)
     }
 }
+
+/// Per block of `b` x `b` pixels, the mean over `renders` independent renders (seeds `seed`, `seed + 1`, ...) of
+/// the block's mean radiance, and the standard error of that mean from the spread of the renders: sound for
+/// integrators whose pixels are correlated within a render (bdpt's light tracing splats a light path onto many
+/// pixels), since the renders are independent.
+pub fn block_means_over_renders(
+    scene: &Scene,
+    integrator: Integrator,
+    renders: u64,
+    passes: u64,
+    seed: u64,
+    b: u32,
+) -> Vec<(f64, f64)> {
+    let (bw, bh) = (scene.camera.width / b, scene.camera.height / b);
+    let mut per_render: Vec<Vec<f64>> = Vec::new();
+    for k in 0..renders {
+        let options = RenderOptions { integrator, passes: Some(passes), seed: seed + k, ..Default::default() };
+        let img = render(scene, &options, &mut Silent, &AtomicBool::new(false)).expect("render").image;
+        let mut blocks = Vec::new();
+        for by in 0..bh {
+            for bx in 0..bw {
+                blocks.push(
+                    region_stats(&img, bx * b, by * b, (bx + 1) * b, (by + 1) * b, |_, _, p| p.average() as f64).0,
+                );
+            }
+        }
+        per_render.push(blocks);
+    }
+    let k = renders as f64;
+    (0..(bw * bh) as usize)
+        .map(|i| {
+            let mean = per_render.iter().map(|r| r[i]).sum::<f64>() / k;
+            let var = per_render.iter().map(|r| (r[i] - mean).powi(2)).sum::<f64>() / (k - 1.0).max(1.0);
+            (mean, (var / k).sqrt())
+        })
+        .collect()
+}

@@ -1,6 +1,6 @@
 //! ppm, sppm and pppm against the unbiased path tracer on a Cornell box
 //! with an area light and a glass sphere, a scene path tracing renders
-//! well, and sppm against ppm.
+//! well, sppm against ppm, and bidirectional path tracing against the path tracer.
 
 use caustic_render::{Image, Integrator, PhotonMappingSettings, RenderOptions, Silent};
 use caustic_scene::LoadOptions;
@@ -92,4 +92,25 @@ fn ppm_sppm_and_pppm_agree_with_the_path_tracer_and_sppm_with_ppm() {
         }
     }
     assert!(worst.0 < 5.0, "block ({}, {}) differs by {:.1} standard deviations", worst.1, worst.2, worst.0);
+}
+
+#[test]
+fn bdpt_agrees_with_the_path_tracer() {
+    // Both are unbiased: per block of 8 x 8 pixels, the mean of 16 independent bdpt renders and of 16 pt renders,
+    // each with the standard error from the spread of its renders, must agree within 4.5 combined errors.
+    // With a thin lens too, focused in front of the back wall, so that light tracing reaches the film through
+    // points of the lens.
+    const RES: u32 = 32;
+    let pinhole = cornell(RES);
+    let mut lens = cornell(RES);
+    lens.camera.aperture_radius = 0.08;
+    lens.camera.focus_distance *= 0.7;
+    for (name, scene) in [("pinhole", &pinhole), ("thin lens", &lens)] {
+        let pt = caustic_tests::block_means_over_renders(scene, Integrator::Pt, 16, 16, 1000, 8);
+        let bdpt = caustic_tests::block_means_over_renders(scene, Integrator::Bdpt, 16, 4, 2000, 8);
+        for (i, (a, b)) in pt.iter().zip(&bdpt).enumerate() {
+            let z = (a.0 - b.0).abs() / (a.1 * a.1 + b.1 * b.1).sqrt();
+            assert!(z < 4.5, "{name}: block {i}: pt {} +- {}, bdpt {} +- {} (z {z:.2})", a.0, a.1, b.0, b.1);
+        }
+    }
 }

@@ -5,7 +5,10 @@
 
 use caustic_math::{Vec2, Vec3};
 use caustic_render::{Integrator, PhotonMappingSettings, Transport};
-use caustic_tests::{all_valid, region_stats, render_with, render_with_transport, scene, spectral_second_moment};
+use caustic_tests::{
+    all_valid, block_means_over_renders, region_stats, render_with, render_with_transport, scene,
+    spectral_second_moment,
+};
 
 const ALBEDO: f32 = 0.5;
 const INTENSITY: f32 = 10.0;
@@ -633,4 +636,67 @@ fn a_target_error_stops_the_render_and_a_smaller_one_runs_longer() {
     assert!(loose.stats.estimated_relmse.last().unwrap().unwrap() <= 2e-3);
     assert!(tight.stats.estimated_relmse.last().unwrap().unwrap() <= 8e-4);
     assert!(tight.stats.passes > loose.stats.passes, "{} vs {} passes", tight.stats.passes, loose.stats.passes);
+}
+
+/// The exact mean radiance of each block of 4 x 4 pixels of the top view of the point light over the plane.
+fn exact_blocks(s: &caustic_scene::Scene) -> Vec<f64> {
+    let mut out = Vec::new();
+    for by in 0..8 {
+        for bx in 0..8 {
+            let mut sum = 0.0;
+            for y in by * 4..(by + 1) * 4 {
+                for x in bx * 4..(bx + 1) * 4 {
+                    sum += exact_pixel(s, x, y, 0.0).unwrap().0;
+                }
+            }
+            out.push(sum / 16.0);
+        }
+    }
+    out
+}
+
+/// Every block of `got` within 4.5 of its standard errors of `exact` (the errors are from 16 renders: a block
+/// leaves that band with probability about 5e-4 under Student's t with 15 degrees of freedom).
+fn assert_blocks_match(got: &[(f64, f64)], exact: &[f64], what: &str) {
+    for (i, (&(m, se), &e)) in got.iter().zip(exact).enumerate() {
+        assert!((m - e).abs() <= 4.5 * se + 1e-6 * e, "{what}: block {i}: {m} +- {se}, exact {e}");
+    }
+}
+
+#[test]
+fn bdpt_point_light_over_plane_matches_the_formula() {
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let got = block_means_over_renders(&s, Integrator::Bdpt, 16, 2, 100, 4);
+    assert_blocks_match(&got, &exact_blocks(&s), "bdpt");
+}
+
+#[test]
+fn bdpt_sees_the_plane_lit_through_the_glass_around_a_point_light() {
+    // The glass sphere leaves the light's emission isotropic (see the ppm test above), so the plane looks as bare:
+    // light tracing and the connections of light vertices beyond the glass reach it, which pt cannot.
+    let cased = scene(&point_light_scene(TOP_CAMERA, GLASS_AROUND_LIGHT));
+    let bare = scene(&point_light_scene(TOP_CAMERA, ""));
+    let got = block_means_over_renders(&cased, Integrator::Bdpt, 16, 2, 200, 4);
+    // The blocks the sphere hides from the camera (it is between the camera and the plane there) are left out.
+    let exact = exact_blocks(&bare);
+    let seen: Vec<usize> = (0..64)
+        .filter(|&i| {
+            let (bx, by) = (i as u32 % 8, i as u32 / 8);
+            (by * 4..(by + 1) * 4).all(|y| (bx * 4..(bx + 1) * 4).all(|x| exact_pixel(&bare, x, y, 0.15).is_some()))
+        })
+        .collect();
+    assert!(seen.len() > 40, "only {} blocks clear of the sphere", seen.len());
+    let pick = |v: &[(f64, f64)]| seen.iter().map(|&i| v[i]).collect::<Vec<_>>();
+    let pick_exact = seen.iter().map(|&i| exact[i]).collect::<Vec<_>>();
+    assert_blocks_match(&pick(&got), &pick_exact, "bdpt through glass");
+}
+
+#[test]
+fn bdpt_white_furnace_with_glass_and_mirror_inside() {
+    for extra in ["", FURNACE_SPHERES] {
+        let s = scene(&furnace(extra));
+        let got = block_means_over_renders(&s, Integrator::Bdpt, 16, 2, 300, 8);
+        let exact = vec![FURNACE_L; got.len()];
+        assert_blocks_match(&got, &exact, if extra.is_empty() { "furnace" } else { "furnace with spheres" });
+    }
 }

@@ -1,4 +1,4 @@
-//! `cargo xtask converge SCENE... | --all [--methods ppm,sppm,pppm,pm,pt]
+//! `cargo xtask converge SCENE... | --all [--methods ppm,sppm,pppm,pm,pt,bdpt]
 //! [--seconds T] [--photons N] [--out DIR] [--report FILE]`: what accuracy
 //! costs in time.
 //!
@@ -298,6 +298,7 @@ pub(crate) fn colour(method: &str) -> RGBColor {
         "pm" => RGBColor(44, 160, 44),
         "pt" => RGBColor(31, 119, 180),
         "sppm" => RGBColor(148, 103, 189),
+        "bdpt" => RGBColor(140, 86, 75),
         _ => RGBColor(100, 100, 100),
     }
 }
@@ -515,6 +516,9 @@ fn describe_method(method: &str, photons: u64) -> String {
         ),
         "pm" => "`pm` (one photon map of doubling size, a separate render each)".into(),
         "pt" => "`pt` (path tracing with next-event estimation and MIS)".into(),
+        "bdpt" => "`bdpt` (bidirectional path tracing: every connection strategy, light tracing onto the film included, \
+                   combined by the power heuristic; one light and one camera path per pixel a pass)"
+            .into(),
         m => format!("`{m}`"),
     }
 }

@@ -126,7 +126,8 @@ pub struct RenderArgs {
     /// and why), ppm (progressive photon mapping), sppm (stochastic PPM: a
     /// new camera sample per pixel every pass, for glossy surfaces, depth of
     /// field and anti-aliasing), pppm (probabilistic PPM), pm (photon
-    /// mapping, memory-capped), pt (path tracing).
+    /// mapping, memory-capped), pt (path tracing), bdpt (bidirectional path
+    /// tracing: every connection strategy with MIS, light tracing included).
     #[arg(long, default_value = "auto")]
     pub integrator: String,
     /// What photons and sppm camera paths carry: auto (spectral when a

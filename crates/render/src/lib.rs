@@ -3,6 +3,7 @@
 //! image of all completed passes is available, so a render can stop on a
 //! budget, a deadline or a Ctrl-C without losing finished work.
 
+mod bdpt;
 pub mod checkpoint;
 pub mod error;
 mod film;
@@ -42,6 +43,8 @@ pub enum Integrator {
     Pm,
     /// Unidirectional path tracing with next-event estimation and MIS.
     Pt,
+    /// Bidirectional path tracing with every connection strategy and MIS (Veach 1997).
+    Bdpt,
     /// Stochastic progressive photon mapping (Hachisuka and Jensen 2009).
     Sppm,
     /// ppm when its measurement points would all be exact (no glossy
@@ -56,6 +59,7 @@ impl Integrator {
             Integrator::Pppm => "pppm",
             Integrator::Pm => "pm",
             Integrator::Pt => "pt",
+            Integrator::Bdpt => "bdpt",
             Integrator::Sppm => "sppm",
             Integrator::Auto => "auto",
         }
@@ -81,9 +85,10 @@ impl std::str::FromStr for Integrator {
             "pppm" => Ok(Integrator::Pppm),
             "pm" => Ok(Integrator::Pm),
             "pt" => Ok(Integrator::Pt),
+            "bdpt" => Ok(Integrator::Bdpt),
             "sppm" => Ok(Integrator::Sppm),
             "auto" => Ok(Integrator::Auto),
-            other => Err(format!("unknown integrator `{other}` (expected auto, ppm, sppm, pppm, pm or pt)")),
+            other => Err(format!("unknown integrator `{other}` (expected auto, ppm, sppm, pppm, pm, pt or bdpt)")),
         }
     }
 }
@@ -212,6 +217,7 @@ pub fn default_passes(integrator: Integrator) -> u64 {
         Integrator::Ppm | Integrator::Pppm | Integrator::Sppm | Integrator::Auto => DEFAULT_PHOTON_PASSES,
         Integrator::Pm => u64::MAX,
         Integrator::Pt => 256,
+        Integrator::Bdpt => 64,
     }
 }
 
@@ -484,6 +490,7 @@ pub fn render(
     pool.install(|| {
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
+            Integrator::Bdpt => Box::new(bdpt::BdptRender::new(scene, options)),
             Integrator::Ppm => Box::new(photon_mapping::Ppm::new(scene, options, &options.photon_mapping)),
             Integrator::Pppm => Box::new(photon_mapping::Pppm::new(scene, options, &options.photon_mapping)),
             Integrator::Pm => Box::new(photon_mapping::Pm::new(scene, options, &options.photon_mapping)),
@@ -803,28 +810,55 @@ impl Progressive for PtRender<'_> {
     }
 
     fn save_state(&self, out: &mut dyn std::io::Write) -> Result<(), postcard::Error> {
-        let state = PtState {
-            sum: Cow::Borrowed(&self.film.sum),
-            passes: self.passes,
-            nonfinite: self.nonfinite,
-            series: self.errors.as_ref().map(|e| Cow::Borrowed(&e.0)),
-        };
-        checkpoint::encode(out, &state)
+        save_film_state(out, &self.film, self.passes, self.nonfinite, self.errors.as_ref().map(|e| &e.0))
     }
 
     fn restore_state(&mut self, state: &[u8]) -> Result<(), String> {
-        let s: PtState = checkpoint::decode(state)?;
-        if s.sum.len() != self.film.sum.len() || s.series.is_some() != self.errors.is_some() {
-            return Err("the checkpoint's film does not match this render's".into());
-        }
-        self.film.sum = s.sum.into_owned();
-        self.passes = s.passes;
-        self.nonfinite = s.nonfinite;
-        if let (Some(e), Some(series)) = (&mut self.errors, s.series) {
-            e.0 = series.into_owned();
-        }
-        Ok(())
+        restore_film_state(
+            state,
+            &mut self.film,
+            &mut self.passes,
+            &mut self.nonfinite,
+            self.errors.as_mut().map(|e| &mut e.0),
+        )
     }
+}
+
+/// Writes the state of a film integrator (pt, bdpt): its exact sums, passes, non-finite samples and error series.
+fn save_film_state(
+    out: &mut dyn std::io::Write,
+    film: &Film,
+    passes: u64,
+    nonfinite: u64,
+    series: Option<&caustic_estimator::PassSeries>,
+) -> Result<(), postcard::Error> {
+    let state = PtState { sum: Cow::Borrowed(&film.sum), passes, nonfinite, series: series.map(Cow::Borrowed) };
+    checkpoint::encode(out, &state)
+}
+
+/// Restores what [`save_film_state`] wrote into a film integrator made with the same options.
+fn restore_film_state(
+    state: &[u8],
+    film: &mut Film,
+    passes: &mut u64,
+    nonfinite: &mut u64,
+    series: Option<&mut caustic_estimator::PassSeries>,
+) -> Result<(), String> {
+    let s: PtState = checkpoint::decode(state)?;
+    let series_fit = match (&s.series, &series) {
+        (None, None) => true,
+        (Some(a), Some(b)) => a.len() == b.len(),
+        _ => false,
+    };
+    if s.sum.len() != film.sum.len() || !series_fit {
+        return Err("the checkpoint's film does not match this render's".into());
+    }
+    film.sum = s.sum.into_owned();
+    (*passes, *nonfinite) = (s.passes, s.nonfinite);
+    if let (Some(e), Some(saved)) = (series, s.series) {
+        *e = saved.into_owned();
+    }
+    Ok(())
 }
 
 /// Merges the encoded states of slices into `out`.
@@ -890,10 +924,10 @@ pub fn merge(
     }
     let merge_states: MergeStates = match h0.integrator.as_str() {
         "pppm" => photon_mapping::merge_pppm_states,
-        "pt" => merge_pt_states,
+        "pt" | "bdpt" => merge_pt_states,
         other => {
             return Err(format!(
-                "{}: a {other} render cannot be merged: each of its passes depends on the ones before; only pppm and pt slices are independent",
+                "{}: a {other} render cannot be merged: each of its passes depends on the ones before; only pppm, pt and bdpt slices are independent",
                 first.path.display()
             ))
         }

@@ -1,0 +1,624 @@
+//! Bidirectional path tracing (Veach 1997), with every connection strategy: a camera path that finds an emitter
+//! (s = 0), next-event estimation (s = 1), connections of every camera vertex to every light vertex (s, t >= 2)
+//! and light tracing onto the film (t = 1), combined by multiple importance sampling with the power heuristic.
+//!
+//! The MIS weights come from the recursive quantities of Georgiev et al. (2012, the technical report
+//! "Implementing vertex connection and merging"): each subpath carries, at its last vertex, `d_vcm` and `d_vc`,
+//! from which the sum over the other strategies of (p_other / p_this)^2 follows at a connection in constant time,
+//! without walking the path again. Delta lights (point, spot, directional) and delta BSDFs (mirror, smooth glass)
+//! are handled by the zeros those quantities take; Russian roulette is left out of the weights (they stay a
+//! partition of unity, so the estimate stays unbiased).
+//!
+//! A pass traces, for every pixel, one light path and one camera path through the pixel, and connects the camera
+//! path to that light path; light tracing splats onto any pixel, so the pass's image is gathered per image row
+//! and the splats are added in row order, which makes it the same at any thread count. The film sums are exact
+//! ([`crate::ExactSum`]), so bdpt slices merge like pt's.
+
+use crate::film::ExactSum;
+use caustic_materials::{Bsdf, TransportMode};
+use caustic_math::{gamma, spawn_ray, spawn_ray_to, Frame, Ray, Rgb, Vec2, Vec3};
+use caustic_sampling::{warp, PathRng, Sampler};
+use caustic_scene::{Camera, Light, LightId, Scene, SurfaceHit};
+use caustic_tracer::{russian_roulette, scatter, Shading};
+use rayon::prelude::*;
+use std::f32::consts::PI;
+
+/// Bounces after which Russian roulette may end a subpath, as for pt.
+const RR_DEPTH: u32 = 3;
+
+/// The power heuristic's exponent 2, applied to a ratio of densities.
+#[inline]
+fn mis(x: f32) -> f32 {
+    x * x
+}
+
+/// The camera as the connections see it: a pinhole, or a thin lens whose rays through a raster point all pass
+/// through that point's image on the plane in focus.
+#[derive(Clone, Copy, Debug)]
+struct CameraModel {
+    camera: Camera,
+    tan_half: f32,
+    /// Distance of an image plane whose pixels have unit area.
+    image_plane: f32,
+}
+
+impl CameraModel {
+    fn new(camera: &Camera) -> Self {
+        let tan_half = (0.5 * camera.fov_y).tan();
+        Self { camera: *camera, tan_half, image_plane: camera.height as f32 / (2.0 * tan_half) }
+    }
+
+    /// Solid-angle density, per unit raster area, of a camera ray along the unit direction `dir`: the same for a
+    /// pinhole and for every point of a thin lens.
+    #[inline]
+    fn pdf_w(&self, dir: Vec3) -> f32 {
+        let cos = dir.dot(self.camera.forward);
+        if cos <= 0.0 {
+            return 0.0;
+        }
+        let d = self.image_plane / cos;
+        d * d / cos
+    }
+
+    /// A point of the lens, uniform by area (the pinhole itself without an aperture).
+    #[inline]
+    fn sample_lens(&self, u: Vec2) -> Vec3 {
+        let c = &self.camera;
+        if c.aperture_radius <= 0.0 {
+            return c.position;
+        }
+        let l = warp::concentric_disk(u) * c.aperture_radius;
+        c.position + l.x * c.right + l.y * c.up
+    }
+
+    /// The raster position at which the lens point `o` sees `p`, inside the image.
+    #[inline]
+    fn raster(&self, o: Vec3, p: Vec3) -> Option<Vec2> {
+        let c = &self.camera;
+        let d = p - o;
+        let z = d.dot(c.forward);
+        if z <= 0.0 {
+            return None;
+        }
+        let q = if c.aperture_radius > 0.0 { o + d * (c.focus_distance / z) } else { p };
+        let dq = q - c.position;
+        let zq = dq.dot(c.forward);
+        if zq <= 0.0 {
+            return None;
+        }
+        let sx = dq.dot(c.right) / zq;
+        let sy = dq.dot(c.up) / zq;
+        let fx = (sx / (self.tan_half * c.aspect()) + 1.0) * 0.5 * c.width as f32;
+        let fy = (1.0 - sy / self.tan_half) * 0.5 * c.height as f32;
+        let inside = fx >= 0.0 && fx < c.width as f32 && fy >= 0.0 && fy < c.height as f32;
+        inside.then(|| Vec2::new(fx, fy))
+    }
+}
+
+/// A vertex of a light subpath on a non-delta surface, kept for the connections of the camera path.
+#[derive(Clone, Copy, Debug)]
+struct LightVertex {
+    p: Vec3,
+    p_err: Vec3,
+    ng: Vec3,
+    frame: Frame,
+    /// Toward the previous vertex of the light path, in `frame`.
+    wo: Vec3,
+    bsdf: Bsdf,
+    beta: Rgb,
+    /// Segments from the light to this vertex.
+    depth: u32,
+    d_vcm: f32,
+    d_vc: f32,
+}
+
+/// A BSDF evaluated for a connection: f, the shading cosine toward the connection, and the densities of sampling
+/// the connection from the path's own direction (`fwd`) and the reverse (`rev`).
+struct Eval {
+    f: Rgb,
+    cos: f32,
+    fwd: f32,
+    rev: f32,
+}
+
+/// Evaluates `bsdf` at a vertex with shading `frame`, geometric normal `ng` and path direction `wo` (local; world
+/// `wo_world`) toward the world direction `wi`. A direction that the shading frame sees on one side of the surface
+/// and the geometric normal on the other is refused, as [`scatter`] refuses it. With `adjoint` (a light vertex),
+/// f is the adjoint BSDF with Veach's shading-normal correction.
+#[inline]
+fn eval(bsdf: &Bsdf, frame: &Frame, ng: Vec3, wo: Vec3, wo_world: Vec3, wi: Vec3, adjoint: bool) -> Option<Eval> {
+    let wi_local = frame.to_local(wi);
+    let (cos_o_g, cos_i_g) = (wo_world.dot(ng), wi.dot(ng));
+    if (wi_local.z * wo.z > 0.0) != (cos_o_g * cos_i_g > 0.0) || cos_i_g == 0.0 || wi_local.z == 0.0 {
+        return None;
+    }
+    let mut f = if adjoint { bsdf.eval(wi_local, wo) } else { bsdf.eval(wo, wi_local) };
+    if adjoint {
+        let den = cos_o_g.abs() * wi_local.z.abs();
+        if den <= 0.0 {
+            return None;
+        }
+        f *= wo.z.abs() * cos_i_g.abs() / den;
+    }
+    if f.is_black() || !f.is_valid() {
+        return None;
+    }
+    Some(Eval { f, cos: wi_local.z.abs(), fwd: bsdf.pdf(wo, wi_local), rev: bsdf.pdf(wi_local, wo) })
+}
+
+/// The densities of a light's emission that the MIS weights need, for a photon leaving `origin` (normal `normal`)
+/// along `dir`: the emission density in position and solid angle, the cosine at the light, and whether the light is
+/// delta (in position or direction) or at infinity.
+struct EmissionPdfs {
+    pdf_w: f32,
+    cos: f32,
+    delta: bool,
+    infinite: bool,
+}
+
+fn emission_pdfs(scene: &Scene, light: &Light, normal: Vec3, dir: Vec3) -> EmissionPdfs {
+    let r = scene.lights.scene_radius;
+    match *light {
+        Light::Point { .. } => {
+            EmissionPdfs { pdf_w: warp::uniform_sphere_pdf(), cos: 1.0, delta: true, infinite: false }
+        }
+        Light::Spot { cos_outer, .. } => {
+            EmissionPdfs { pdf_w: warp::uniform_cone_pdf(cos_outer), cos: 1.0, delta: true, infinite: false }
+        }
+        Light::Directional { .. } => EmissionPdfs { pdf_w: 1.0 / (PI * r * r), cos: 1.0, delta: true, infinite: true },
+        Light::Area { .. } | Light::Sphere { .. } => {
+            let cos = normal.dot(dir).max(0.0);
+            EmissionPdfs { pdf_w: cos / (PI * emitter_area(light)), cos, delta: false, infinite: false }
+        }
+    }
+}
+
+/// The area of an emitting surface (an area light's triangles, a sphere's surface).
+fn emitter_area(light: &Light) -> f32 {
+    match *light {
+        Light::Area { area, .. } => area,
+        Light::Sphere { radius, .. } => 4.0 * PI * radius * radius,
+        _ => 0.0,
+    }
+}
+
+/// Area density at the light point `y` (normal `n`) of next-event estimation from `x`, for a light that can be hit:
+/// uniform by area for an area light, the sphere's cone of directions from `x` for a sphere.
+fn nee_area_pdf(scene: &Scene, light: &Light, x: Vec3, y: Vec3, n: Vec3) -> f32 {
+    match *light {
+        Light::Area { area, .. } => 1.0 / area,
+        Light::Sphere { .. } => {
+            let d = y - x;
+            let d2 = d.length_squared();
+            if d2 <= 0.0 {
+                return 0.0;
+            }
+            scene.lights.pdf_li(light, x, y, n) * (d.dot(n).abs() / d2.sqrt()) / d2
+        }
+        _ => 1.0,
+    }
+}
+
+/// What one pixel's paths of one pass contribute: to the pixel itself, and splats of light tracing elsewhere.
+struct PathWork<'a> {
+    scene: &'a Scene,
+    cam: CameraModel,
+    /// Light paths of the pass (one per pixel), the `n_vc` of the technical report.
+    light_paths: f32,
+    /// Most segments of a path.
+    max_segments: u32,
+}
+
+impl PathWork<'_> {
+    /// Traces the light subpath of one pixel's pair, keeping its non-delta vertices and splatting the light-tracing
+    /// strategy of each onto the film; counts in `nonfinite` what a NaN or infinity spoiled.
+    fn light_path(
+        &self,
+        rng: &mut PathRng,
+        vertices: &mut Vec<LightVertex>,
+        splats: &mut Vec<(u32, Rgb)>,
+        nonfinite: &mut u64,
+    ) {
+        let scene = self.scene;
+        vertices.clear();
+        let (li, pmf, _) = scene.light_distribution.sample(rng.next_1d());
+        let light = &scene.lights.lights[li];
+        let (u_pick, u_pos, u_dir) = (rng.next_1d(), rng.next_2d(), rng.next_2d());
+        let Some(e) = scene.lights.sample_le(light, u_pick, u_pos, u_dir) else { return };
+        let mut beta = e.flux / pmf;
+        if !(beta.is_valid() && e.origin.is_finite() && e.direction.is_finite()) || pmf <= 0.0 {
+            *nonfinite += 1;
+            return;
+        }
+        let em = emission_pdfs(scene, light, e.normal, e.direction);
+        if em.pdf_w <= 0.0 {
+            return;
+        }
+        let emission = em.pdf_w * pmf;
+        let is_sphere = matches!(light, Light::Sphere { .. });
+        // The area density of next-event estimation at the emission point, for a sphere deferred to the first
+        // hit, from which it is seen.
+        let direct_a = if is_sphere { pmf } else { pmf * nee_area_pdf(scene, light, Vec3::ZERO, e.origin, e.normal) };
+        let mut d_vcm = mis(direct_a / emission);
+        let mut d_vc = if em.delta { 0.0 } else { mis(if em.infinite { 1.0 } else { em.cos } / emission) };
+        let mut ray = if e.normal == Vec3::ZERO {
+            Ray::new(e.origin, e.direction)
+        } else {
+            spawn_ray(e.origin, Vec3::splat(e.origin.abs().max_element() * gamma(7)), e.normal, e.direction)
+        };
+        for depth in 1..self.max_segments {
+            let Some(hit) = scene.intersect(&ray) else { break };
+            let sh = Shading::at(scene, &hit, ray.d);
+            let cos_in = sh.wo.z.abs();
+            if cos_in <= 0.0 {
+                break;
+            }
+            if depth > 1 || !em.infinite {
+                d_vcm *= mis((hit.p - ray.o).length_squared());
+            }
+            if depth == 1 && is_sphere {
+                d_vcm *= mis(nee_area_pdf(scene, light, hit.p, e.origin, e.normal));
+            }
+            d_vcm /= mis(cos_in);
+            d_vc /= mis(cos_in);
+            if !sh.bsdf.is_delta() {
+                let v = LightVertex {
+                    p: hit.p,
+                    p_err: hit.p_err,
+                    ng: hit.ng,
+                    frame: sh.frame,
+                    wo: sh.wo,
+                    bsdf: sh.bsdf,
+                    beta,
+                    depth,
+                    d_vcm,
+                    d_vc,
+                };
+                self.connect_to_camera(&v, rng, splats, nonfinite);
+                vertices.push(v);
+            }
+            let Some(s) = scatter(&hit, &sh, ray.d, TransportMode::Importance, rng) else { break };
+            self.continue_subpath(&sh, &s, &mut d_vcm, &mut d_vc);
+            beta *= s.weight;
+            ray = s.ray;
+            if !russian_roulette(&mut beta, depth, RR_DEPTH, rng) {
+                break;
+            }
+        }
+    }
+
+    /// The recursive MIS quantities after a subpath scatters: a delta bounce zeroes d_vcm and keeps d_vc's ratios,
+    /// any other takes the forward density of the new direction and the reverse density of the old.
+    #[inline]
+    fn continue_subpath(&self, sh: &Shading, s: &caustic_tracer::Scatter, d_vcm: &mut f32, d_vc: &mut f32) {
+        let wi = sh.frame.to_local(s.ray.d);
+        let cos_out = wi.z.abs();
+        if s.delta {
+            *d_vcm = 0.0;
+            *d_vc *= mis(cos_out);
+        } else {
+            let rev = sh.bsdf.pdf(wi, sh.wo);
+            *d_vc = mis(cos_out / s.pdf) * (*d_vc * mis(rev) + *d_vcm);
+            *d_vcm = mis(1.0 / s.pdf);
+        }
+    }
+
+    /// Light tracing (t = 1): the light vertex `v` seen from a point of the lens, splatted at its raster position.
+    fn connect_to_camera(&self, v: &LightVertex, rng: &mut PathRng, splats: &mut Vec<(u32, Rgb)>, nonfinite: &mut u64) {
+        let u = rng.next_2d();
+        if v.depth + 1 > self.max_segments {
+            return;
+        }
+        let o = self.cam.sample_lens(u);
+        let Some(raster) = self.cam.raster(o, v.p) else { return };
+        let d = o - v.p;
+        let dist2 = d.length_squared();
+        if dist2 <= 0.0 {
+            return;
+        }
+        let dir = d / dist2.sqrt();
+        let wo_world = v.frame.to_world(v.wo);
+        let Some(ev) = eval(&v.bsdf, &v.frame, v.ng, v.wo, wo_world, dir, true) else { return };
+        let image_to_surface = self.cam.pdf_w(-dir) * ev.cos / dist2;
+        if image_to_surface <= 0.0 {
+            return;
+        }
+        let w_light = mis(image_to_surface / self.light_paths) * (v.d_vcm + v.d_vc * mis(ev.rev));
+        let weight = image_to_surface / (self.light_paths * (1.0 + w_light));
+        let c = v.beta * ev.f * weight;
+        if !c.is_valid() {
+            *nonfinite += 1;
+            return;
+        }
+        if c.is_black() || self.scene.occluded(&spawn_ray_to(v.p, v.p_err, v.ng, o)) {
+            return;
+        }
+        let (w, h) = (self.cam.camera.width, self.cam.camera.height);
+        let (x, y) = ((raster.x as u32).min(w - 1), (raster.y as u32).min(h - 1));
+        splats.push((y * w + x, c));
+    }
+
+    /// The camera subpath through pixel `(x, y)` with its strategies s = 0, s = 1 and s >= 2 against `light`, the
+    /// light subpath of the same pair.
+    fn camera_path(&self, x: u32, y: u32, rng: &mut PathRng, light: &[LightVertex]) -> Rgb {
+        let scene = self.scene;
+        let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
+        let mut ray = scene.camera.generate_ray(film, rng.next_2d());
+        let pdf = self.cam.pdf_w(ray.d);
+        if pdf <= 0.0 {
+            return Rgb::BLACK;
+        }
+        let mut d_vcm = mis(self.light_paths / pdf);
+        let mut d_vc = 0.0f32;
+        let mut beta = Rgb::WHITE;
+        let mut l = Rgb::BLACK;
+        for depth in 1..=self.max_segments {
+            let Some(hit) = scene.intersect(&ray) else { break };
+            let sh = Shading::at(scene, &hit, ray.d);
+            let cos_in = sh.wo.z.abs();
+            if cos_in <= 0.0 {
+                break;
+            }
+            d_vcm *= mis((hit.p - ray.o).length_squared());
+            d_vcm /= mis(cos_in);
+            d_vc /= mis(cos_in);
+            let le = scene.material(hit.material).emitted(hit.front);
+            if !le.is_black() {
+                l += beta * le * self.emitter_weight(&hit, ray, depth, d_vcm, d_vc);
+            }
+            if depth >= self.max_segments {
+                break;
+            }
+            if !sh.bsdf.is_delta() {
+                if depth < self.max_segments {
+                    l += beta * self.connect_to_light(&hit, &sh, -ray.d, d_vcm, d_vc, rng);
+                }
+                for v in light {
+                    if v.depth + 1 + depth > self.max_segments {
+                        break;
+                    }
+                    l += beta * self.connect_vertices(&hit, &sh, -ray.d, d_vcm, d_vc, v);
+                }
+            }
+            let Some(s) = scatter(&hit, &sh, ray.d, TransportMode::Radiance, rng) else { break };
+            self.continue_subpath(&sh, &s, &mut d_vcm, &mut d_vc);
+            beta *= s.weight;
+            ray = s.ray;
+            if !russian_roulette(&mut beta, depth, RR_DEPTH, rng) {
+                break;
+            }
+        }
+        l
+    }
+
+    /// The MIS weight of an emitter the camera path found (s = 0): 1 seen directly, else against next-event
+    /// estimation and the light paths that would have started there.
+    fn emitter_weight(&self, hit: &SurfaceHit, ray: Ray, depth: u32, d_vcm: f32, d_vc: f32) -> f32 {
+        let Some(LightId(id)) = hit.light else { return 1.0 };
+        if depth == 1 {
+            return 1.0;
+        }
+        let scene = self.scene;
+        let light = &scene.lights.lights[id as usize];
+        let pmf = scene.light_distribution.pmf(id as usize);
+        let cos = hit.ng.dot(-ray.d).abs();
+        let direct_a = pmf * nee_area_pdf(scene, light, ray.o, hit.p, hit.ng);
+        let emission = pmf * cos / (PI * emitter_area(light));
+        1.0 / (1.0 + mis(direct_a) * d_vcm + mis(emission) * d_vc)
+    }
+
+    /// Next-event estimation (s = 1) at a camera vertex, weighted against the camera path finding the light (by
+    /// the BSDF's density) and against the light paths.
+    fn connect_to_light(
+        &self,
+        hit: &SurfaceHit,
+        sh: &Shading,
+        wo: Vec3,
+        d_vcm: f32,
+        d_vc: f32,
+        rng: &mut PathRng,
+    ) -> Rgb {
+        let scene = self.scene;
+        let (li, pmf, _) = scene.light_distribution.sample(rng.next_1d());
+        let (u_pick, u) = (rng.next_1d(), rng.next_2d());
+        let light = &scene.lights.lights[li];
+        let Some(ls) = scene.lights.sample_li(light, hit.p, u_pick, u) else { return Rgb::BLACK };
+        if ls.li.is_black() || ls.pdf <= 0.0 || pmf <= 0.0 {
+            return Rgb::BLACK;
+        }
+        let Some(ev) = eval(&sh.bsdf, &sh.frame, hit.ng, sh.wo, wo, ls.wi, false) else { return Rgb::BLACK };
+        // The ratio of the densities of the light path reaching this vertex (area here) and of next-event
+        // estimation choosing the light point (area there): the distance and the light's cosine cancel.
+        let r = scene.lights.scene_radius;
+        let (w_light, ratio) = match *light {
+            Light::Point { .. } => (0.0, warp::uniform_sphere_pdf() * ev.cos / (ls.distance * ls.distance)),
+            Light::Spot { cos_outer, .. } => {
+                (0.0, warp::uniform_cone_pdf(cos_outer) * ev.cos / (ls.distance * ls.distance))
+            }
+            Light::Directional { .. } => (0.0, ev.cos / (PI * r * r)),
+            Light::Area { .. } | Light::Sphere { .. } => {
+                (mis(ev.fwd / (pmf * ls.pdf)), ev.cos / (PI * emitter_area(light) * ls.pdf))
+            }
+        };
+        let w_camera = mis(ratio) * (d_vcm + d_vc * mis(ev.rev));
+        let shadow = if ls.distance.is_finite() {
+            spawn_ray_to(hit.p, hit.p_err, hit.ng, hit.p + ls.wi * ls.distance)
+        } else {
+            spawn_ray(hit.p, hit.p_err, hit.ng, ls.wi)
+        };
+        if scene.occluded(&shadow) {
+            return Rgb::BLACK;
+        }
+        ev.f * ls.li * (ev.cos / (pmf * ls.pdf * (w_light + 1.0 + w_camera)))
+    }
+
+    /// A connection (s, t >= 2) of a camera vertex to the light vertex `v`.
+    fn connect_vertices(
+        &self,
+        hit: &SurfaceHit,
+        sh: &Shading,
+        wo: Vec3,
+        d_vcm: f32,
+        d_vc: f32,
+        v: &LightVertex,
+    ) -> Rgb {
+        let d = v.p - hit.p;
+        let dist2 = d.length_squared();
+        if dist2 <= 0.0 {
+            return Rgb::BLACK;
+        }
+        let dir = d / dist2.sqrt();
+        let Some(c) = eval(&sh.bsdf, &sh.frame, hit.ng, sh.wo, wo, dir, false) else { return Rgb::BLACK };
+        let v_wo = v.frame.to_world(v.wo);
+        let Some(lv) = eval(&v.bsdf, &v.frame, v.ng, v.wo, v_wo, -dir, true) else { return Rgb::BLACK };
+        let g = c.cos * lv.cos / dist2;
+        let camera_to_light_a = c.fwd * lv.cos / dist2;
+        let light_to_camera_a = lv.fwd * c.cos / dist2;
+        let w_light = mis(camera_to_light_a) * (v.d_vcm + v.d_vc * mis(lv.rev));
+        let w_camera = mis(light_to_camera_a) * (d_vcm + d_vc * mis(c.rev));
+        let contrib = c.f * lv.f * v.beta * (g / (w_light + 1.0 + w_camera));
+        if contrib.is_black() || self.scene.occluded(&spawn_ray_to(hit.p, hit.p_err, hit.ng, v.p)) {
+            return Rgb::BLACK;
+        }
+        contrib
+    }
+}
+
+/// The stream of pixel `i`'s light path in a pass (its camera path draws from stream `2 i + 1`).
+#[inline]
+fn light_stream(i: u64) -> u64 {
+    2 * i
+}
+
+/// One image row of a pass: its camera paths' estimates, the splats of its light paths (pixel, value), and its
+/// non-finite samples.
+type Row = (Vec<[f64; 3]>, Vec<(u32, Rgb)>, u64);
+
+/// One pass of bdpt over the whole image: per pixel, its camera path's estimate plus every light-tracing splat
+/// that landed on it, in an order fixed by the image rows. Returns the pass image and the non-finite samples.
+pub(crate) fn render_pass(scene: &Scene, seed: u64, pass: u64, max_depth: u32) -> (Vec<[f64; 3]>, u64) {
+    let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
+    let work = PathWork {
+        scene,
+        cam: CameraModel::new(&scene.camera),
+        light_paths: (w * h) as f32,
+        max_segments: max_depth.saturating_add(1),
+    };
+    let rows: Vec<Row> = (0..h)
+        .into_par_iter()
+        .map_init(Vec::new, |vertices, y| {
+            let mut row = vec![[0.0f64; 3]; w];
+            let mut splats = Vec::new();
+            let mut nonfinite = 0;
+            for (x, px) in row.iter_mut().enumerate() {
+                let i = (y * w + x) as u64;
+                let mut rng = PathRng::new(seed, pass, light_stream(i));
+                work.light_path(&mut rng, vertices, &mut splats, &mut nonfinite);
+                let mut rng = PathRng::new(seed, pass, light_stream(i) + 1);
+                let l = work.camera_path(x as u32, y as u32, &mut rng, vertices);
+                if l.is_valid() {
+                    *px = [l.r as f64, l.g as f64, l.b as f64];
+                } else {
+                    nonfinite += 1;
+                }
+            }
+            (row, splats, nonfinite)
+        })
+        .collect();
+    let mut image = Vec::with_capacity(w * h);
+    let mut nonfinite = 0;
+    for (row, _, n) in &rows {
+        image.extend_from_slice(row);
+        nonfinite += n;
+    }
+    for (_, splats, _) in &rows {
+        for &(px, c) in splats {
+            let p = &mut image[px as usize];
+            p[0] += c.r as f64;
+            p[1] += c.g as f64;
+            p[2] += c.b as f64;
+        }
+    }
+    (image, nonfinite)
+}
+
+/// Adds a pass image to exact film sums.
+pub(crate) fn add_to_film(sum: &mut [[ExactSum; 3]], image: &[[f64; 3]]) {
+    for (s, v) in sum.iter_mut().zip(image) {
+        for c in 0..3 {
+            s[c].add(v[c]);
+        }
+    }
+}
+
+/// Bidirectional path tracing as a progressive algorithm: one light path and one camera path per pixel per pass.
+pub(crate) struct BdptRender<'a> {
+    scene: &'a Scene,
+    film: crate::Film,
+    seed: u64,
+    max_depth: u32,
+    passes: u64,
+    nonfinite: u64,
+    /// Per pixel, the series of pass images, for the error estimate.
+    errors: Option<caustic_estimator::PassSeries>,
+}
+
+impl<'a> BdptRender<'a> {
+    pub(crate) fn new(scene: &'a Scene, options: &crate::RenderOptions) -> Self {
+        let c = &scene.camera;
+        Self {
+            scene,
+            film: crate::Film::new(c.width, c.height),
+            seed: options.seed,
+            max_depth: options.max_depth,
+            passes: 0,
+            nonfinite: 0,
+            errors: options
+                .error_estimate
+                .then(|| caustic_estimator::PassSeries::new((c.width * c.height) as usize, false)),
+        }
+    }
+}
+
+impl crate::Progressive for BdptRender<'_> {
+    /// Pass `pass` draws pixel `i`'s light path from the stream `(seed, pass, 2 i)` and its camera path from
+    /// `(seed, pass, 2 i + 1)`, so the image is independent of the thread count, and passes of disjoint ranges
+    /// are independent of one another.
+    fn run_pass(&mut self, pass: u64) -> crate::PassWork {
+        let (image, nonfinite) = render_pass(self.scene, self.seed, pass, self.max_depth);
+        add_to_film(&mut self.film.sum, &image);
+        if let Some(series) = &mut self.errors {
+            series.add_pass(1.0, |i| caustic_estimator::PassSample { x: image[i], r2: 0.0, u: 1.0 });
+        }
+        self.nonfinite += nonfinite;
+        self.passes += 1;
+        crate::PassWork { paths: 2 * image.len() as u64, photons: 0 }
+    }
+
+    fn image(&self) -> crate::Image {
+        self.film.to_image(self.passes as f64)
+    }
+
+    fn finish_stats(&self, stats: &mut crate::RenderStats) {
+        stats.nonfinite_samples = self.nonfinite;
+        let pixels = (self.film.width * self.film.height) as u64;
+        stats.extra.insert("light_subpaths".into(), (pixels * self.passes).into());
+        stats.extra.insert("camera_subpaths".into(), (pixels * self.passes).into());
+    }
+
+    fn rate_unit(&self) -> &'static str {
+        "paths/s"
+    }
+
+    fn error_estimate(&self) -> Option<crate::ErrorImage> {
+        crate::sppm::series_error_image(self.errors.as_ref()?, self.film.width, self.film.height)
+    }
+
+    fn save_state(&self, out: &mut dyn std::io::Write) -> Result<(), postcard::Error> {
+        crate::save_film_state(out, &self.film, self.passes, self.nonfinite, self.errors.as_ref())
+    }
+
+    fn restore_state(&mut self, state: &[u8]) -> Result<(), String> {
+        crate::restore_film_state(state, &mut self.film, &mut self.passes, &mut self.nonfinite, self.errors.as_mut())
+    }
+}
