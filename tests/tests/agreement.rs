@@ -114,3 +114,73 @@ fn bdpt_agrees_with_the_path_tracer() {
         }
     }
 }
+
+/// Per block of 8 x 8 pixels, the mean over 16 renders of the sum of the images that `options` gives for each
+/// seed, with its standard error from the spread of the renders.
+fn summed_blocks(scene: &caustic_scene::Scene, options: impl Fn(u64) -> Vec<RenderOptions>) -> Vec<(f64, f64)> {
+    const B: u32 = 8;
+    let (bw, bh) = (scene.camera.width / B, scene.camera.height / B);
+    let per_render: Vec<Vec<f64>> = (0..16u64)
+        .map(|k| {
+            let images: Vec<Image> = options(500 + k)
+                .iter()
+                .map(|o| caustic_render::render(scene, o, &mut Silent, &AtomicBool::new(false)).unwrap().image)
+                .collect();
+            let mut blocks = Vec::new();
+            for by in 0..bh {
+                for bx in 0..bw {
+                    blocks.push(images.iter().map(|img| block_mean(img, bx, by, B)).sum::<f64>());
+                }
+            }
+            blocks
+        })
+        .collect();
+    (0..(bw * bh) as usize)
+        .map(|i| {
+            let mean = per_render.iter().map(|r| r[i]).sum::<f64>() / 16.0;
+            let var = per_render.iter().map(|r| (r[i] - mean).powi(2)).sum::<f64>() / 15.0;
+            (mean, (var / 16.0).sqrt())
+        })
+        .collect()
+}
+
+#[test]
+fn every_bdpt_strategy_alone_estimates_the_paths_of_its_length() {
+    // The standard check of a bidirectional path tracer: for paths of k segments, each strategy (s, t) with
+    // s + t - 1 = k, unweighted, is an estimator of every such path on its own, so each must agree with the sum
+    // of all of them MIS-weighted. The glass sphere is made diffuse, since a strategy cannot sample a path
+    // through a delta vertex at its connection, and the test would then compare different sets of paths.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/cornell-area/scene.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("type = \"dielectric\"\nior = 1.5", "type = \"diffuse\"\nreflectance = 0.5");
+    let mut scene =
+        caustic_scene::load_toml_str(&text, &path, path.parent().unwrap(), &LoadOptions::default()).unwrap();
+    (scene.camera.width, scene.camera.height) = (24, 24);
+    let strategy = |s: u32, t: u32, weighted: bool, seed: u64| RenderOptions {
+        integrator: Integrator::Bdpt,
+        passes: Some(8),
+        seed,
+        bdpt_strategy: Some(caustic_render::BdptStrategy { s, t, weighted }),
+        ..Default::default()
+    };
+    for k in [2u32, 3] {
+        let all = summed_blocks(&scene, |seed| (0..=k).map(|s| strategy(s, k + 1 - s, true, seed)).collect());
+        assert!(all.iter().all(|b| b.0 > 0.0), "no paths of length {k}");
+        for s in 0..=k {
+            let alone = summed_blocks(&scene, |seed| vec![strategy(s, k + 1 - s, false, seed)]);
+            for (i, (a, b)) in all.iter().zip(&alone).enumerate() {
+                let z = (a.0 - b.0).abs() / (a.1 * a.1 + b.1 * b.1).sqrt();
+                assert!(
+                    z < 5.0,
+                    "k {k}, strategy ({s}, {}), block {i}: all {} +- {}, alone {} +- {} (z {z:.2})",
+                    k + 1 - s,
+                    a.0,
+                    a.1,
+                    b.0,
+                    b.1
+                );
+            }
+        }
+    }
+}

@@ -386,6 +386,7 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
         checkpoint: None,
         resume: resume.map(Arc::new),
         scene_id: scene_id(a.scene.as_deref(), &a.accel)?,
+        bdpt_strategy: None,
     };
     let options = match &a.checkpoint {
         Some(path) => {

@@ -23,6 +23,18 @@ use caustic_tracer::{russian_roulette, scatter, Shading};
 use rayon::prelude::*;
 use std::f32::consts::PI;
 
+/// One strategy of bdpt alone, for checking: `s` vertices of the light subpath (0 when the camera path finds an
+/// emitter, 1 for next-event estimation) and `t` of the camera subpath (1 for light tracing onto the film), so that
+/// the path has s + t - 1 segments. `weighted` keeps the strategy's MIS weight (the images of every strategy of a
+/// path length then add up to bdpt's image of that length); without it the strategy stands alone, and its image
+/// alone estimates every path of its length.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BdptStrategy {
+    pub s: u32,
+    pub t: u32,
+    pub weighted: bool,
+}
+
 /// Bounces after which Russian roulette may end a subpath, as for pt.
 const RR_DEPTH: u32 = 3;
 
@@ -207,9 +219,20 @@ struct PathWork<'a> {
     light_paths: f32,
     /// Most segments of a path.
     max_segments: u32,
+    /// One strategy alone, for checking; every strategy, weighted, without.
+    only: Option<BdptStrategy>,
 }
 
 impl PathWork<'_> {
+    /// Whether strategy (s, t) counts, and then whether with its MIS weight.
+    #[inline]
+    fn counts(&self, s: u32, t: u32) -> Option<bool> {
+        match self.only {
+            None => Some(true),
+            Some(o) => (o.s == s && o.t == t).then_some(o.weighted),
+        }
+    }
+
     /// Traces the light subpath of one pixel's pair, keeping its non-delta vertices and splatting the light-tracing
     /// strategy of each onto the film; counts in `nonfinite` what a NaN or infinity spoiled.
     fn light_path(
@@ -306,6 +329,7 @@ impl PathWork<'_> {
     /// Light tracing (t = 1): the light vertex `v` seen from a point of the lens, splatted at its raster position.
     fn connect_to_camera(&self, v: &LightVertex, rng: &mut PathRng, splats: &mut Vec<(u32, Rgb)>, nonfinite: &mut u64) {
         let u = rng.next_2d();
+        let Some(weighted) = self.counts(v.depth + 1, 1) else { return };
         if v.depth + 1 > self.max_segments {
             return;
         }
@@ -323,7 +347,8 @@ impl PathWork<'_> {
         if image_to_surface <= 0.0 {
             return;
         }
-        let w_light = mis(image_to_surface / self.light_paths) * (v.d_vcm + v.d_vc * mis(ev.rev));
+        let w_light =
+            if weighted { mis(image_to_surface / self.light_paths) * (v.d_vcm + v.d_vc * mis(ev.rev)) } else { 0.0 };
         let weight = image_to_surface / (self.light_paths * (1.0 + w_light));
         let c = v.beta * ev.f * weight;
         if !c.is_valid() {
@@ -363,21 +388,25 @@ impl PathWork<'_> {
             d_vcm /= mis(cos_in);
             d_vc /= mis(cos_in);
             let le = scene.material(hit.material).emitted(hit.front);
-            if !le.is_black() {
-                l += beta * le * self.emitter_weight(&hit, ray, depth, d_vcm, d_vc);
+            if let Some(weighted) = self.counts(0, depth + 1).filter(|_| !le.is_black()) {
+                let w = if weighted { self.emitter_weight(&hit, ray, depth, d_vcm, d_vc) } else { 1.0 };
+                l += beta * le * w;
             }
             if depth >= self.max_segments {
                 break;
             }
             if !sh.bsdf.is_delta() {
-                if depth < self.max_segments {
-                    l += beta * self.connect_to_light(&hit, &sh, -ray.d, d_vcm, d_vc, rng);
-                }
+                // The light sample is drawn whether or not the strategy counts, so that checking one strategy
+                // leaves the random numbers of the others where they are.
+                let nee = self.connect_to_light(&hit, &sh, -ray.d, d_vcm, d_vc, rng, self.counts(1, depth + 1));
+                l += beta * nee;
                 for v in light {
                     if v.depth + 1 + depth > self.max_segments {
                         break;
                     }
-                    l += beta * self.connect_vertices(&hit, &sh, -ray.d, d_vcm, d_vc, v);
+                    if let Some(weighted) = self.counts(v.depth + 1, depth + 1) {
+                        l += beta * self.connect_vertices(&hit, &sh, -ray.d, d_vcm, d_vc, v, weighted);
+                    }
                 }
             }
             let Some(s) = scatter(&hit, &sh, ray.d, TransportMode::Radiance, rng) else { break };
@@ -417,10 +446,12 @@ impl PathWork<'_> {
         d_vcm: f32,
         d_vc: f32,
         rng: &mut PathRng,
+        counts: Option<bool>,
     ) -> Rgb {
         let scene = self.scene;
         let (li, pmf, _) = scene.light_distribution.sample(rng.next_1d());
         let (u_pick, u) = (rng.next_1d(), rng.next_2d());
+        let Some(weighted) = counts else { return Rgb::BLACK };
         let light = &scene.lights.lights[li];
         let Some(ls) = scene.lights.sample_li(light, hit.p, u_pick, u) else { return Rgb::BLACK };
         if ls.li.is_black() || ls.pdf <= 0.0 || pmf <= 0.0 {
@@ -440,7 +471,8 @@ impl PathWork<'_> {
                 (mis(ev.fwd / (pmf * ls.pdf)), ev.cos / (PI * emitter_area(light) * ls.pdf))
             }
         };
-        let w_camera = mis(ratio) * (d_vcm + d_vc * mis(ev.rev));
+        let (w_light, w_camera) =
+            if weighted { (w_light, mis(ratio) * (d_vcm + d_vc * mis(ev.rev))) } else { (0.0, 0.0) };
         let shadow = if ls.distance.is_finite() {
             spawn_ray_to(hit.p, hit.p_err, hit.ng, hit.p + ls.wi * ls.distance)
         } else {
@@ -461,6 +493,7 @@ impl PathWork<'_> {
         d_vcm: f32,
         d_vc: f32,
         v: &LightVertex,
+        weighted: bool,
     ) -> Rgb {
         let d = v.p - hit.p;
         let dist2 = d.length_squared();
@@ -474,8 +507,14 @@ impl PathWork<'_> {
         let g = c.cos * lv.cos / dist2;
         let camera_to_light_a = c.fwd * lv.cos / dist2;
         let light_to_camera_a = lv.fwd * c.cos / dist2;
-        let w_light = mis(camera_to_light_a) * (v.d_vcm + v.d_vc * mis(lv.rev));
-        let w_camera = mis(light_to_camera_a) * (d_vcm + d_vc * mis(c.rev));
+        let (w_light, w_camera) = if weighted {
+            (
+                mis(camera_to_light_a) * (v.d_vcm + v.d_vc * mis(lv.rev)),
+                mis(light_to_camera_a) * (d_vcm + d_vc * mis(c.rev)),
+            )
+        } else {
+            (0.0, 0.0)
+        };
         let contrib = c.f * lv.f * v.beta * (g / (w_light + 1.0 + w_camera));
         if contrib.is_black() || self.scene.occluded(&spawn_ray_to(hit.p, hit.p_err, hit.ng, v.p)) {
             return Rgb::BLACK;
@@ -496,13 +535,20 @@ type Row = (Vec<[f64; 3]>, Vec<(u32, Rgb)>, u64);
 
 /// One pass of bdpt over the whole image: per pixel, its camera path's estimate plus every light-tracing splat
 /// that landed on it, in an order fixed by the image rows. Returns the pass image and the non-finite samples.
-pub(crate) fn render_pass(scene: &Scene, seed: u64, pass: u64, max_depth: u32) -> (Vec<[f64; 3]>, u64) {
+pub(crate) fn render_pass(
+    scene: &Scene,
+    seed: u64,
+    pass: u64,
+    max_depth: u32,
+    only: Option<BdptStrategy>,
+) -> (Vec<[f64; 3]>, u64) {
     let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
     let work = PathWork {
         scene,
         cam: CameraModel::new(&scene.camera),
         light_paths: (w * h) as f32,
         max_segments: max_depth.saturating_add(1),
+        only,
     };
     let rows: Vec<Row> = (0..h)
         .into_par_iter()
@@ -557,6 +603,7 @@ pub(crate) struct BdptRender<'a> {
     film: crate::Film,
     seed: u64,
     max_depth: u32,
+    only: Option<BdptStrategy>,
     passes: u64,
     nonfinite: u64,
     /// Per pixel, the series of pass images, for the error estimate.
@@ -571,6 +618,7 @@ impl<'a> BdptRender<'a> {
             film: crate::Film::new(c.width, c.height),
             seed: options.seed,
             max_depth: options.max_depth,
+            only: options.bdpt_strategy,
             passes: 0,
             nonfinite: 0,
             errors: options
@@ -585,7 +633,7 @@ impl crate::Progressive for BdptRender<'_> {
     /// `(seed, pass, 2 i + 1)`, so the image is independent of the thread count, and passes of disjoint ranges
     /// are independent of one another.
     fn run_pass(&mut self, pass: u64) -> crate::PassWork {
-        let (image, nonfinite) = render_pass(self.scene, self.seed, pass, self.max_depth);
+        let (image, nonfinite) = render_pass(self.scene, self.seed, pass, self.max_depth, self.only);
         add_to_film(&mut self.film.sum, &image);
         if let Some(series) = &mut self.errors {
             series.add_pass(1.0, |i| caustic_estimator::PassSample { x: image[i], r2: 0.0, u: 1.0 });

@@ -269,8 +269,9 @@ pub fn fingerprint(scene: &caustic_scene::Scene, options: &crate::RenderOptions)
     let c = &scene.camera;
     let integrator = options.integrator.resolve(scene);
     let transport = options.transport.resolve(scene);
+    let strategy = options.bdpt_strategy.map_or_else(String::new, |s| format!(", bdpt strategy {s:?}"));
     format!(
-        "integrator {}, transport {}, seed {}, max depth {}, error estimate {}, camera {}x{} aperture {:?} focus {:?}, photon mapping {:?}",
+        "integrator {}, transport {}, seed {}, max depth {}, error estimate {}, camera {}x{} aperture {:?} focus {:?}, photon mapping {:?}{strategy}",
         integrator.name(),
         transport.name(),
         options.seed,

@@ -4,6 +4,7 @@
 //! budget, a deadline or a Ctrl-C without losing finished work.
 
 mod bdpt;
+pub use bdpt::BdptStrategy;
 pub mod checkpoint;
 pub mod error;
 mod film;
@@ -185,6 +186,8 @@ pub struct RenderOptions {
     /// The caller's identity of the scene (for example a hash of its file), kept in checkpoints and compared on
     /// resume.
     pub scene_id: String,
+    /// bdpt renders this one strategy alone, for checking the strategies one by one ([`BdptStrategy`]).
+    pub bdpt_strategy: Option<BdptStrategy>,
 }
 
 impl Default for RenderOptions {
@@ -199,6 +202,7 @@ impl Default for RenderOptions {
             checkpoint: None,
             resume: None,
             scene_id: String::new(),
+            bdpt_strategy: None,
             passes: None,
             time: None,
             started: None,
