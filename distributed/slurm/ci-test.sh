@@ -61,7 +61,7 @@ export SLURM_CONF=$dir/slurm.conf
 cleanup() {
     [ -f "$dir/slurmd.pid" ] && kill "$(cat "$dir/slurmd.pid")" 2>/dev/null || true
     [ -f "$dir/slurmctld.pid" ] && kill "$(cat "$dir/slurmctld.pid")" 2>/dev/null || true
-    [ -n "${munged_started:-}" ] && pkill -f "munged --socket=$dir/munge.socket" 2>/dev/null || true
+    [ -n "${munged_started:-}" ] && [ -f "$dir/munged.pid" ] && kill "$(cat "$dir/munged.pid")" 2>/dev/null || true
     sleep 1
     rm -rf "$dir"
 }

@@ -300,14 +300,35 @@ impl PathWork<'_> {
                 self.connect_to_camera(&v, rng, splats, nonfinite);
                 vertices.push(v);
             }
-            let Some(s) = scatter(&hit, &sh, ray.d, TransportMode::Importance, rng) else { break };
-            self.continue_subpath(&sh, &s, &mut d_vcm, &mut d_vc);
-            beta *= s.weight;
-            ray = s.ray;
-            if !russian_roulette(&mut beta, depth, RR_DEPTH, rng) {
+            let Some(next) =
+                self.bounce(&hit, &sh, ray, TransportMode::Importance, depth, &mut beta, &mut d_vcm, &mut d_vc, rng)
+            else {
                 break;
-            }
+            };
+            ray = next;
         }
+    }
+
+    /// Scatters a subpath at `hit` (`depth` segments so far): the next ray, with the throughput and the MIS
+    /// quantities carried on, or `None` when the BSDF or Russian roulette ends it.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn bounce(
+        &self,
+        hit: &SurfaceHit,
+        sh: &Shading,
+        ray: Ray,
+        mode: TransportMode,
+        depth: u32,
+        beta: &mut Rgb,
+        d_vcm: &mut f32,
+        d_vc: &mut f32,
+        rng: &mut PathRng,
+    ) -> Option<Ray> {
+        let s = scatter(hit, sh, ray.d, mode, rng)?;
+        self.continue_subpath(sh, &s, d_vcm, d_vc);
+        *beta *= s.weight;
+        russian_roulette(beta, depth, RR_DEPTH, rng).then_some(s.ray)
     }
 
     /// The recursive MIS quantities after a subpath scatters: a delta bounce zeroes d_vcm and keeps d_vc's ratios,
@@ -409,13 +430,12 @@ impl PathWork<'_> {
                     }
                 }
             }
-            let Some(s) = scatter(&hit, &sh, ray.d, TransportMode::Radiance, rng) else { break };
-            self.continue_subpath(&sh, &s, &mut d_vcm, &mut d_vc);
-            beta *= s.weight;
-            ray = s.ray;
-            if !russian_roulette(&mut beta, depth, RR_DEPTH, rng) {
+            let Some(next) =
+                self.bounce(&hit, &sh, ray, TransportMode::Radiance, depth, &mut beta, &mut d_vcm, &mut d_vc, rng)
+            else {
                 break;
-            }
+            };
+            ray = next;
         }
         l
     }
@@ -473,12 +493,7 @@ impl PathWork<'_> {
         };
         let (w_light, w_camera) =
             if weighted { (w_light, mis(ratio) * (d_vcm + d_vc * mis(ev.rev))) } else { (0.0, 0.0) };
-        let shadow = if ls.distance.is_finite() {
-            spawn_ray_to(hit.p, hit.p_err, hit.ng, hit.p + ls.wi * ls.distance)
-        } else {
-            spawn_ray(hit.p, hit.p_err, hit.ng, ls.wi)
-        };
-        if scene.occluded(&shadow) {
+        if !crate::pt::light_visible(scene, hit, &ls) {
             return Rgb::BLACK;
         }
         ev.f * ls.li * (ev.cos / (pmf * ls.pdf * (w_light + 1.0 + w_camera)))

@@ -42,6 +42,18 @@ fn light_pdf(scene: &Scene, light: LightId, from: Vec3, hit: &SurfaceHit) -> f32
     scene.light_distribution.pmf(light.0 as usize) * scene.lights.pdf_li(l, from, hit.p, hit.ng)
 }
 
+/// True when nothing blocks the light sample `ls` from `hit`: a shadow ray to the sampled point, or toward a light
+/// at infinity.
+#[inline]
+pub(crate) fn light_visible(scene: &Scene, hit: &SurfaceHit, ls: &caustic_scene::LightSample) -> bool {
+    let shadow = if ls.distance.is_finite() {
+        spawn_ray_to(hit.p, hit.p_err, hit.ng, hit.p + ls.wi * ls.distance)
+    } else {
+        spawn_ray(hit.p, hit.p_err, hit.ng, ls.wi)
+    };
+    !scene.occluded(&shadow)
+}
+
 /// Direct light at a non-specular hit by sampling one light chosen by power.
 #[inline]
 fn sample_direct<S: Sampler>(scene: &Scene, hit: &SurfaceHit, sh: &Shading, wo_world: Vec3, sampler: &mut S) -> Rgb {
@@ -60,12 +72,7 @@ fn sample_direct<S: Sampler>(scene: &Scene, hit: &SurfaceHit, sh: &Shading, wo_w
     if f.is_black() || (ls.wi.dot(hit.ng) * wo_world.dot(hit.ng) <= 0.0) {
         return Rgb::BLACK;
     }
-    let shadow = if ls.distance.is_finite() {
-        spawn_ray_to(hit.p, hit.p_err, hit.ng, hit.p + ls.wi * ls.distance)
-    } else {
-        spawn_ray(hit.p, hit.p_err, hit.ng, ls.wi)
-    };
-    if scene.occluded(&shadow) {
+    if !light_visible(scene, hit, &ls) {
         return Rgb::BLACK;
     }
     let light_pdf = pmf * ls.pdf;
