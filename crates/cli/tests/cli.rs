@@ -99,7 +99,7 @@ fn a_zero_area_light_is_an_input_error() {
 fn unknown_options_and_values_are_input_errors() {
     let o = caustic().args(["--no-such-option"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    let o = caustic().args(["--integrator", "bdpt"]).output().unwrap();
+    let o = caustic().args(["--integrator", "photon-beams"]).output().unwrap();
     assert_input_error(&o, "unknown integrator");
     let o = caustic().args(["--passes", "many"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
