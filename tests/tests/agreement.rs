@@ -184,3 +184,42 @@ fn every_bdpt_strategy_alone_estimates_the_paths_of_its_length() {
         }
     }
 }
+
+#[test]
+fn vcm_agrees_with_bdpt_where_both_converge() {
+    // On cornell-area bdpt converges (its error at 20 s is 0.0039, `docs/convergence-bdpt.md`); vcm adds merging,
+    // whose bias at this radius is below the noise of this budget. Tolerance as for bdpt against pt.
+    let scene = cornell(32);
+    let bdpt = caustic_tests::block_means_over_renders(&scene, Integrator::Bdpt, 16, 4, 3000, 8);
+    let vcm = caustic_tests::block_means_over_renders(&scene, Integrator::Vcm, 16, 4, 4000, 8);
+    for (i, (a, b)) in bdpt.iter().zip(&vcm).enumerate() {
+        let z = (a.0 - b.0).abs() / (a.1 * a.1 + b.1 * b.1).sqrt();
+        assert!(z < 4.5, "block {i}: bdpt {} +- {}, vcm {} +- {} (z {z:.2})", a.0, a.1, b.0, b.1);
+    }
+}
+
+#[test]
+fn vcm_renders_the_floor_seen_through_the_slab_that_bdpt_cannot() {
+    // slab-caustic's floor under the slab, seen through it, is lit only by L S S D S S E paths: bdpt renders it
+    // black, and vcm's merging at the floor finds it. Its mean over a patch of that floor must match the scene's
+    // reference (a long ppm render) within the spread of 16 renders, with the reference's own noise.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/slab-caustic/scene.toml");
+    let scene = caustic_scene::load(&path, &LoadOptions::default()).unwrap();
+    let reference = caustic_render::output::read_exr(&path.with_file_name("reference.exr")).unwrap();
+    let patch = |img: &Image| {
+        let mut s = 0.0;
+        for y in 80..140 {
+            for x in 60..120 {
+                s += img.get(x, y).average() as f64;
+            }
+        }
+        s / 3600.0
+    };
+    let want = patch(&reference);
+    let means: Vec<f64> = (0..16).map(|k| patch(&run(&scene, Integrator::Vcm, 2, 6000 + k).image)).collect();
+    let mean = means.iter().sum::<f64>() / 16.0;
+    let se = (means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / 15.0 / 16.0).sqrt();
+    let bdpt = patch(&run(&scene, Integrator::Bdpt, 2, 1).image);
+    assert!(bdpt < 0.05 * want, "bdpt sees {bdpt} through the slab, the reference {want}");
+    assert!((mean - want).abs() < 4.5 * se + 0.01 * want, "vcm {mean} +- {se}, reference {want}");
+}

@@ -664,10 +664,14 @@ fn assert_blocks_match(got: &[(f64, f64)], exact: &[f64], what: &str) {
 }
 
 #[test]
-fn bdpt_point_light_over_plane_matches_the_formula() {
+fn bdpt_and_vcm_point_light_over_plane_match_the_formula() {
+    // vcm's merging blurs the radiance over its radius (about 0.03 here, where it varies by under 1% across a
+    // radius), a bias below this budget's noise.
     let s = scene(&point_light_scene(TOP_CAMERA, ""));
-    let got = block_means_over_renders(&s, Integrator::Bdpt, 16, 2, 100, 4);
-    assert_blocks_match(&got, &exact_blocks(&s), "bdpt");
+    for (name, integrator) in [("bdpt", Integrator::Bdpt), ("vcm", Integrator::Vcm)] {
+        let got = block_means_over_renders(&s, integrator, 16, 2, 100, 4);
+        assert_blocks_match(&got, &exact_blocks(&s), name);
+    }
 }
 
 #[test]
@@ -692,11 +696,15 @@ fn bdpt_sees_the_plane_lit_through_the_glass_around_a_point_light() {
 }
 
 #[test]
-fn bdpt_white_furnace_with_glass_and_mirror_inside() {
-    for extra in ["", FURNACE_SPHERES] {
-        let s = scene(&furnace(extra));
-        let got = block_means_over_renders(&s, Integrator::Bdpt, 16, 2, 300, 8);
-        let exact = vec![FURNACE_L; got.len()];
-        assert_blocks_match(&got, &exact, if extra.is_empty() { "furnace" } else { "furnace with spheres" });
+fn bdpt_and_vcm_white_furnace_with_glass_and_mirror_inside() {
+    for integrator in [Integrator::Bdpt, Integrator::Vcm] {
+        for extra in ["", FURNACE_SPHERES] {
+            let s = scene(&furnace(extra));
+            let got = block_means_over_renders(&s, integrator, 16, 2, 300, 8);
+            let exact = vec![FURNACE_L; got.len()];
+            let what =
+                format!("{} {}", integrator.name(), if extra.is_empty() { "furnace" } else { "furnace with spheres" });
+            assert_blocks_match(&got, &exact, &what);
+        }
     }
 }

@@ -299,6 +299,7 @@ pub(crate) fn colour(method: &str) -> RGBColor {
         "pt" => RGBColor(31, 119, 180),
         "sppm" => RGBColor(148, 103, 189),
         "bdpt" => RGBColor(140, 86, 75),
+        "vcm" => RGBColor(23, 190, 207),
         _ => RGBColor(100, 100, 100),
     }
 }
@@ -518,6 +519,9 @@ fn describe_method(method: &str, photons: u64) -> String {
         "pt" => "`pt` (path tracing with next-event estimation and MIS)".into(),
         "bdpt" => "`bdpt` (bidirectional path tracing: every connection strategy, light tracing onto the film included, \
                    combined by the power heuristic; one light and one camera path per pixel a pass)"
+            .into(),
+        "vcm" => "`vcm` (vertex connection and merging: bdpt plus merging with every light vertex of the pass at each \
+                  camera vertex, the radius shrinking as pppm's)"
             .into(),
         m => format!("`{m}`"),
     }

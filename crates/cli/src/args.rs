@@ -127,7 +127,9 @@ pub struct RenderArgs {
     /// new camera sample per pixel every pass, for glossy surfaces, depth of
     /// field and anti-aliasing), pppm (probabilistic PPM), pm (photon
     /// mapping, memory-capped), pt (path tracing), bdpt (bidirectional path
-    /// tracing: every connection strategy with MIS, light tracing included).
+    /// tracing: every connection strategy with MIS, light tracing included),
+    /// vcm (vertex connection and merging: bdpt plus photon merging at every
+    /// camera vertex, the radius shrinking by --alpha).
     #[arg(long, default_value = "auto")]
     pub integrator: String,
     /// What photons and sppm camera paths carry: auto (spectral when a

@@ -111,7 +111,7 @@ fn run_info(a: InfoArgs) -> Result<()> {
     let c = &scene.camera;
     let (lo, hi) = scene.bounds;
     let text = format!(
-        "scene:           {}\n{}\nintegrators:     ppm, sppm, pppm, pm, pt, bdpt (--integrator; auto chooses between ppm and sppm only)\ncamera:          {}x{}, vertical fov {:.1} deg, aperture radius {}\nbounds:          [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}]\n",
+        "scene:           {}\n{}\nintegrators:     ppm, sppm, pppm, pm, pt, bdpt, vcm (--integrator; auto chooses between ppm and sppm only)\ncamera:          {}x{}, vertical fov {:.1} deg, aperture radius {}\nbounds:          [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}]\n",
         scene.source,
         scene.features(),
         c.width,
@@ -367,7 +367,10 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
     let built_in_default = a.scene.is_none()
         && a.time.is_none()
         && a.target_error.is_none()
-        && !matches!(integrator, caustic_render::Integrator::Pt | caustic_render::Integrator::Bdpt);
+        && !matches!(
+            integrator,
+            caustic_render::Integrator::Pt | caustic_render::Integrator::Bdpt | caustic_render::Integrator::Vcm
+        );
     let options = RenderOptions {
         transport,
         photon_mapping: pm,

@@ -56,7 +56,7 @@ fn passes_of(checkpoint: &Path) -> u64 {
 
 #[test]
 fn every_integrator_resumes_to_the_uninterrupted_image() {
-    for integrator in ["ppm", "pppm", "pm", "sppm", "pt", "bdpt"] {
+    for integrator in ["ppm", "pppm", "pm", "sppm", "pt", "bdpt", "vcm"] {
         let (whole, part, ck) = (
             tmp(&format!("{integrator}-whole.exr")),
             tmp(&format!("{integrator}-part.exr")),
@@ -247,7 +247,7 @@ fn slice(integrator: &str, range: &str, name: &str) -> PathBuf {
 
 #[test]
 fn slices_merge_to_the_image_of_one_render_in_any_order_and_grouping() {
-    for integrator in ["pppm", "pt", "bdpt"] {
+    for integrator in ["pppm", "pt", "bdpt", "vcm"] {
         let whole = tmp(&format!("{integrator}-9.exr"));
         run(caustic().args(small(integrator)).args(["--passes", "9", "-o"]).arg(&whole));
         let a = slice(integrator, "0..3", &format!("{integrator}-a"));

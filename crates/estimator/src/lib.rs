@@ -22,6 +22,7 @@
 
 mod error;
 mod gather;
+mod grid;
 mod pppm;
 mod stats;
 
@@ -29,5 +30,6 @@ pub use error::{
     expected_trimmed_mean, normal_quantile, student_t_quantile, PassSample, PassSeries, PixelError, T_EXPANSION_DOF,
 };
 pub use gather::{accepts, Gatherer, Photon, MIN_NORMAL_COSINE, PHOTON_CHUNK};
+pub use grid::PointGrid;
 pub use pppm::{pppm_pass_radiance, pppm_radius2, PppmSchedule};
 pub use stats::{update_point, ProgressiveStats};

@@ -3,5 +3,6 @@
 
 mod common;
 mod gather;
+mod grid;
 mod long_runs;
 mod progressive;

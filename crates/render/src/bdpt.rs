@@ -15,6 +15,7 @@
 //! ([`crate::ExactSum`]), so bdpt slices merge like pt's.
 
 use crate::film::ExactSum;
+use caustic_estimator::{Photon, PointGrid};
 use caustic_materials::{Bsdf, TransportMode};
 use caustic_math::{gamma, spawn_ray, spawn_ray_to, Frame, Ray, Rgb, Vec2, Vec3};
 use caustic_sampling::{warp, PathRng, Sampler};
@@ -122,6 +123,17 @@ struct LightVertex {
     depth: u32,
     d_vcm: f32,
     d_vc: f32,
+    /// The vertex-merging quantity of vcm (unused by bdpt, whose weights give merging no share).
+    d_vm: f32,
+}
+
+/// What vertex merging (vcm) reads at a camera vertex: the light vertices of the whole pass, their grid, and the
+/// density estimate's normalisation 1 / (pi r^2 light paths).
+struct Merge<'a> {
+    grid: &'a PointGrid,
+    points: &'a [Photon],
+    vertices: &'a [LightVertex],
+    norm: f32,
 }
 
 /// A BSDF evaluated for a connection: f, the shading cosine toward the connection, and the densities of sampling
@@ -221,6 +233,11 @@ struct PathWork<'a> {
     max_segments: u32,
     /// One strategy alone, for checking; every strategy, weighted, without.
     only: Option<BdptStrategy>,
+    /// The weight factors of merging against connections: mis(eta) and mis(1 / eta) with eta = pi r^2 light paths
+    /// for vcm, both zero for bdpt, which makes every merging term vanish from the weights.
+    mis_vm: f32,
+    mis_vc: f32,
+    merge: Option<Merge<'a>>,
 }
 
 impl PathWork<'_> {
@@ -264,6 +281,7 @@ impl PathWork<'_> {
         let direct_a = if is_sphere { pmf } else { pmf * nee_area_pdf(scene, light, Vec3::ZERO, e.origin, e.normal) };
         let mut d_vcm = mis(direct_a / emission);
         let mut d_vc = if em.delta { 0.0 } else { mis(if em.infinite { 1.0 } else { em.cos } / emission) };
+        let mut d_vm = d_vc * self.mis_vc;
         let mut ray = if e.normal == Vec3::ZERO {
             Ray::new(e.origin, e.direction)
         } else {
@@ -284,6 +302,7 @@ impl PathWork<'_> {
             }
             d_vcm /= mis(cos_in);
             d_vc /= mis(cos_in);
+            d_vm /= mis(cos_in);
             if !sh.bsdf.is_delta() {
                 let v = LightVertex {
                     p: hit.p,
@@ -296,13 +315,21 @@ impl PathWork<'_> {
                     depth,
                     d_vcm,
                     d_vc,
+                    d_vm,
                 };
                 self.connect_to_camera(&v, rng, splats, nonfinite);
                 vertices.push(v);
             }
-            let Some(next) =
-                self.bounce(&hit, &sh, ray, TransportMode::Importance, depth, &mut beta, &mut d_vcm, &mut d_vc, rng)
-            else {
+            let Some(next) = self.bounce(
+                &hit,
+                &sh,
+                ray,
+                TransportMode::Importance,
+                depth,
+                &mut beta,
+                [&mut d_vcm, &mut d_vc, &mut d_vm],
+                rng,
+            ) else {
                 break;
             };
             ray = next;
@@ -321,28 +348,31 @@ impl PathWork<'_> {
         mode: TransportMode,
         depth: u32,
         beta: &mut Rgb,
-        d_vcm: &mut f32,
-        d_vc: &mut f32,
+        d: [&mut f32; 3],
         rng: &mut PathRng,
     ) -> Option<Ray> {
         let s = scatter(hit, sh, ray.d, mode, rng)?;
-        self.continue_subpath(sh, &s, d_vcm, d_vc);
+        self.continue_subpath(sh, &s, d);
         *beta *= s.weight;
         russian_roulette(beta, depth, RR_DEPTH, rng).then_some(s.ray)
     }
 
-    /// The recursive MIS quantities after a subpath scatters: a delta bounce zeroes d_vcm and keeps d_vc's ratios,
-    /// any other takes the forward density of the new direction and the reverse density of the old.
+    /// The recursive MIS quantities `[d_vcm, d_vc, d_vm]` after a subpath scatters: a delta bounce zeroes d_vcm and
+    /// keeps the others' ratios, any other takes the forward density of the new direction and the reverse density
+    /// of the old (Georgiev et al. 2012, the technical report's equations for BPT and VCM).
     #[inline]
-    fn continue_subpath(&self, sh: &Shading, s: &caustic_tracer::Scatter, d_vcm: &mut f32, d_vc: &mut f32) {
+    fn continue_subpath(&self, sh: &Shading, s: &caustic_tracer::Scatter, [d_vcm, d_vc, d_vm]: [&mut f32; 3]) {
         let wi = sh.frame.to_local(s.ray.d);
         let cos_out = wi.z.abs();
         if s.delta {
             *d_vcm = 0.0;
             *d_vc *= mis(cos_out);
+            *d_vm *= mis(cos_out);
         } else {
-            let rev = sh.bsdf.pdf(wi, sh.wo);
-            *d_vc = mis(cos_out / s.pdf) * (*d_vc * mis(rev) + *d_vcm);
+            let rev = mis(sh.bsdf.pdf(wi, sh.wo));
+            let k = mis(cos_out / s.pdf);
+            *d_vc = k * (*d_vc * rev + *d_vcm + self.mis_vm);
+            *d_vm = k * (*d_vm * rev + *d_vcm * self.mis_vc + 1.0);
             *d_vcm = mis(1.0 / s.pdf);
         }
     }
@@ -368,8 +398,11 @@ impl PathWork<'_> {
         if image_to_surface <= 0.0 {
             return;
         }
-        let w_light =
-            if weighted { mis(image_to_surface / self.light_paths) * (v.d_vcm + v.d_vc * mis(ev.rev)) } else { 0.0 };
+        let w_light = if weighted {
+            mis(image_to_surface / self.light_paths) * (self.mis_vm + v.d_vcm + v.d_vc * mis(ev.rev))
+        } else {
+            0.0
+        };
         let weight = image_to_surface / (self.light_paths * (1.0 + w_light));
         let c = v.beta * ev.f * weight;
         if !c.is_valid() {
@@ -395,7 +428,7 @@ impl PathWork<'_> {
             return Rgb::BLACK;
         }
         let mut d_vcm = mis(self.light_paths / pdf);
-        let mut d_vc = 0.0f32;
+        let (mut d_vc, mut d_vm) = (0.0f32, 0.0f32);
         let mut beta = Rgb::WHITE;
         let mut l = Rgb::BLACK;
         for depth in 1..=self.max_segments {
@@ -408,6 +441,7 @@ impl PathWork<'_> {
             d_vcm *= mis((hit.p - ray.o).length_squared());
             d_vcm /= mis(cos_in);
             d_vc /= mis(cos_in);
+            d_vm /= mis(cos_in);
             let le = scene.material(hit.material).emitted(hit.front);
             if let Some(weighted) = self.counts(0, depth + 1).filter(|_| !le.is_black()) {
                 let w = if weighted { self.emitter_weight(&hit, ray, depth, d_vcm, d_vc) } else { 1.0 };
@@ -429,10 +463,20 @@ impl PathWork<'_> {
                         l += beta * self.connect_vertices(&hit, &sh, -ray.d, d_vcm, d_vc, v, weighted);
                     }
                 }
+                if let Some(m) = &self.merge {
+                    l += beta * self.merge_at(m, &hit, &sh, -ray.d, depth, [d_vcm, d_vm]);
+                }
             }
-            let Some(next) =
-                self.bounce(&hit, &sh, ray, TransportMode::Radiance, depth, &mut beta, &mut d_vcm, &mut d_vc, rng)
-            else {
+            let Some(next) = self.bounce(
+                &hit,
+                &sh,
+                ray,
+                TransportMode::Radiance,
+                depth,
+                &mut beta,
+                [&mut d_vcm, &mut d_vc, &mut d_vm],
+                rng,
+            ) else {
                 break;
             };
             ray = next;
@@ -492,11 +536,39 @@ impl PathWork<'_> {
             }
         };
         let (w_light, w_camera) =
-            if weighted { (w_light, mis(ratio) * (d_vcm + d_vc * mis(ev.rev))) } else { (0.0, 0.0) };
+            if weighted { (w_light, mis(ratio) * (self.mis_vm + d_vcm + d_vc * mis(ev.rev))) } else { (0.0, 0.0) };
         if !crate::pt::light_visible(scene, hit, &ls) {
             return Rgb::BLACK;
         }
         ev.f * ls.li * (ev.cos / (pmf * ls.pdf * (w_light + 1.0 + w_camera)))
+    }
+
+    /// Vertex merging (vcm) at a camera vertex `depth` segments from the camera: the light vertices of the pass
+    /// within the radius, each a photon of the density estimate f Phi / (pi r^2 light paths), weighted against the
+    /// connections that would have made the same path.
+    fn merge_at(
+        &self,
+        m: &Merge,
+        hit: &SurfaceHit,
+        sh: &Shading,
+        wo: Vec3,
+        depth: u32,
+        [d_vcm, d_vm]: [f32; 2],
+    ) -> Rgb {
+        let n = if hit.ng.dot(wo) >= 0.0 { hit.ng } else { -hit.ng };
+        let mut sum = Rgb::BLACK;
+        m.grid.query(m.points, hit.p, n, |i| {
+            let v = &m.vertices[i];
+            if v.depth + depth > self.max_segments {
+                return;
+            }
+            let wi = v.frame.to_world(v.wo);
+            let Some(ev) = eval(&sh.bsdf, &sh.frame, hit.ng, sh.wo, wo, wi, false) else { return };
+            let w_light = v.d_vcm * self.mis_vc + v.d_vm * mis(ev.fwd);
+            let w_camera = d_vcm * self.mis_vc + d_vm * mis(ev.rev);
+            sum += v.beta * ev.f * (1.0 / (w_light + 1.0 + w_camera));
+        });
+        sum * m.norm
     }
 
     /// A connection (s, t >= 2) of a camera vertex to the light vertex `v`.
@@ -564,6 +636,9 @@ pub(crate) fn render_pass(
         light_paths: (w * h) as f32,
         max_segments: max_depth.saturating_add(1),
         only,
+        mis_vm: 0.0,
+        mis_vc: 0.0,
+        merge: None,
     };
     let rows: Vec<Row> = (0..h)
         .into_par_iter()
@@ -603,6 +678,104 @@ pub(crate) fn render_pass(
     (image, nonfinite)
 }
 
+/// The light paths of one image row of a vcm pass: their vertices, where each pixel's path ends among them, their
+/// splats, and their non-finite samples.
+type LightRow = (Vec<LightVertex>, Vec<u32>, Vec<(u32, Rgb)>, u64);
+
+/// One pass of vertex connection and merging (Georgiev et al. 2012): every light path of the pass first, their
+/// vertices kept and put in a grid, then every camera path with bdpt's strategies against its own light path and
+/// merging at each of its non-delta vertices with the vertices of every light path within the squared radius
+/// `r2`. The pixels draw from the same streams as bdpt's; the image is the same at any thread count.
+pub(crate) fn render_pass_vcm(scene: &Scene, seed: u64, pass: u64, max_depth: u32, r2: f32) -> (Vec<[f64; 3]>, u64) {
+    let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
+    let light_paths = (w * h) as f32;
+    let eta = PI * r2 * light_paths;
+    let mut work = PathWork {
+        scene,
+        cam: CameraModel::new(&scene.camera),
+        light_paths,
+        max_segments: max_depth.saturating_add(1),
+        only: None,
+        mis_vm: mis(eta),
+        mis_vc: mis(1.0 / eta),
+        merge: None,
+    };
+    // The light paths, per row: their vertices, where each pixel's path ends among them, and their splats.
+    let rows: Vec<LightRow> = (0..h)
+        .into_par_iter()
+        .map_init(Vec::new, |path, y| {
+            let (mut vertices, mut ends, mut splats, mut nonfinite) =
+                (Vec::new(), Vec::with_capacity(w), Vec::new(), 0);
+            for x in 0..w {
+                let i = (y * w + x) as u64;
+                let mut rng = PathRng::new(seed, pass, light_stream(i));
+                work.light_path(&mut rng, path, &mut splats, &mut nonfinite);
+                vertices.extend_from_slice(path);
+                ends.push(vertices.len() as u32);
+            }
+            (vertices, ends, splats, nonfinite)
+        })
+        .collect();
+    let mut vertices = Vec::new();
+    let mut ranges = Vec::with_capacity(w * h);
+    for (v, ends, _, _) in &rows {
+        let offset = vertices.len();
+        let mut start = offset;
+        for &e in ends {
+            ranges.push(start..offset + e as usize);
+            start = offset + e as usize;
+        }
+        vertices.extend_from_slice(v);
+    }
+    // The acceptance rule sees each vertex as a photon whose normal faces the side the light arrived from.
+    let points: Vec<Photon> = vertices
+        .iter()
+        .map(|v| {
+            let arrival = v.frame.to_world(v.wo);
+            let n = if v.ng.dot(arrival) >= 0.0 { v.ng } else { -v.ng };
+            Photon { p: v.p, n, flux: [0.0; 3] }
+        })
+        .collect();
+    let grid = PointGrid::build(&points, r2.sqrt());
+    work.merge = Some(Merge { grid: &grid, points: &points, vertices: &vertices, norm: 1.0 / eta });
+    let work = &work;
+    let (vertices, ranges) = (&vertices, &ranges);
+    let cameras: Vec<(Vec<[f64; 3]>, u64)> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut row = vec![[0.0f64; 3]; w];
+            let mut nonfinite = 0;
+            for (x, px) in row.iter_mut().enumerate() {
+                let i = y * w + x;
+                let mut rng = PathRng::new(seed, pass, light_stream(i as u64) + 1);
+                let l = work.camera_path(x as u32, y as u32, &mut rng, &vertices[ranges[i].clone()]);
+                if l.is_valid() {
+                    *px = [l.r as f64, l.g as f64, l.b as f64];
+                } else {
+                    nonfinite += 1;
+                }
+            }
+            (row, nonfinite)
+        })
+        .collect();
+    let mut image = Vec::with_capacity(w * h);
+    let mut nonfinite = 0;
+    for (row, n) in &cameras {
+        image.extend_from_slice(row);
+        nonfinite += n;
+    }
+    for (_, _, splats, n) in &rows {
+        nonfinite += n;
+        for &(px, c) in splats {
+            let p = &mut image[px as usize];
+            p[0] += c.r as f64;
+            p[1] += c.g as f64;
+            p[2] += c.b as f64;
+        }
+    }
+    (image, nonfinite)
+}
+
 /// Adds a pass image to exact film sums.
 pub(crate) fn add_to_film(sum: &mut [[ExactSum; 3]], image: &[[f64; 3]]) {
     for (s, v) in sum.iter_mut().zip(image) {
@@ -619,6 +792,8 @@ pub(crate) struct BdptRender<'a> {
     seed: u64,
     max_depth: u32,
     only: Option<BdptStrategy>,
+    /// With vertex merging (vcm): the first pass's squared radius and the rate alpha at which it shrinks.
+    merging: Option<(f64, f64)>,
     passes: u64,
     nonfinite: u64,
     /// Per pixel, the series of pass images, for the error estimate.
@@ -634,6 +809,7 @@ impl<'a> BdptRender<'a> {
             seed: options.seed,
             max_depth: options.max_depth,
             only: options.bdpt_strategy,
+            merging: None,
             passes: 0,
             nonfinite: 0,
             errors: options
@@ -643,12 +819,54 @@ impl<'a> BdptRender<'a> {
     }
 }
 
+impl<'a> BdptRender<'a> {
+    /// vcm: bdpt with vertex merging, its radius shrinking from pass to pass as pppm's does.
+    pub(crate) fn vcm(scene: &'a Scene, options: &crate::RenderOptions) -> Self {
+        let pm = &options.photon_mapping;
+        let r0_2 = vcm_initial_radius2(scene, pm);
+        Self { merging: Some((r0_2, pm.alpha)), ..Self::new(scene, options) }
+    }
+
+    /// The squared merging radius of pass `pass` (from 0).
+    fn radius2(&self, pass: u64) -> Option<f64> {
+        let (r0_2, alpha) = self.merging?;
+        Some(caustic_estimator::pppm_radius2(r0_2, pass + 1, alpha))
+    }
+}
+
+/// The first pass's squared merging radius of vcm: the footprint rule's radius (two pixel footprints, within
+/// [1e-5, 0.02] of the scene radius, times `--radius-scale`, or `--radius`) at the first surface a camera ray meets,
+/// the median over a grid of one pixel in 16.
+fn vcm_initial_radius2(scene: &Scene, pm: &crate::PhotonMappingSettings) -> f64 {
+    let c = &scene.camera;
+    let mut r2: Vec<f64> = Vec::new();
+    for y in (0..c.height).step_by(4) {
+        for x in (0..c.width).step_by(4) {
+            let ray = c.generate_ray(Vec2::new(x as f32 + 0.5, y as f32 + 0.5), Vec2::splat(0.5));
+            if let Some(hit) = scene.intersect(&ray) {
+                let depth = (hit.p - ray.o).dot(c.forward).max(0.0);
+                let scale = if pm.radius.is_some() { 1.0 } else { pm.radius_scale * pm.radius_scale };
+                r2.push(crate::initial_radius2(scene.radius(), c.pixel_footprint(depth), pm.radius) * scale);
+            }
+        }
+    }
+    if r2.is_empty() {
+        let r = pm.radius.unwrap_or(1e-3 * f64::from(scene.radius().max(1e-30)));
+        return r * r;
+    }
+    let mid = r2.len() / 2;
+    *r2.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
 impl crate::Progressive for BdptRender<'_> {
     /// Pass `pass` draws pixel `i`'s light path from the stream `(seed, pass, 2 i)` and its camera path from
     /// `(seed, pass, 2 i + 1)`, so the image is independent of the thread count, and passes of disjoint ranges
     /// are independent of one another.
     fn run_pass(&mut self, pass: u64) -> crate::PassWork {
-        let (image, nonfinite) = render_pass(self.scene, self.seed, pass, self.max_depth, self.only);
+        let (image, nonfinite) = match self.radius2(pass) {
+            Some(r2) => render_pass_vcm(self.scene, self.seed, pass, self.max_depth, r2 as f32),
+            None => render_pass(self.scene, self.seed, pass, self.max_depth, self.only),
+        };
         add_to_film(&mut self.film.sum, &image);
         if let Some(series) = &mut self.errors {
             series.add_pass(1.0, |i| caustic_estimator::PassSample { x: image[i], r2: 0.0, u: 1.0 });
@@ -667,6 +885,10 @@ impl crate::Progressive for BdptRender<'_> {
         let pixels = (self.film.width * self.film.height) as u64;
         stats.extra.insert("light_subpaths".into(), (pixels * self.passes).into());
         stats.extra.insert("camera_subpaths".into(), (pixels * self.passes).into());
+        if let (Some((r0_2, _)), Some(r2)) = (self.merging, self.radius2(self.passes.saturating_sub(1))) {
+            stats.extra.insert("initial_radius".into(), r0_2.sqrt().into());
+            stats.extra.insert("radius".into(), r2.sqrt().into());
+        }
     }
 
     fn rate_unit(&self) -> &'static str {

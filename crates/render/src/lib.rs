@@ -46,6 +46,9 @@ pub enum Integrator {
     Pt,
     /// Bidirectional path tracing with every connection strategy and MIS (Veach 1997).
     Bdpt,
+    /// Vertex connection and merging (Georgiev et al. 2012): bdpt's connections and photon merging at every
+    /// camera vertex, combined by MIS, the merging radius shrinking as pppm's.
+    Vcm,
     /// Stochastic progressive photon mapping (Hachisuka and Jensen 2009).
     Sppm,
     /// ppm when its measurement points would all be exact (no glossy
@@ -61,6 +64,7 @@ impl Integrator {
             Integrator::Pm => "pm",
             Integrator::Pt => "pt",
             Integrator::Bdpt => "bdpt",
+            Integrator::Vcm => "vcm",
             Integrator::Sppm => "sppm",
             Integrator::Auto => "auto",
         }
@@ -87,9 +91,10 @@ impl std::str::FromStr for Integrator {
             "pm" => Ok(Integrator::Pm),
             "pt" => Ok(Integrator::Pt),
             "bdpt" => Ok(Integrator::Bdpt),
+            "vcm" => Ok(Integrator::Vcm),
             "sppm" => Ok(Integrator::Sppm),
             "auto" => Ok(Integrator::Auto),
-            other => Err(format!("unknown integrator `{other}` (expected auto, ppm, sppm, pppm, pm, pt or bdpt)")),
+            other => Err(format!("unknown integrator `{other}` (expected auto, ppm, sppm, pppm, pm, pt, bdpt or vcm)")),
         }
     }
 }
@@ -221,7 +226,7 @@ pub fn default_passes(integrator: Integrator) -> u64 {
         Integrator::Ppm | Integrator::Pppm | Integrator::Sppm | Integrator::Auto => DEFAULT_PHOTON_PASSES,
         Integrator::Pm => u64::MAX,
         Integrator::Pt => 256,
-        Integrator::Bdpt => 64,
+        Integrator::Bdpt | Integrator::Vcm => 64,
     }
 }
 
@@ -495,6 +500,7 @@ pub fn render(
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
             Integrator::Bdpt => Box::new(bdpt::BdptRender::new(scene, options)),
+            Integrator::Vcm => Box::new(bdpt::BdptRender::vcm(scene, options)),
             Integrator::Ppm => Box::new(photon_mapping::Ppm::new(scene, options, &options.photon_mapping)),
             Integrator::Pppm => Box::new(photon_mapping::Pppm::new(scene, options, &options.photon_mapping)),
             Integrator::Pm => Box::new(photon_mapping::Pm::new(scene, options, &options.photon_mapping)),
@@ -928,10 +934,10 @@ pub fn merge(
     }
     let merge_states: MergeStates = match h0.integrator.as_str() {
         "pppm" => photon_mapping::merge_pppm_states,
-        "pt" | "bdpt" => merge_pt_states,
+        "pt" | "bdpt" | "vcm" => merge_pt_states,
         other => {
             return Err(format!(
-                "{}: a {other} render cannot be merged: each of its passes depends on the ones before; only pppm, pt and bdpt slices are independent",
+                "{}: a {other} render cannot be merged: each of its passes depends on the ones before; only pppm, pt, bdpt and vcm slices are independent",
                 first.path.display()
             ))
         }
