@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Render a Caustic pppm or pt render as slices of passes on a Ray cluster.
+"""Render a Caustic pppm, pt, bdpt or vcm render as slices of passes on a Ray cluster.
 
 Every slice is a Ray task that runs `caustic render --passes A..B --checkpoint ...` and returns the slice's
 checkpoint; the driver keeps each one under --work as it arrives, merges what it has into the outputs now and
@@ -86,7 +86,7 @@ def main():
     p.add_argument("scene", help="scene file (.toml, .gltf, .glb, .obj)")
     p.add_argument("--passes", type=int, required=True, help="passes in all (pt: samples per pixel)")
     p.add_argument("--slices", type=int, default=16, help="Ray tasks to cut the passes into (default 16)")
-    p.add_argument("--integrator", choices=["pppm", "pt"], default="pppm")
+    p.add_argument("--integrator", choices=["pppm", "pt", "bdpt", "vcm"], default="pppm")
     p.add_argument("-o", "--output", action="append", required=True, help="output image (.exr or .png); may repeat")
     p.add_argument("--address", default=None,
                    help="Ray cluster to join (HOST:PORT, or 'auto' for one started here with `ray start`); "

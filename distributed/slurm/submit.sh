@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Submits a pppm or pt render to Slurm as a job array of slices and a merge job that waits for all of them.
+# Submits a pppm, pt, bdpt or vcm render to Slurm as a job array of slices and a merge job that waits for all of them.
 #
 #   distributed/slurm/submit.sh SCENE PASSES SLICES OUTPUT[,OUTPUT...] [CAUSTIC OPTIONS...]
 #

@@ -21,7 +21,7 @@ pub enum Command {
     /// Continue a render from its checkpoint (`render --checkpoint PATH`): the same scene, options and outputs;
     /// the image is the one an uninterrupted render of the same passes makes, bit for bit.
     Resume(ResumeArgs),
-    /// Join checkpoints of slices of a pppm or pt render into the image one render of all their passes makes,
+    /// Join checkpoints of slices of a pppm, pt, bdpt or vcm render into the image one render of all their passes makes,
     /// bit for bit.
     Merge(MergeArgs),
 }
@@ -60,7 +60,7 @@ pub struct ResumeArgs {
 
 #[derive(Args, Debug)]
 pub struct MergeArgs {
-    /// Checkpoints of slices of one pppm or pt render (`render --passes A..B --checkpoint PART`): the same scene
+    /// Checkpoints of slices of one pppm, pt, bdpt or vcm render (`render --passes A..B --checkpoint PART`): the same scene
     /// and options, disjoint passes. Merged checkpoints can be merged again.
     #[arg(required = true)]
     pub parts: Vec<PathBuf>,
@@ -140,11 +140,11 @@ pub struct RenderArgs {
     /// Number of passes (pt: samples per pixel; ppm, sppm, pppm: photon passes).
     /// Accepts 1e3, 4k, 1M. Default: 32 photon passes, or 256 samples for pt.
     /// A range A..B renders passes A to B-1 alone (as --first-pass A --passes B-A): with --checkpoint, a slice
-    /// of a pppm or pt render that `caustic merge` joins to others.
+    /// of a pppm, pt, bdpt or vcm render that `caustic merge` joins to others.
     #[arg(long, value_parser = parse_passes, value_name = "N|A..B", allow_negative_numbers = true)]
     pub passes: Option<PassesArg>,
     /// Index of the first pass: renders of disjoint pass ranges are
-    /// independent, so pppm and pt images of ranges can be averaged.
+    /// independent: pppm, pt, bdpt and vcm renders of ranges merge (`caustic merge`).
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub first_pass: u64,
     /// Finish within this many seconds of the start, loading and writing the

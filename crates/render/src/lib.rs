@@ -901,7 +901,7 @@ fn merge_pt_states(states: &[&[u8]], out: &mut dyn std::io::Write) -> Result<(),
     checkpoint::encode(out, &merged).map_err(|e| e.to_string())
 }
 
-/// Merges checkpoints of slices of one pppm or pt render (the same scene and options, disjoint pass ranges) into
+/// Merges checkpoints of slices of one pppm, pt, bdpt or vcm render (the same scene and options, disjoint pass ranges) into
 /// the checkpoint `out` of one render of all their passes, which `render` with it as `resume` turns into that
 /// render's image, bit for bit. A gap between the ranges is an error naming the missing passes unless
 /// `allow_gaps`; the merged checkpoint then has several ranges, and can be merged again with the missing slices.
