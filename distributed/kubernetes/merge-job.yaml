@@ -1,4 +1,4 @@
-# Merges the slices of caustic-slices into /work/out.exr and /work/out.png; apply it once that Job is
+# Merges the slices of caustic-slices into /renders/out.exr and /renders/out.png; apply it once that Job is
 # complete (`kubectl wait --for=condition=complete job/caustic-slices --timeout=24h`).
 apiVersion: batch/v1
 kind: Job
@@ -14,9 +14,9 @@ spec:
           image: REGISTRY/caustic:TAG
           command: ["/bin/sh", "-c"]
           args:
-            - exec caustic merge /work/slice-*.ckpt -o /work/out.exr -o /work/out.png --checkpoint /work/merged.ckpt
+            - exec caustic merge /renders/slice-*.ckpt -o /renders/out.exr -o /renders/out.png --checkpoint /renders/merged.ckpt
           volumeMounts:
-            - { name: work, mountPath: /work }
+            - { name: renders, mountPath: /renders }
       volumes:
-        - name: work
-          persistentVolumeClaim: { claimName: caustic-work }
+        - name: renders
+          persistentVolumeClaim: { claimName: caustic-renders }

@@ -22,7 +22,7 @@ spec:
               set -e
               i=$JOB_COMPLETION_INDEX
               start=$((PASSES * i / SLICES)); end=$((PASSES * (i + 1) / SLICES))
-              ck=$(printf '/work/slice-%08d-%08d.ckpt' "$start" "$end")
+              ck=$(printf '/renders/slice-%08d-%08d.ckpt' "$start" "$end")
               if [ -f "$ck" ]; then
                 exec caustic resume "$ck" --passes $((end - start)) --quiet
               fi
@@ -37,7 +37,7 @@ spec:
             requests: { cpu: "2", memory: 2Gi }
             limits: { cpu: "2", memory: 4Gi }
           volumeMounts:
-            - { name: work, mountPath: /work }
+            - { name: renders, mountPath: /renders }
       volumes:
-        - name: work
-          persistentVolumeClaim: { claimName: caustic-work }
+        - name: renders
+          persistentVolumeClaim: { claimName: caustic-renders }
