@@ -142,7 +142,6 @@ struct ResumeContext {
 /// Relative paths of the original command are taken from the directory it ran in when that still exists, and
 /// from the current one otherwise.
 fn run_resume(r: ResumeArgs, started: std::time::Instant) -> Result<()> {
-    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
     let path = absolute(&r.checkpoint);
     let ck = Checkpoint::read(&path).map_err(input_error)?;
     let ctx: ResumeContext = serde_json::from_str(&ck.header.context).map_err(|e| {
@@ -179,10 +178,7 @@ fn run_resume(r: ResumeArgs, started: std::time::Instant) -> Result<()> {
     }
     a.quiet |= r.quiet;
     a.checkpoint = Some(path);
-    if ctx.cwd.is_dir() {
-        std::env::set_current_dir(&ctx.cwd)
-            .with_context(|| format!("cannot enter {}, where the render ran", ctx.cwd.display()))?;
-    }
+    enter_render_directory(&ctx.cwd)?;
     run_render(a, started, Some(ck))
 }
 
@@ -190,7 +186,6 @@ fn run_resume(r: ResumeArgs, started: std::time::Instant) -> Result<()> {
 /// a checkpoint (where `--checkpoint` says, or a temporary file), which a render of no further passes turns into
 /// the outputs.
 fn run_merge(m: MergeArgs, started: std::time::Instant) -> Result<()> {
-    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
     let parts: Vec<Checkpoint> =
         m.parts.iter().map(|p| Checkpoint::read(&absolute(p))).collect::<Result<_, _>>().map_err(input_error)?;
     let outputs: Vec<PathBuf> = m.output.iter().map(|p| absolute(p)).collect();
@@ -227,11 +222,23 @@ fn run_merge(m: MergeArgs, started: std::time::Instant) -> Result<()> {
     let ctx: ResumeContext = serde_json::from_str(&header.context)?;
     let mut a = Box::new(ctx.args);
     (a.threads, a.quiet) = (m.threads, m.quiet);
-    if ctx.cwd.is_dir() {
-        std::env::set_current_dir(&ctx.cwd)
-            .with_context(|| format!("cannot enter {}, where the render ran", ctx.cwd.display()))?;
-    }
+    enter_render_directory(&ctx.cwd)?;
     run_render(a, started, Some(ck))
+}
+
+/// `p` made absolute against the current directory (as it is, when that cannot be read).
+fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
+/// Enters the directory a checkpointed render ran in, when it still exists, so that the relative paths of its
+/// command line mean what they meant there.
+fn enter_render_directory(cwd: &Path) -> Result<()> {
+    if cwd.is_dir() {
+        std::env::set_current_dir(cwd)
+            .with_context(|| format!("cannot enter {}, where the render ran", cwd.display()))?;
+    }
+    Ok(())
 }
 
 /// What identifies the scene of a render in its checkpoint: the scene file's name, length and CRC-32 (or the

@@ -668,12 +668,7 @@ pub(crate) fn render_pass(
         nonfinite += n;
     }
     for (_, splats, _) in &rows {
-        for &(px, c) in splats {
-            let p = &mut image[px as usize];
-            p[0] += c.r as f64;
-            p[1] += c.g as f64;
-            p[2] += c.b as f64;
-        }
+        add_splats(&mut image, splats);
     }
     (image, nonfinite)
 }
@@ -766,14 +761,19 @@ pub(crate) fn render_pass_vcm(scene: &Scene, seed: u64, pass: u64, max_depth: u3
     }
     for (_, _, splats, n) in &rows {
         nonfinite += n;
-        for &(px, c) in splats {
-            let p = &mut image[px as usize];
-            p[0] += c.r as f64;
-            p[1] += c.g as f64;
-            p[2] += c.b as f64;
-        }
+        add_splats(&mut image, splats);
     }
     (image, nonfinite)
+}
+
+/// Adds light tracing's splats (pixel, value) to a pass image, in their order.
+fn add_splats(image: &mut [[f64; 3]], splats: &[(u32, Rgb)]) {
+    for &(px, c) in splats {
+        let p = &mut image[px as usize];
+        p[0] += c.r as f64;
+        p[1] += c.g as f64;
+        p[2] += c.b as f64;
+    }
 }
 
 /// Adds a pass image to exact film sums.

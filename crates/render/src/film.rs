@@ -60,6 +60,15 @@ impl ExactSum {
     }
 }
 
+/// Adds the sums `b` into `a`, element by element: the union of two disjoint sets of passes.
+pub(crate) fn merge_sums(a: &mut [[ExactSum; 3]], b: &[[ExactSum; 3]]) {
+    for (a, b) in a.iter_mut().zip(b) {
+        for c in 0..3 {
+            a[c].merge(b[c]);
+        }
+    }
+}
+
 /// Per-pixel exact sums ([`ExactSum`]), so that millions of samples add up without drift, in any grouping.
 #[derive(Clone, Debug)]
 pub struct Film {

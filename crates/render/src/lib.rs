@@ -889,11 +889,7 @@ fn merge_pt_states(states: &[&[u8]], out: &mut dyn std::io::Write) -> Result<(),
         if s.sum.len() != m.sum.len() {
             return Err("the slices' films differ in size".into());
         }
-        for (a, b) in m.sum.to_mut().iter_mut().zip(s.sum.iter()) {
-            for c in 0..3 {
-                a[c].merge(b[c]);
-            }
-        }
+        crate::film::merge_sums(m.sum.to_mut(), &s.sum);
         m.passes += s.passes;
         m.nonfinite += s.nonfinite;
     }

@@ -1089,11 +1089,7 @@ pub(crate) fn merge_pppm_states(states: &[&[u8]], out: &mut dyn std::io::Write) 
         if s.sum.len() != m.sum.len() {
             return Err("the slices' measurement points differ".into());
         }
-        for (a, b) in m.sum.to_mut().iter_mut().zip(s.sum.iter()) {
-            for c in 0..3 {
-                a[c].merge(b[c]);
-            }
-        }
+        crate::film::merge_sums(m.sum.to_mut(), &s.sum);
         m.passes += s.passes;
     }
     let merged = merged.ok_or("nothing to merge")?;
