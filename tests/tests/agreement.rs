@@ -115,6 +115,74 @@ fn bdpt_agrees_with_the_path_tracer() {
     }
 }
 
+/// The mean and its standard error of a value over independent renders.
+fn mean_and_error(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (var / n).sqrt())
+}
+
+#[test]
+fn mlt_agrees_with_the_path_tracer() {
+    // Metropolis is consistent, not unbiased: its chains start from the bootstrap's resampled states (so in their
+    // stationary distribution) and its image is scaled by the normalisation, a mean of luminances over uniform
+    // states, whose error moves the whole image at once. So both are checked: per block of 8 x 8 pixels, the mean
+    // of 16 independent renders against pt's within 4.5 combined standard errors (as for bdpt), and the image's
+    // mean luminance, which the blocks' noise would hide, in the same way.
+    let scene = cornell(32);
+    let renders = |integrator, passes, seed: u64| -> Vec<Image> {
+        (0..16).map(|k| run(&scene, integrator, passes, seed + k).image).collect()
+    };
+    let (pt, mlt) = (renders(Integrator::Pt, 16, 1000), renders(Integrator::Mlt, 256, 5000));
+    let total = |images: &[Image]| {
+        let v: Vec<f64> = images
+            .iter()
+            .map(|img| img.pixels.iter().map(|p| p.luminance() as f64).sum::<f64>() / img.pixels.len() as f64)
+            .collect();
+        mean_and_error(&v)
+    };
+    let (a, b) = (total(&pt), total(&mlt));
+    let z = (a.0 - b.0).abs() / (a.1 * a.1 + b.1 * b.1).sqrt();
+    assert!(z < 4.5, "mean luminance: pt {} +- {}, mlt {} +- {} (z {z:.2})", a.0, a.1, b.0, b.1);
+    for by in 0..4 {
+        for bx in 0..4 {
+            let block = |images: &[Image]| {
+                mean_and_error(&images.iter().map(|img| block_mean(img, bx, by, 8)).collect::<Vec<_>>())
+            };
+            let (a, b) = (block(&pt), block(&mlt));
+            let z = (a.0 - b.0).abs() / (a.1 * a.1 + b.1 * b.1).sqrt();
+            assert!(z < 4.5, "block ({bx}, {by}): pt {} +- {}, mlt {} +- {} (z {z:.2})", a.0, a.1, b.0, b.1);
+        }
+    }
+}
+
+#[test]
+fn bdpt_and_mlt_render_the_image_seen_in_a_mirror() {
+    // cornell-area with its glass ball made a mirror, seen large (a 0.55 radius ball): the camera sees the lit
+    // room in the ball through a delta bounce, which no connection can reach at the ball; bdpt and mlt must find
+    // it through the vertices beyond, and agree with pt on every block, the ball's among them.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/cornell-area/scene.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("type = \"dielectric\"\nior = 1.5", "type = \"mirror\"")
+        .replace("scale = 0.4\n", "scale = 0.55\n");
+    let mut scene =
+        caustic_scene::load_toml_str(&text, &path, path.parent().unwrap(), &LoadOptions::default()).unwrap();
+    (scene.camera.width, scene.camera.height) = (32, 32);
+    let pt = caustic_tests::block_means_over_renders(&scene, Integrator::Pt, 16, 16, 7000, 8);
+    let bdpt = caustic_tests::block_means_over_renders(&scene, Integrator::Bdpt, 16, 4, 8000, 8);
+    let mlt = caustic_tests::block_means_over_renders(&scene, Integrator::Mlt, 16, 64, 9000, 8);
+    // The ball covers the blocks at the image's centre-right; they must be lit (the mirror image), not black.
+    assert!(pt[2 * 4 + 2].0 > 0.05, "the mirror ball's block is dark in pt: {:?}", pt[2 * 4 + 2]);
+    for (name, got) in [("bdpt", &bdpt), ("mlt", &mlt)] {
+        for (i, (a, b)) in pt.iter().zip(got).enumerate() {
+            let z = (a.0 - b.0).abs() / (a.1 * a.1 + b.1 * b.1).sqrt();
+            assert!(z < 4.5, "{name}: block {i}: pt {} +- {}, {name} {} +- {} (z {z:.2})", a.0, a.1, b.0, b.1);
+        }
+    }
+}
+
 /// Per block of 8 x 8 pixels, the mean over 16 renders of the sum of the images that `options` gives for each
 /// seed, with its standard error from the spread of the renders.
 fn summed_blocks(scene: &caustic_scene::Scene, options: impl Fn(u64) -> Vec<RenderOptions>) -> Vec<(f64, f64)> {

@@ -664,12 +664,14 @@ fn assert_blocks_match(got: &[(f64, f64)], exact: &[f64], what: &str) {
 }
 
 #[test]
-fn bdpt_and_vcm_point_light_over_plane_match_the_formula() {
+fn bdpt_vcm_and_mlt_point_light_over_plane_match_the_formula() {
     // vcm's merging blurs the radiance over its radius (about 0.03 here, where it varies by under 1% across a
     // radius), a bias below this budget's noise.
     let s = scene(&point_light_scene(TOP_CAMERA, ""));
-    for (name, integrator) in [("bdpt", Integrator::Bdpt), ("vcm", Integrator::Vcm)] {
-        let got = block_means_over_renders(&s, integrator, 16, 2, 100, 4);
+    for (name, integrator, passes) in
+        [("bdpt", Integrator::Bdpt, 2), ("vcm", Integrator::Vcm, 2), ("mlt", Integrator::Mlt, 16)]
+    {
+        let got = block_means_over_renders(&s, integrator, 16, passes, 100, 4);
         assert_blocks_match(&got, &exact_blocks(&s), name);
     }
 }
@@ -696,11 +698,11 @@ fn bdpt_sees_the_plane_lit_through_the_glass_around_a_point_light() {
 }
 
 #[test]
-fn bdpt_and_vcm_white_furnace_with_glass_and_mirror_inside() {
-    for integrator in [Integrator::Bdpt, Integrator::Vcm] {
+fn bdpt_vcm_and_mlt_white_furnace_with_glass_and_mirror_inside() {
+    for (integrator, passes) in [(Integrator::Bdpt, 2), (Integrator::Vcm, 2), (Integrator::Mlt, 16)] {
         for extra in ["", FURNACE_SPHERES] {
             let s = scene(&furnace(extra));
-            let got = block_means_over_renders(&s, integrator, 16, 2, 300, 8);
+            let got = block_means_over_renders(&s, integrator, 16, passes, 300, 8);
             let exact = vec![FURNACE_L; got.len()];
             let what =
                 format!("{} {}", integrator.name(), if extra.is_empty() { "furnace" } else { "furnace with spheres" });

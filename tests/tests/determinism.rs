@@ -1,7 +1,7 @@
 //! The same seed and options give a bit-identical EXR at one and two threads,
 //! on every reference scene in `scenes/*/scene.toml` (found at run time, so
 //! scenes added there are covered without touching this file), for ppm,
-//! pppm, pm, pt, bdpt and vcm. The comparison is on the bytes `caustic_render::output` writes.
+//! pppm, pm, pt, bdpt, vcm and mlt. The comparison is on the bytes `caustic_render::output` writes.
 
 use caustic_render::{output, render, Integrator, PhotonMappingSettings, RenderOptions, Silent};
 use caustic_scene::LoadOptions;
@@ -54,9 +54,15 @@ fn every_reference_scene_renders_bit_identically_at_one_and_two_threads() {
         let width = 24u32;
         c.height = ((width as f32 * c.height as f32 / c.width as f32).round() as u32).max(1);
         c.width = width;
-        for integrator in
-            [Integrator::Ppm, Integrator::Pppm, Integrator::Pm, Integrator::Pt, Integrator::Bdpt, Integrator::Vcm]
-        {
+        for integrator in [
+            Integrator::Ppm,
+            Integrator::Pppm,
+            Integrator::Pm,
+            Integrator::Pt,
+            Integrator::Bdpt,
+            Integrator::Vcm,
+            Integrator::Mlt,
+        ] {
             let one = exr_bytes(&scene, integrator, 1, &dir.join("one.exr"));
             let two = exr_bytes(&scene, integrator, 2, &dir.join("two.exr"));
             assert!(!one.is_empty());

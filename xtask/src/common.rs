@@ -125,7 +125,7 @@ impl Budget {
         let passes = self.passes.map_or_else(|| format!("{} s", self.seconds.unwrap_or(0.0)), count);
         match self.method.as_str() {
             "pt" => format!("pt {passes} spp"),
-            "bdpt" | "vcm" => format!("{} {passes} passes", self.method),
+            "bdpt" | "vcm" | "mlt" => format!("{} {passes} passes", self.method),
             "pm" => format!("pm {} photons", count(self.pm_photons.unwrap_or(20_000_000))),
             m => format!("{m} {passes} x {}", count(self.photons_per_pass.unwrap_or(1_000_000))),
         }

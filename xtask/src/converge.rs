@@ -1,4 +1,4 @@
-//! `cargo xtask converge SCENE... | --all [--methods ppm,sppm,pppm,pm,pt,bdpt]
+//! `cargo xtask converge SCENE... | --all [--methods ppm,sppm,pppm,pm,pt,bdpt,vcm,mlt]
 //! [--seconds T] [--photons N] [--out DIR] [--report FILE]`: what accuracy
 //! costs in time.
 //!
@@ -165,8 +165,15 @@ fn measure_scene(
             measure_pm(&loaded, &reference, seconds)?
         } else {
             // Every method estimates its own error too, so that it can be set beside the measured one.
-            let mut options =
-                RenderOptions { integrator, time: Some(seconds), seed: 1, error_estimate: true, ..Default::default() };
+            // mlt has none: its passes are correlated by its chains.
+            let estimate = integrator != Integrator::Mlt;
+            let mut options = RenderOptions {
+                integrator,
+                time: Some(seconds),
+                seed: 1,
+                error_estimate: estimate,
+                ..Default::default()
+            };
             options.photon_mapping.photons_per_pass = photons;
             if let Some(rule) = rule {
                 options.photon_mapping.radius_rule = rule;
@@ -300,6 +307,7 @@ pub(crate) fn colour(method: &str) -> RGBColor {
         "sppm" => RGBColor(148, 103, 189),
         "bdpt" => RGBColor(140, 86, 75),
         "vcm" => RGBColor(23, 190, 207),
+        "mlt" => RGBColor(188, 189, 34),
         _ => RGBColor(100, 100, 100),
     }
 }
@@ -522,6 +530,9 @@ fn describe_method(method: &str, photons: u64) -> String {
             .into(),
         "vcm" => "`vcm` (vertex connection and merging: bdpt plus merging with every light vertex of the pass at each \
                   camera vertex, the radius shrinking as pppm's)"
+            .into(),
+        "mlt" => "`mlt` (Metropolis light transport in primary sample space over bdpt's strategies, one strategy and \
+                  path length per state, multiplexed; 30% large steps, about one mutation per pixel a pass)"
             .into(),
         m => format!("`{m}`"),
     }

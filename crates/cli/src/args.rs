@@ -129,7 +129,8 @@ pub struct RenderArgs {
     /// mapping, memory-capped), pt (path tracing), bdpt (bidirectional path
     /// tracing: every connection strategy with MIS, light tracing included),
     /// vcm (vertex connection and merging: bdpt plus photon merging at every
-    /// camera vertex, the radius shrinking by --alpha).
+    /// camera vertex, the radius shrinking by --alpha), mlt (Metropolis light
+    /// transport in primary sample space over bdpt's strategies, multiplexed).
     #[arg(long, default_value = "auto")]
     pub integrator: String,
     /// What photons and sppm camera paths carry: auto (spectral when a
@@ -137,8 +138,9 @@ pub struct RenderArgs {
     /// d-line index), spectral (one wavelength per path through glass).
     #[arg(long, default_value = "auto")]
     pub transport: String,
-    /// Number of passes (pt: samples per pixel; ppm, sppm, pppm: photon passes).
-    /// Accepts 1e3, 4k, 1M. Default: 32 photon passes, or 256 samples for pt.
+    /// Number of passes (pt: samples per pixel; ppm, sppm, pppm: photon passes;
+    /// bdpt, vcm: a path pair per pixel; mlt: a mutation per pixel).
+    /// Accepts 1e3, 4k, 1M. Default: 32 photon passes, 256 for pt, 64 for bdpt, vcm and mlt.
     /// A range A..B renders passes A to B-1 alone (as --first-pass A --passes B-A): with --checkpoint, a slice
     /// of a pppm, pt, bdpt or vcm render that `caustic merge` joins to others.
     #[arg(long, value_parser = parse_passes, value_name = "N|A..B", allow_negative_numbers = true)]

@@ -111,7 +111,7 @@ fn run_info(a: InfoArgs) -> Result<()> {
     let c = &scene.camera;
     let (lo, hi) = scene.bounds;
     let text = format!(
-        "scene:           {}\n{}\nintegrators:     ppm, sppm, pppm, pm, pt, bdpt, vcm (--integrator; auto chooses between ppm and sppm only)\ncamera:          {}x{}, vertical fov {:.1} deg, aperture radius {}\nbounds:          [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}]\n",
+        "scene:           {}\n{}\nintegrators:     ppm, sppm, pppm, pm, pt, bdpt, vcm, mlt (--integrator; auto chooses between ppm and sppm only)\ncamera:          {}x{}, vertical fov {:.1} deg, aperture radius {}\nbounds:          [{:.4}, {:.4}, {:.4}] to [{:.4}, {:.4}, {:.4}]\n",
         scene.source,
         scene.features(),
         c.width,
@@ -362,6 +362,12 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
         ..Default::default()
     };
     let integrator: caustic_render::Integrator = a.integrator.parse().map_err(input_error)?;
+    if integrator == caustic_render::Integrator::Mlt && (a.error_output.is_some() || a.target_error.is_some()) {
+        return Err(input_error(
+            "--integrator mlt has no error estimate (--error-output, --target-error): the passes of its Markov chains \
+             are correlated, so their spread says nothing of the error; use --time or --passes",
+        ));
+    }
     if let Some(n) = a.photons {
         match integrator {
             caustic_render::Integrator::Pm => pm.pm_photons = n,
@@ -376,7 +382,10 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
         && a.target_error.is_none()
         && !matches!(
             integrator,
-            caustic_render::Integrator::Pt | caustic_render::Integrator::Bdpt | caustic_render::Integrator::Vcm
+            caustic_render::Integrator::Pt
+                | caustic_render::Integrator::Bdpt
+                | caustic_render::Integrator::Vcm
+                | caustic_render::Integrator::Mlt
         );
     let options = RenderOptions {
         transport,

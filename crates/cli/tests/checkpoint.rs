@@ -56,7 +56,7 @@ fn passes_of(checkpoint: &Path) -> u64 {
 
 #[test]
 fn every_integrator_resumes_to_the_uninterrupted_image() {
-    for integrator in ["ppm", "pppm", "pm", "sppm", "pt", "bdpt", "vcm"] {
+    for integrator in ["ppm", "pppm", "pm", "sppm", "pt", "bdpt", "vcm", "mlt"] {
         let (whole, part, ck) = (
             tmp(&format!("{integrator}-whole.exr")),
             tmp(&format!("{integrator}-part.exr")),

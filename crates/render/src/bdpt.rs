@@ -48,7 +48,7 @@ fn mis(x: f32) -> f32 {
 /// The camera as the connections see it: a pinhole, or a thin lens whose rays through a raster point all pass
 /// through that point's image on the plane in focus.
 #[derive(Clone, Copy, Debug)]
-struct CameraModel {
+pub(crate) struct CameraModel {
     camera: Camera,
     tan_half: f32,
     /// Distance of an image plane whose pixels have unit area.
@@ -56,7 +56,7 @@ struct CameraModel {
 }
 
 impl CameraModel {
-    fn new(camera: &Camera) -> Self {
+    pub(crate) fn new(camera: &Camera) -> Self {
         let tan_half = (0.5 * camera.fov_y).tan();
         Self { camera: *camera, tan_half, image_plane: camera.height as f32 / (2.0 * tan_half) }
     }
@@ -110,7 +110,7 @@ impl CameraModel {
 
 /// A vertex of a light subpath on a non-delta surface, kept for the connections of the camera path.
 #[derive(Clone, Copy, Debug)]
-struct LightVertex {
+pub(crate) struct LightVertex {
     p: Vec3,
     p_err: Vec3,
     ng: Vec3,
@@ -129,7 +129,7 @@ struct LightVertex {
 
 /// What vertex merging (vcm) reads at a camera vertex: the light vertices of the whole pass, their grid, and the
 /// density estimate's normalisation 1 / (pi r^2 light paths).
-struct Merge<'a> {
+pub(crate) struct Merge<'a> {
     grid: &'a PointGrid,
     points: &'a [Photon],
     vertices: &'a [LightVertex],
@@ -224,23 +224,47 @@ fn nee_area_pdf(scene: &Scene, light: &Light, x: Vec3, y: Vec3, n: Vec3) -> f32 
 }
 
 /// What one pixel's paths of one pass contribute: to the pixel itself, and splats of light tracing elsewhere.
-struct PathWork<'a> {
-    scene: &'a Scene,
-    cam: CameraModel,
+pub(crate) struct PathWork<'a> {
+    pub(crate) scene: &'a Scene,
+    pub(crate) cam: CameraModel,
     /// Light paths of the pass (one per pixel), the `n_vc` of the technical report.
-    light_paths: f32,
+    pub(crate) light_paths: f32,
     /// Most segments of a path.
-    max_segments: u32,
+    pub(crate) max_segments: u32,
+    /// Most segments of a light subpath and of a camera subpath (at most `max_segments - 1` and `max_segments`):
+    /// Metropolis traces only the vertices its one strategy connects.
+    pub(crate) light_segments: u32,
+    pub(crate) camera_segments: u32,
+    /// Whether Russian roulette may end a subpath (Metropolis, whose subpaths have a fixed length, goes without).
+    pub(crate) roulette: bool,
     /// One strategy alone, for checking; every strategy, weighted, without.
-    only: Option<BdptStrategy>,
+    pub(crate) only: Option<BdptStrategy>,
     /// The weight factors of merging against connections: mis(eta) and mis(1 / eta) with eta = pi r^2 light paths
     /// for vcm, both zero for bdpt, which makes every merging term vanish from the weights.
-    mis_vm: f32,
-    mis_vc: f32,
-    merge: Option<Merge<'a>>,
+    pub(crate) mis_vm: f32,
+    pub(crate) mis_vc: f32,
+    pub(crate) merge: Option<Merge<'a>>,
 }
 
-impl PathWork<'_> {
+impl<'a> PathWork<'a> {
+    /// Every strategy of bdpt on `scene`, for paths of at most `max_segments` segments, with `light_paths` light
+    /// paths a pass.
+    pub(crate) fn bdpt(scene: &'a Scene, cam: CameraModel, light_paths: f32, max_segments: u32) -> Self {
+        Self {
+            scene,
+            cam,
+            light_paths,
+            max_segments,
+            light_segments: max_segments.saturating_sub(1),
+            camera_segments: max_segments,
+            roulette: true,
+            only: None,
+            mis_vm: 0.0,
+            mis_vc: 0.0,
+            merge: None,
+        }
+    }
+
     /// Whether strategy (s, t) counts, and then whether with its MIS weight.
     #[inline]
     fn counts(&self, s: u32, t: u32) -> Option<bool> {
@@ -252,9 +276,9 @@ impl PathWork<'_> {
 
     /// Traces the light subpath of one pixel's pair, keeping its non-delta vertices and splatting the light-tracing
     /// strategy of each onto the film; counts in `nonfinite` what a NaN or infinity spoiled.
-    fn light_path(
+    pub(crate) fn light_path<S: Sampler>(
         &self,
-        rng: &mut PathRng,
+        rng: &mut S,
         vertices: &mut Vec<LightVertex>,
         splats: &mut Vec<(u32, Rgb)>,
         nonfinite: &mut u64,
@@ -287,7 +311,7 @@ impl PathWork<'_> {
         } else {
             spawn_ray(e.origin, Vec3::splat(e.origin.abs().max_element() * gamma(7)), e.normal, e.direction)
         };
-        for depth in 1..self.max_segments {
+        for depth in 1..=self.light_segments.min(self.max_segments.saturating_sub(1)) {
             let Some(hit) = scene.intersect(&ray) else { break };
             let sh = Shading::at(scene, &hit, ray.d);
             let cos_in = sh.wo.z.abs();
@@ -320,6 +344,9 @@ impl PathWork<'_> {
                 self.connect_to_camera(&v, rng, splats, nonfinite);
                 vertices.push(v);
             }
+            if depth >= self.light_segments {
+                break;
+            }
             let Some(next) = self.bounce(
                 &hit,
                 &sh,
@@ -340,7 +367,7 @@ impl PathWork<'_> {
     /// quantities carried on, or `None` when the BSDF or Russian roulette ends it.
     #[allow(clippy::too_many_arguments)]
     #[inline]
-    fn bounce(
+    fn bounce<S: Sampler>(
         &self,
         hit: &SurfaceHit,
         sh: &Shading,
@@ -349,11 +376,14 @@ impl PathWork<'_> {
         depth: u32,
         beta: &mut Rgb,
         d: [&mut f32; 3],
-        rng: &mut PathRng,
+        rng: &mut S,
     ) -> Option<Ray> {
         let s = scatter(hit, sh, ray.d, mode, rng)?;
         self.continue_subpath(sh, &s, d);
         *beta *= s.weight;
+        if !self.roulette {
+            return (beta.max_component() > 0.0).then_some(s.ray);
+        }
         russian_roulette(beta, depth, RR_DEPTH, rng).then_some(s.ray)
     }
 
@@ -378,7 +408,13 @@ impl PathWork<'_> {
     }
 
     /// Light tracing (t = 1): the light vertex `v` seen from a point of the lens, splatted at its raster position.
-    fn connect_to_camera(&self, v: &LightVertex, rng: &mut PathRng, splats: &mut Vec<(u32, Rgb)>, nonfinite: &mut u64) {
+    fn connect_to_camera<S: Sampler>(
+        &self,
+        v: &LightVertex,
+        rng: &mut S,
+        splats: &mut Vec<(u32, Rgb)>,
+        nonfinite: &mut u64,
+    ) {
         let u = rng.next_2d();
         let Some(weighted) = self.counts(v.depth + 1, 1) else { return };
         if v.depth + 1 > self.max_segments {
@@ -417,11 +453,10 @@ impl PathWork<'_> {
         splats.push((y * w + x, c));
     }
 
-    /// The camera subpath through pixel `(x, y)` with its strategies s = 0, s = 1 and s >= 2 against `light`, the
-    /// light subpath of the same pair.
-    fn camera_path(&self, x: u32, y: u32, rng: &mut PathRng, light: &[LightVertex]) -> Rgb {
+    /// The camera subpath through the raster point `film` with its strategies s = 0, s = 1 and s >= 2 against
+    /// `light`, the light subpath of the same pair.
+    pub(crate) fn camera_path<S: Sampler>(&self, film: Vec2, rng: &mut S, light: &[LightVertex]) -> Rgb {
         let scene = self.scene;
-        let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
         let mut ray = scene.camera.generate_ray(film, rng.next_2d());
         let pdf = self.cam.pdf_w(ray.d);
         if pdf <= 0.0 {
@@ -431,7 +466,7 @@ impl PathWork<'_> {
         let (mut d_vc, mut d_vm) = (0.0f32, 0.0f32);
         let mut beta = Rgb::WHITE;
         let mut l = Rgb::BLACK;
-        for depth in 1..=self.max_segments {
+        for depth in 1..=self.camera_segments.min(self.max_segments) {
             let Some(hit) = scene.intersect(&ray) else { break };
             let sh = Shading::at(scene, &hit, ray.d);
             let cos_in = sh.wo.z.abs();
@@ -466,6 +501,9 @@ impl PathWork<'_> {
                 if let Some(m) = &self.merge {
                     l += beta * self.merge_at(m, &hit, &sh, -ray.d, depth, [d_vcm, d_vm]);
                 }
+            }
+            if depth >= self.camera_segments {
+                break;
             }
             let Some(next) = self.bounce(
                 &hit,
@@ -502,14 +540,14 @@ impl PathWork<'_> {
 
     /// Next-event estimation (s = 1) at a camera vertex, weighted against the camera path finding the light (by
     /// the BSDF's density) and against the light paths.
-    fn connect_to_light(
+    fn connect_to_light<S: Sampler>(
         &self,
         hit: &SurfaceHit,
         sh: &Shading,
         wo: Vec3,
         d_vcm: f32,
         d_vc: f32,
-        rng: &mut PathRng,
+        rng: &mut S,
         counts: Option<bool>,
     ) -> Rgb {
         let scene = self.scene;
@@ -631,14 +669,8 @@ pub(crate) fn render_pass(
 ) -> (Vec<[f64; 3]>, u64) {
     let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
     let work = PathWork {
-        scene,
-        cam: CameraModel::new(&scene.camera),
-        light_paths: (w * h) as f32,
-        max_segments: max_depth.saturating_add(1),
         only,
-        mis_vm: 0.0,
-        mis_vc: 0.0,
-        merge: None,
+        ..PathWork::bdpt(scene, CameraModel::new(&scene.camera), (w * h) as f32, max_depth.saturating_add(1))
     };
     let rows: Vec<Row> = (0..h)
         .into_par_iter()
@@ -651,7 +683,8 @@ pub(crate) fn render_pass(
                 let mut rng = PathRng::new(seed, pass, light_stream(i));
                 work.light_path(&mut rng, vertices, &mut splats, &mut nonfinite);
                 let mut rng = PathRng::new(seed, pass, light_stream(i) + 1);
-                let l = work.camera_path(x as u32, y as u32, &mut rng, vertices);
+                let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
+                let l = work.camera_path(film, &mut rng, vertices);
                 if l.is_valid() {
                     *px = [l.r as f64, l.g as f64, l.b as f64];
                 } else {
@@ -686,14 +719,9 @@ pub(crate) fn render_pass_vcm(scene: &Scene, seed: u64, pass: u64, max_depth: u3
     let light_paths = (w * h) as f32;
     let eta = PI * r2 * light_paths;
     let mut work = PathWork {
-        scene,
-        cam: CameraModel::new(&scene.camera),
-        light_paths,
-        max_segments: max_depth.saturating_add(1),
-        only: None,
         mis_vm: mis(eta),
         mis_vc: mis(1.0 / eta),
-        merge: None,
+        ..PathWork::bdpt(scene, CameraModel::new(&scene.camera), light_paths, max_depth.saturating_add(1))
     };
     // The light paths, per row: their vertices, where each pixel's path ends among them, and their splats.
     let rows: Vec<LightRow> = (0..h)
@@ -743,7 +771,8 @@ pub(crate) fn render_pass_vcm(scene: &Scene, seed: u64, pass: u64, max_depth: u3
             for (x, px) in row.iter_mut().enumerate() {
                 let i = y * w + x;
                 let mut rng = PathRng::new(seed, pass, light_stream(i as u64) + 1);
-                let l = work.camera_path(x as u32, y as u32, &mut rng, &vertices[ranges[i].clone()]);
+                let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
+                let l = work.camera_path(film, &mut rng, &vertices[ranges[i].clone()]);
                 if l.is_valid() {
                     *px = [l.r as f64, l.g as f64, l.b as f64];
                 } else {

@@ -4,6 +4,7 @@
 //! budget, a deadline or a Ctrl-C without losing finished work.
 
 mod bdpt;
+mod mlt;
 pub use bdpt::BdptStrategy;
 pub mod checkpoint;
 pub mod error;
@@ -49,6 +50,9 @@ pub enum Integrator {
     /// Vertex connection and merging (Georgiev et al. 2012): bdpt's connections and photon merging at every
     /// camera vertex, combined by MIS, the merging radius shrinking as pppm's.
     Vcm,
+    /// Primary-sample-space Metropolis light transport (Kelemen et al. 2002) over bdpt's strategies, multiplexed
+    /// over path lengths and strategies (Hachisuka, Kaplanyan and Dachsbacher 2014).
+    Mlt,
     /// Stochastic progressive photon mapping (Hachisuka and Jensen 2009).
     Sppm,
     /// ppm when its measurement points would all be exact (no glossy
@@ -65,6 +69,7 @@ impl Integrator {
             Integrator::Pt => "pt",
             Integrator::Bdpt => "bdpt",
             Integrator::Vcm => "vcm",
+            Integrator::Mlt => "mlt",
             Integrator::Sppm => "sppm",
             Integrator::Auto => "auto",
         }
@@ -92,9 +97,12 @@ impl std::str::FromStr for Integrator {
             "pt" => Ok(Integrator::Pt),
             "bdpt" => Ok(Integrator::Bdpt),
             "vcm" => Ok(Integrator::Vcm),
+            "mlt" => Ok(Integrator::Mlt),
             "sppm" => Ok(Integrator::Sppm),
             "auto" => Ok(Integrator::Auto),
-            other => Err(format!("unknown integrator `{other}` (expected auto, ppm, sppm, pppm, pm, pt, bdpt or vcm)")),
+            other => {
+                Err(format!("unknown integrator `{other}` (expected auto, ppm, sppm, pppm, pm, pt, bdpt, vcm or mlt)"))
+            }
         }
     }
 }
@@ -226,7 +234,7 @@ pub fn default_passes(integrator: Integrator) -> u64 {
         Integrator::Ppm | Integrator::Pppm | Integrator::Sppm | Integrator::Auto => DEFAULT_PHOTON_PASSES,
         Integrator::Pm => u64::MAX,
         Integrator::Pt => 256,
-        Integrator::Bdpt | Integrator::Vcm => 64,
+        Integrator::Bdpt | Integrator::Vcm | Integrator::Mlt => 64,
     }
 }
 
@@ -495,12 +503,16 @@ pub fn render(
     if options.target_error.is_some() && !options.error_estimate {
         return Err("a target error needs the error estimate (RenderOptions::error_estimate)".into());
     }
+    if options.integrator == Integrator::Mlt && options.error_estimate {
+        return Err("mlt has no error estimate: the passes of its Markov chains are correlated".into());
+    }
     check_resume(scene, options)?;
     pool.install(|| {
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
             Integrator::Bdpt => Box::new(bdpt::BdptRender::new(scene, options)),
             Integrator::Vcm => Box::new(bdpt::BdptRender::vcm(scene, options)),
+            Integrator::Mlt => Box::new(mlt::MltRender::new(scene, options)),
             Integrator::Ppm => Box::new(photon_mapping::Ppm::new(scene, options, &options.photon_mapping)),
             Integrator::Pppm => Box::new(photon_mapping::Pppm::new(scene, options, &options.photon_mapping)),
             Integrator::Pm => Box::new(photon_mapping::Pm::new(scene, options, &options.photon_mapping)),
