@@ -1,6 +1,7 @@
 //! The integration tests of this package, as modules of one executable:
 //! each file directly under `tests/` would otherwise be linked on its own.
 
+mod absorption;
 mod agreement;
 mod analytic;
 mod backends;

@@ -23,8 +23,8 @@ pub use conductor::Conductor;
 pub use dielectric::Dielectric;
 pub use diffuse::Diffuse;
 pub use material::{
-    abbe_from_cauchy_b, cauchy_b_from_abbe, cauchy_ior, Material, MaterialId, MaterialKind, LAMBDA_C_NM, LAMBDA_D_NM,
-    LAMBDA_F_NM,
+    abbe_from_cauchy_b, cauchy_b_from_abbe, cauchy_ior, Absorption, Material, MaterialId, MaterialKind, LAMBDA_C_NM,
+    LAMBDA_D_NM, LAMBDA_F_NM,
 };
 pub use microfacet::{roughness_to_alpha, Ggx, MIN_ALPHA};
 pub use mirror::Mirror;

@@ -41,19 +41,63 @@ pub enum MaterialKind {
     },
 }
 
+/// Beer-Lambert absorption of the media on the two sides of a surface: coefficients per unit of scene length, per
+/// channel, behind the surface (inside a dielectric volume, which its faces enclose facing out) and in front of it
+/// (air, which absorbs nothing, except on the interface between two volumes, `coincident.rs`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Absorption {
+    pub back: Rgb,
+    pub front: Rgb,
+}
+
+impl Absorption {
+    /// Clear media on both sides.
+    pub const NONE: Absorption = Absorption { back: Rgb::BLACK, front: Rgb::BLACK };
+
+    /// The coefficient that glTF's `KHR_materials_volume` means: light that travels `distance` in the medium keeps
+    /// the fraction `color` of itself, so sigma = -ln(color) / distance per channel (a channel of 0 absorbs as
+    /// 1e-30 does, a finite coefficient; an infinite distance absorbs nothing).
+    pub fn from_attenuation(color: Rgb, distance: f32) -> Rgb {
+        if distance.is_infinite() && distance > 0.0 {
+            return Rgb::BLACK;
+        }
+        let sigma = |c: f32| -(c.clamp(1e-30, 1.0)).ln() / distance;
+        Rgb::new(sigma(color.r), sigma(color.g), sigma(color.b))
+    }
+}
+
 /// What a surface is made of: how it scatters, what it emits from its front
-/// face (radiance, W m^-2 sr^-1), and whether its back face scatters too.
+/// face (radiance, W m^-2 sr^-1), whether its back face scatters too, and what
+/// the media on its two sides absorb.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Material {
     pub kind: MaterialKind,
     pub emission: Rgb,
     pub two_sided: bool,
+    pub absorption: Absorption,
 }
 
 impl Material {
-    /// A two-sided, non-emissive material.
+    /// A two-sided, non-emissive material between clear media.
     pub fn new(kind: MaterialKind) -> Self {
-        Self { kind, emission: Rgb::BLACK, two_sided: true }
+        Self { kind, emission: Rgb::BLACK, two_sided: true, absorption: Absorption::NONE }
+    }
+
+    /// True when a medium on either side absorbs.
+    #[inline]
+    pub fn absorbs(&self) -> bool {
+        !(self.absorption.back.is_black() && self.absorption.front.is_black())
+    }
+
+    /// The Beer-Lambert coefficients of the medium a ray crossed to reach this surface at its front face
+    /// (`front`) or its back.
+    #[inline]
+    pub fn absorption_before(&self, front: bool) -> Rgb {
+        if front {
+            self.absorption.front
+        } else {
+            self.absorption.back
+        }
     }
 
     /// The BSDF at a hit seen from the front (`front = true`) or the back.

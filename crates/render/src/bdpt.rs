@@ -313,6 +313,9 @@ impl<'a> PathWork<'a> {
         };
         for depth in 1..=self.light_segments.min(self.max_segments.saturating_sub(1)) {
             let Some(hit) = scene.intersect(&ray) else { break };
+            if let Some(tr) = scene.absorption(&hit, ray.o) {
+                beta *= tr;
+            }
             let sh = Shading::at(scene, &hit, ray.d);
             let cos_in = sh.wo.z.abs();
             if cos_in <= 0.0 {
@@ -468,6 +471,9 @@ impl<'a> PathWork<'a> {
         let mut l = Rgb::BLACK;
         for depth in 1..=self.camera_segments.min(self.max_segments) {
             let Some(hit) = scene.intersect(&ray) else { break };
+            if let Some(tr) = scene.absorption(&hit, ray.o) {
+                beta *= tr;
+            }
             let sh = Shading::at(scene, &hit, ray.d);
             let cos_in = sh.wo.z.abs();
             if cos_in <= 0.0 {

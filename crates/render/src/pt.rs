@@ -89,6 +89,9 @@ pub fn radiance<S: Sampler>(scene: &Scene, mut ray: Ray, settings: &PtSettings, 
     let mut prev_p = ray.o;
     for depth in 0..settings.max_depth {
         let Some(hit) = scene.intersect(&ray) else { break };
+        if let Some(tr) = scene.absorption(&hit, ray.o) {
+            beta *= tr;
+        }
         let mat = scene.material(hit.material);
         let le = mat.emitted(hit.front);
         if !le.is_black() {

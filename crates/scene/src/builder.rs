@@ -73,6 +73,12 @@ fn check_material(m: &Material) -> Result<(), String> {
             check_roughness(roughness)?;
         }
     }
+    for (sigma, side) in [(m.absorption.back, "absorption"), (m.absorption.front, "absorption in front")] {
+        check_rgb(sigma, side, None)?;
+        if !sigma.is_black() && !m.is_dielectric() {
+            return Err(format!("{side} {:?}: only a dielectric encloses a medium that absorbs", sigma.to_array()));
+        }
+    }
     check_rgb(m.emission, "emission", None)
 }
 
@@ -368,7 +374,9 @@ impl SceneBuilder {
         };
         let coincident = Coincident::find(&tris.positions, &tris.material, &mut self.materials, &mut self.names);
         let accel = Accel::build(&tris.positions, &spheres.iter().map(|s| s.sphere).collect::<Vec<_>>(), backend);
+        let absorbing = self.materials.iter().any(Material::absorbs);
         Ok(Scene {
+            absorbing,
             accel,
             triangles: tris,
             spheres,

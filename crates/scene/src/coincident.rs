@@ -13,7 +13,8 @@
 //! - if the other face is dielectric too, the hit is an interface between
 //!   the two media: a dielectric of index `n_this / n_other` relative to
 //!   this triangle's front (the other volume is in front of it), with no
-//!   tint; with equal indices it is invisible;
+//!   tint, absorbing behind it as this volume does and in front as the other
+//!   does; with equal indices it is invisible;
 //! - otherwise the hit is on the other surface (the floor), as if that face
 //!   had been reported first.
 
@@ -110,11 +111,15 @@ impl Coincident {
                     let id = MaterialId(materials.len() as u32);
                     // The interface keeps the ratio of the d-line indices and does
                     // not disperse: the ratio of two Cauchy laws is not one.
-                    materials.push(Material::new(MaterialKind::Dielectric {
-                        ior: ni / nj,
-                        tint: Rgb::WHITE,
-                        cauchy_b: 0.0,
-                    }));
+                    // Behind the face is this triangle's volume, in front the other's: each absorbs as it does.
+                    let absorption = caustic_materials::Absorption {
+                        back: materials[mi.0 as usize].absorption.back,
+                        front: materials[mj.0 as usize].absorption.back,
+                    };
+                    materials.push(Material {
+                        absorption,
+                        ..Material::new(MaterialKind::Dielectric { ior: ni / nj, tint: Rgb::WHITE, cauchy_b: 0.0 })
+                    });
                     names.push(format!("interface of {} and {}", names[mi.0 as usize], names[mj.0 as usize]));
                     interface_ids.push(((mi, mj), id));
                     id

@@ -16,6 +16,8 @@ pub struct SceneFeatures {
     pub glossy_materials: Vec<String>,
     /// Names of the glass materials whose index depends on the wavelength.
     pub dispersive_materials: Vec<String>,
+    /// Names of the glass materials whose inside absorbs (Beer-Lambert).
+    pub absorbing_materials: Vec<String>,
     pub camera_aperture: bool,
     pub triangles: usize,
     pub spheres: usize,
@@ -36,6 +38,9 @@ impl SceneFeatures {
             }
             if mat.is_dispersive() {
                 f.dispersive_materials.push(scene.material_names[m as usize].clone());
+            }
+            if mat.absorbs() {
+                f.absorbing_materials.push(scene.material_names[m as usize].clone());
             }
             f.has_emissive_surfaces |= mat.is_emissive();
         }
@@ -117,6 +122,11 @@ impl fmt::Display for SceneFeatures {
             writeln!(f, "glossy:          no")?;
         } else {
             writeln!(f, "glossy:          yes ({})", self.glossy_materials.join(", "))?;
+        }
+        if self.absorbing_materials.is_empty() {
+            writeln!(f, "absorbing glass: no")?;
+        } else {
+            writeln!(f, "absorbing glass: yes ({}, Beer-Lambert inside)", self.absorbing_materials.join(", "))?;
         }
         writeln!(f, "transport:       {}", self.transport_line())?;
         writeln!(f, "camera aperture: {}", if self.camera_aperture { "yes (depth of field)" } else { "no (pinhole)" })?;

@@ -9,7 +9,10 @@
 //!   and `TEXCOORD_0` are optional, and missing indices mean sequential ones.
 //! - Materials: `KHR_materials_transmission` > 0 is a dielectric with the
 //!   `KHR_materials_ior` IOR (default 1.5) tinted by `baseColorFactor`,
-//!   smooth at `roughnessFactor == 0` and rough (GGX) otherwise;
+//!   smooth at `roughnessFactor == 0` and rough (GGX) otherwise, absorbing
+//!   inside by `KHR_materials_volume`'s `attenuationColor` and
+//!   `attenuationDistance` (Beer-Lambert, sigma = -ln(colour) / distance; the
+//!   volume is the mesh's own, so `thicknessFactor` is not needed);
 //!   otherwise `metallicFactor >= 0.5` is a metal of reflectance
 //!   `baseColorFactor`: a perfect mirror at `roughnessFactor == 0`, a rough
 //!   conductor otherwise; everything else is Lambertian with albedo
@@ -608,6 +611,7 @@ impl MaterialTable {
                     kind: MaterialKind::Diffuse { reflectance: Rgb::WHITE },
                     emission: Rgb::BLACK,
                     two_sided: false,
+                    absorption: caustic_materials::Absorption::NONE,
                 };
                 b.add_material("glTF default material", m)?
             }
@@ -624,6 +628,7 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Res
     let base = Rgb::new(r, g, bl);
     let transmission = m.transmission().map_or(0.0, |t| t.transmission_factor());
     let (metallic, roughness) = (pbr.metallic_factor(), pbr.roughness_factor());
+    let mut absorption = caustic_materials::Absorption::NONE;
     let kind = if transmission > 0.0 {
         if transmission < 1.0 {
             b.warn(format!(
@@ -632,6 +637,21 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Res
         }
         let ior = m.ior().unwrap_or(1.5);
         let cauchy_b = dispersion(m).map_err(|e| b.error(format!("{what}: {e}")))?(ior);
+        if let Some(v) = m.volume() {
+            let (c, d) = (Rgb::from_array(v.attenuation_color()), v.attenuation_distance());
+            if !(c.is_finite() && c.min_component() >= 0.0 && c.max_component() <= 1.0) {
+                return Err(b.error(format!(
+                    "{what}: KHR_materials_volume attenuationColor {:?} must lie in [0, 1]",
+                    c.to_array()
+                )));
+            }
+            if d.is_nan() || d <= 0.0 {
+                return Err(
+                    b.error(format!("{what}: KHR_materials_volume attenuationDistance {d} must be a positive length"))
+                );
+            }
+            absorption.back = caustic_materials::Absorption::from_attenuation(c, d);
+        }
         if roughness == 0.0 {
             MaterialKind::Dielectric { ior, tint: base, cauchy_b }
         } else {
@@ -667,7 +687,7 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Res
         b.warn(format!("{what}: alphaMode BLEND is ignored; the surface is opaque"));
     }
     let emission = Rgb::from_array(m.emissive_factor()) * m.emissive_strength().unwrap_or(1.0);
-    Ok(Material { kind, emission, two_sided: m.double_sided() })
+    Ok(Material { kind, emission, two_sided: m.double_sided(), absorption })
 }
 
 fn add_light(

@@ -230,6 +230,9 @@ pub fn to_glb(scene: &Scene) -> Vec<u8> {
     if scene.materials.iter().any(|m| m.is_dispersive()) {
         used_ext.push("KHR_materials_dispersion");
     }
+    if scene.materials.iter().any(|m| m.is_dielectric() && !m.absorption.back.is_black()) {
+        used_ext.push("KHR_materials_volume");
+    }
     root["extensionsUsed"] = json!(used_ext);
 
     glb_container(&serde_json::to_vec(&root).expect("glTF JSON serialises"), &bin)
@@ -308,6 +311,13 @@ fn material_json(scene: &Scene, id: usize) -> Value {
             let abbe = caustic_materials::abbe_from_cauchy_b(ior, cauchy_b);
             v["extensions"]["KHR_materials_dispersion"] = json!({ "dispersion": 20.0 / abbe });
         }
+    }
+    let sigma = m.absorption.back;
+    if m.is_dielectric() && !sigma.is_black() {
+        // attenuationColor at the distance 1 / sigma_max, so the colour stays in [1 / e, 1].
+        let d = 1.0 / sigma.max_component();
+        let c = [(-sigma.r * d).exp(), (-sigma.g * d).exp(), (-sigma.b * d).exp()];
+        v["extensions"]["KHR_materials_volume"] = json!({ "attenuationColor": c, "attenuationDistance": d });
     }
     let (colour, strength) = normalise(m.emission);
     if strength > 0.0 {

@@ -422,5 +422,5 @@ fn convert_material(m: &tobj::Material, b: &mut SceneBuilder) -> Material {
     if m.diffuse_texture.is_some() {
         b.warn(format!("material `{}`: textures are not supported; map_Kd ignored, Kd alone is used", m.name));
     }
-    Material { kind, emission, two_sided: true }
+    Material { kind, emission, two_sided: true, absorption: caustic_materials::Absorption::NONE }
 }

@@ -1,7 +1,7 @@
 use crate::{Camera, Coincident, LightId, LightSet, SceneFeatures};
 use caustic_geometry::{Accel, Hit, Sphere};
 use caustic_materials::{Material, MaterialId};
-use caustic_math::{gamma, Ray, Vec2, Vec3};
+use caustic_math::{gamma, Ray, Rgb, Vec2, Vec3};
 
 /// Sentinel for "this primitive is not part of a light".
 pub const NO_LIGHT: u32 = u32::MAX;
@@ -63,6 +63,8 @@ pub struct Scene {
     pub warnings: Vec<String>,
     /// Where the scene came from (a path or "built-in default scene").
     pub source: String,
+    /// True when a material's medium absorbs ([`Scene::absorption`]); set when the scene is built.
+    pub absorbing: bool,
 }
 
 impl Scene {
@@ -77,6 +79,23 @@ impl Scene {
     pub fn intersect(&self, ray: &Ray) -> Option<SurfaceHit> {
         let hit = self.accel.intersect(ray)?;
         Some(self.surface_hit(ray, &hit))
+    }
+
+    /// The Beer-Lambert transmittance of the segment from `origin` that ended at `hit`, when it crossed an
+    /// absorbing medium: the medium behind the surface for a hit on its back face (inside glass), the one in front
+    /// for a hit on its front (on an interface between two volumes). `None` when nothing absorbed, and at once in a
+    /// scene without absorption, which pays one branch for it.
+    #[inline]
+    pub fn absorption(&self, hit: &SurfaceHit, origin: Vec3) -> Option<Rgb> {
+        if !self.absorbing {
+            return None;
+        }
+        let sigma = self.material(hit.material).absorption_before(hit.front);
+        if sigma.is_black() {
+            return None;
+        }
+        let d = (hit.p - origin).length();
+        Some(Rgb::new((-sigma.r * d).exp(), (-sigma.g * d).exp(), (-sigma.b * d).exp()))
     }
 
     /// True when something blocks `ray` before `ray.t_max`.

@@ -102,6 +102,11 @@ enum MaterialDesc {
         abbe: Option<f32>,
         /// Cauchy coefficient B in square micrometres, instead of `abbe`.
         cauchy_b: Option<f32>,
+        /// Beer-Lambert absorption of the volume inside, per unit of scene length and channel.
+        absorption: Option<Color>,
+        /// The same as glTF says it: the colour light keeps after `attenuation_distance` inside.
+        attenuation_color: Option<Color>,
+        attenuation_distance: Option<f32>,
     },
     Conductor {
         roughness: f32,
@@ -236,13 +241,40 @@ fn material(m: &MaterialDesc) -> Result<Material, String> {
             kind: MaterialKind::Diffuse { reflectance: reflectance.rgb() },
             emission: emission.map_or(Rgb::BLACK, Color::rgb),
             two_sided: *two_sided,
+            absorption: caustic_materials::Absorption::NONE,
         },
         MaterialDesc::Mirror { reflectance, emission } => Material {
             kind: MaterialKind::Mirror { reflectance: reflectance.map_or(Rgb::WHITE, Color::rgb) },
             emission: emission.map_or(Rgb::BLACK, Color::rgb),
             two_sided: true,
+            absorption: caustic_materials::Absorption::NONE,
         },
-        MaterialDesc::Dielectric { ior, tint, roughness, abbe, cauchy_b } => {
+        MaterialDesc::Dielectric {
+            ior,
+            tint,
+            roughness,
+            abbe,
+            cauchy_b,
+            absorption,
+            attenuation_color,
+            attenuation_distance,
+        } => {
+            let sigma = match (absorption, attenuation_color, attenuation_distance) {
+                (None, None, None) => Rgb::BLACK,
+                (Some(a), None, None) => a.rgb(),
+                (None, Some(c), Some(d)) => {
+                    let c = c.rgb();
+                    if !(c.is_finite() && c.min_component() >= 0.0 && c.max_component() <= 1.0) {
+                        return Err(format!("attenuation_color {:?} must lie in [0, 1]", c.to_array()));
+                    }
+                    if d.is_nan() || *d <= 0.0 {
+                        return Err(format!("attenuation_distance {d} must be a positive length (inf: no absorption)"));
+                    }
+                    caustic_materials::Absorption::from_attenuation(c, *d)
+                }
+                _ => return Err("give either `absorption`, or `attenuation_color` with `attenuation_distance`".into()),
+            };
+            let absorption = caustic_materials::Absorption { back: sigma, front: Rgb::BLACK };
             let tint = tint.map_or(Rgb::WHITE, Color::rgb);
             let cauchy_b = match (abbe, cauchy_b) {
                 (Some(_), Some(_)) => return Err("give at most one of `abbe` and `cauchy_b`".into()),
@@ -259,11 +291,12 @@ fn material(m: &MaterialDesc) -> Result<Material, String> {
             };
             // Any roughness but exactly 0 (NaN and negative values too) makes
             // the rough dielectric, whose validation rejects what is invalid.
-            if *roughness == 0.0 {
-                Material::new(MaterialKind::Dielectric { ior: *ior, tint, cauchy_b })
+            let kind = if *roughness == 0.0 {
+                MaterialKind::Dielectric { ior: *ior, tint, cauchy_b }
             } else {
-                Material::new(MaterialKind::RoughDielectric { ior: *ior, tint, roughness: *roughness, cauchy_b })
-            }
+                MaterialKind::RoughDielectric { ior: *ior, tint, roughness: *roughness, cauchy_b }
+            };
+            Material { absorption, ..Material::new(kind) }
         }
         MaterialDesc::Conductor { roughness, eta, k, reflectance, edge_tint } => {
             let (eta, k) = match (eta, k, reflectance) {

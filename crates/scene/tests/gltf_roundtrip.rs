@@ -76,3 +76,45 @@ fn every_scene_survives_a_round_trip_through_glb() {
     }
     std::fs::remove_dir_all(&tmp).ok();
 }
+
+#[test]
+fn absorbing_glass_survives_a_round_trip_through_glb_as_khr_materials_volume() {
+    let text = r#"
+[camera]
+position = [0.0, 0.0, 4.0]
+look_at = [0.0, 0.0, 0.0]
+[materials.tinted]
+type = "dielectric"
+ior = 1.5
+absorption = [0.2, 0.7, 15.0]
+[materials.floor]
+type = "diffuse"
+reflectance = 0.5
+[[shapes]]
+type = "sphere"
+material = "tinted"
+[[shapes]]
+type = "quad"
+material = "floor"
+scale = 5.0
+translate = [0.0, 0.0, -1.0]
+[[lights]]
+type = "point"
+position = [0.0, 0.0, 2.5]
+intensity = 10.0
+"#;
+    let path = std::path::Path::new("tinted.toml");
+    let a = caustic_scene::load_toml_str(text, path, std::path::Path::new("."), &LoadOptions::default()).unwrap();
+    let tmp = std::env::temp_dir().join(format!("caustic-roundtrip-volume-{}.glb", std::process::id()));
+    caustic_scene::write_glb(&a, &tmp).unwrap();
+    let bytes = std::fs::read(&tmp).unwrap();
+    assert!(String::from_utf8_lossy(&bytes).contains("KHR_materials_volume"));
+    let b = load(&tmp, &LoadOptions::default()).unwrap();
+    std::fs::remove_file(&tmp).ok();
+    assert!(b.absorbing);
+    let glass = b.materials.iter().find(|m| m.is_dielectric()).expect("the glass");
+    let got = glass.absorption.back.to_array();
+    for (g, w) in got.iter().zip([0.2f32, 0.7, 15.0]) {
+        assert!((g - w).abs() <= 1e-5 * w, "absorption {got:?}, want [0.2, 0.7, 15]");
+    }
+}

@@ -171,7 +171,7 @@ fn trace_row(scene: &Scene, s: &EyeSettings, y: u32, out: &mut MeasurementPoints
 fn trace_branch(
     scene: &Scene,
     s: &EyeSettings,
-    b: Branch,
+    mut b: Branch,
     (pixel, sample): (u32, u16),
     rng: &mut PathRng,
     stack: &mut Vec<Branch>,
@@ -180,6 +180,9 @@ fn trace_branch(
     stats: &mut EyePassStats,
 ) {
     let Some(hit) = scene.intersect(&b.ray) else { return };
+    if let Some(tr) = scene.absorption(&hit, b.ray.o) {
+        b.beta *= tr;
+    }
     let mat = scene.material(hit.material);
     let distance = b.distance + hit.t;
     let le = mat.emitted(hit.front);

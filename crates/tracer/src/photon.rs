@@ -169,6 +169,10 @@ fn trace_photon<C: Carrier>(
     };
     for depth in 0..s.max_depth {
         let Some(hit) = scene.intersect(&ray) else { return };
+        if let Some(tr) = scene.absorption(&hit, ray.o) {
+            let w = flux.weight(tr);
+            *flux.rgb_mut() *= w;
+        }
         let sh = Shading::with_carrier(scene, &hit, ray.d, &mut flux, &mut rng);
         let wi = -ray.d;
         if let Bsdf::Diffuse(d) = sh.bsdf {

@@ -79,6 +79,10 @@ fn trace_path<C: Carrier>(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32,
     for depth in 0..s.max_depth {
         let Some(hit) = scene.intersect(&ray) else { break };
         distance += hit.t;
+        if let Some(tr) = scene.absorption(&hit, ray.o) {
+            let w = beta.weight(tr);
+            *beta.rgb_mut() *= w;
+        }
         let mat = scene.material(hit.material);
         let le = mat.emitted(hit.front);
         if !le.is_black() {
