@@ -697,6 +697,89 @@ fn bdpt_sees_the_plane_lit_through_the_glass_around_a_point_light() {
     assert_blocks_match(&pick(&got), &pick_exact, "bdpt through glass");
 }
 
+/// A glass ball of radius 0.3 whose centre is 0.5625 above the floor, under a point light 2.25 above the centre:
+/// the ball, a lens of focal length n r / (2 (n - 1)) = 0.45 about its centre, images the light onto the floor
+/// (1 / 0.45 - 1 / 2.25 = 1 / 0.5625), a caustic in the middle of the ball's shadow. The camera looks at it from
+/// the side, under the ball.
+const CAUSTIC_BALL: &str = r#"
+[camera]
+position = [0.0, -2.0, 1.2]
+look_at = [0.0, 0.0, 0.0]
+fov = 20.0
+resolution = [32, 32]
+
+[materials.floor]
+type = "diffuse"
+reflectance = 0.5
+
+[materials.glass]
+type = "dielectric"
+ior = 1.5
+
+[[shapes]]
+type = "quad"
+material = "floor"
+scale = 100.0
+
+[[shapes]]
+type = "sphere"
+material = "glass"
+segments = 192
+scale = 0.3
+translate = [0.0, 0.0, 0.5625]
+
+[[lights]]
+type = "point"
+position = [0.0, 0.0, 2.8125]
+intensity = 10.0
+"#;
+
+#[test]
+fn bdpt_vcm_and_mlt_render_the_caustic_of_a_glass_ball_that_pt_cannot() {
+    // The 8 x 8 pixels around the image's centre see the floor inside the ball's shadow (it reaches 0.37 from the
+    // axis; these pixels 0.1 across and 0.2 along the view), lit there by the caustic (L S S D E paths, which a
+    // path tracer cannot sample from a point light) and by light the lit floor sends through the ball (L D S S D
+    // E, which it can). The patch's mean over 16 renders of each of bdpt, vcm and mlt must match ppm's (the mean
+    // of 4 renders of 3 million photons; its blur stays inside the dark shadow, so the patch keeps its energy)
+    // within 4.5 combined standard errors, and be several times pt's, which lacks the caustic.
+    let s = scene(CAUSTIC_BALL);
+    let patch = |img: &caustic_render::Image| region_stats(img, 12, 12, 20, 20, |_, _, p| p.average() as f64).0;
+    let mean_se = |v: &[f64]| {
+        let n = v.len() as f64;
+        let m = v.iter().sum::<f64>() / n;
+        (m, (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt())
+    };
+    let run = |integrator, passes, seed, pm| {
+        let options = caustic_render::RenderOptions {
+            integrator,
+            passes: Some(passes),
+            seed,
+            photon_mapping: pm,
+            ..Default::default()
+        };
+        caustic_render::render(&s, &options, &mut caustic_render::Silent, &Default::default()).unwrap().image
+    };
+    let ppm: Vec<f64> = (0..4).map(|k| patch(&run(Integrator::Ppm, 30, 10 + k, ppm_settings()))).collect();
+    let ppm = mean_se(&ppm);
+    let pt = patch(&run(Integrator::Pt, 256, 1, PhotonMappingSettings::default()));
+    assert!(ppm.0 > 4.0 * pt, "the caustic is missing: ppm {} against pt {pt}", ppm.0);
+    for (integrator, passes) in [(Integrator::Bdpt, 64), (Integrator::Vcm, 64), (Integrator::Mlt, 256)] {
+        let v: Vec<f64> =
+            (0..16).map(|k| patch(&run(integrator, passes, 100 + k, PhotonMappingSettings::default()))).collect();
+        let got = mean_se(&v);
+        let z = (got.0 - ppm.0).abs() / (got.1 * got.1 + ppm.1 * ppm.1).sqrt();
+        assert!(
+            z < 4.5,
+            "{}: {} +- {} against ppm {} +- {} (z {z:.2}; pt {pt})",
+            integrator.name(),
+            got.0,
+            got.1,
+            ppm.0,
+            ppm.1
+        );
+    }
+}
+
 #[test]
 fn bdpt_vcm_and_mlt_white_furnace_with_glass_and_mirror_inside() {
     for (integrator, passes) in [(Integrator::Bdpt, 2), (Integrator::Vcm, 2), (Integrator::Mlt, 16)] {

@@ -62,7 +62,7 @@ pub fn run(args: &[String]) -> Result<()> {
     let mut args = args.to_vec();
     let all = take_flag(&mut args, "--all");
     let methods: Vec<String> = take_value(&mut args, "--methods")?
-        .unwrap_or_else(|| "ppm,pppm,pm,pt".into())
+        .unwrap_or_else(|| "ppm,sppm,pppm,pm,pt,bdpt,vcm,mlt".into())
         .split(',')
         .map(|s| s.trim().to_string())
         .collect();

@@ -34,7 +34,7 @@ tasks:
           [--calibrate] [--seeds N] [--markdown FILE]
   converge SCENE... | --all       error against time for each method
   converge --radius-sweep ...     ppm at equal time over initial radii
-          [--methods ppm,sppm,pppm,pm,pt] [--seconds T] [--photons N]
+          [--methods ppm,sppm,pppm,pm,pt,bdpt,vcm,mlt] [--seconds T] [--photons N]
           [--out DIR] [--report FILE]
   errors SCENE... | --all         estimated against measured error, per pass;
           [--methods ppm,sppm,pppm,pt] [--seconds T] [--targets 0.01,0.003]
