@@ -255,7 +255,7 @@ fn every_bdpt_strategy_alone_estimates_the_paths_of_its_length() {
 
 #[test]
 fn vcm_agrees_with_bdpt_where_both_converge() {
-    // On cornell-area bdpt converges (its error at 20 s is 0.0039, `docs/convergence-bdpt.md`); vcm adds merging,
+    // On cornell-area bdpt converges (its error at 60 s is 0.0019, `docs/convergence.md`); vcm adds merging,
     // whose bias at this radius is below the noise of this budget. Tolerance as for bdpt against pt.
     let scene = cornell(32);
     let bdpt = caustic_tests::block_means_over_renders(&scene, Integrator::Bdpt, 16, 4, 3000, 8);
