@@ -377,6 +377,7 @@ impl SceneBuilder {
         let absorbing = self.materials.iter().any(Material::absorbs);
         Ok(Scene {
             absorbing,
+            extensions: Vec::new(),
             accel,
             triangles: tris,
             spheres,

@@ -18,6 +18,8 @@ pub struct SceneFeatures {
     pub dispersive_materials: Vec<String>,
     /// Names of the glass materials whose inside absorbs (Beer-Lambert).
     pub absorbing_materials: Vec<String>,
+    /// The file's format extensions, each with whether it was read.
+    pub extensions: Vec<(String, bool)>,
     pub camera_aperture: bool,
     pub triangles: usize,
     pub spheres: usize,
@@ -55,6 +57,7 @@ impl SceneFeatures {
             f.light_kinds.insert(name);
             f.has_delta_light |= delta;
         }
+        f.extensions = scene.extensions.clone();
         f.camera_aperture = scene.camera.aperture_radius > 0.0;
         f.triangles = scene.triangles.positions.len();
         f.spheres = scene.spheres.len();
@@ -127,6 +130,17 @@ impl fmt::Display for SceneFeatures {
             writeln!(f, "absorbing glass: no")?;
         } else {
             writeln!(f, "absorbing glass: yes ({}, Beer-Lambert inside)", self.absorbing_materials.join(", "))?;
+        }
+        if !self.extensions.is_empty() {
+            let list = |read: bool| {
+                let v: Vec<&str> = self.extensions.iter().filter(|e| e.1 == read).map(|e| e.0.as_str()).collect();
+                if v.is_empty() {
+                    "none".to_string()
+                } else {
+                    v.join(", ")
+                }
+            };
+            writeln!(f, "extensions:      read: {}; ignored (see the warnings): {}", list(true), list(false))?;
         }
         writeln!(f, "transport:       {}", self.transport_line())?;
         writeln!(f, "camera aperture: {}", if self.camera_aperture { "yes (depth of field)" } else { "no (pinhole)" })?;

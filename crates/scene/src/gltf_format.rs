@@ -71,14 +71,32 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
     // document (see `gltf_check`), then checked here, then validated.
     let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(&bytes).map_err(invalid)?;
     check_references(document.as_json()).map_err(|e| err(format!("not a valid glTF 2.0 file: {e}")))?;
-    let document = Document::from_json(document.into_json()).map_err(invalid)?;
+    let mut root = document.into_json();
+    // A required extension is one a reader must understand: the ones rendered approximately are taken off the
+    // list (the validation would refuse them), with the warning of `check_extensions`; any other is an error.
+    let mut kept = Vec::new();
+    for name in std::mem::take(&mut root.extensions_required) {
+        if APPROXIMATED_EXTENSIONS.iter().any(|(n, _)| *n == name) {
+            continue;
+        }
+        if !READ_EXTENSIONS.contains(&name.as_str()) {
+            return Err(err(format!(
+                "the file requires the extension {name}, which Caustic cannot read (it reads {})",
+                READ_EXTENSIONS.join(", ")
+            )));
+        }
+        kept.push(name);
+    }
+    root.extensions_required = kept;
+    let document = Document::from_json(root).map_err(invalid)?;
     let version = &document.as_json().asset.version;
     if !version.starts_with("2.") && version != "2" {
         return Err(err(format!("glTF version {version} is not supported: only glTF 2.x files can be loaded")));
     }
+    let mut b = SceneBuilder::new(path);
+    let extensions = check_extensions(&document, &mut b);
     let buffers = load_buffers(&document, path, blob).map_err(err)?;
 
-    let mut b = SceneBuilder::new(path);
     let instances = walk_scene(&document, &mut b).map_err(err)?;
 
     let nodes: Vec<gltf::Node> = document.nodes().collect();
@@ -129,7 +147,51 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
             }
         }
     }
-    b.build(options.accel)
+    let mut scene = b.build(options.accel)?;
+    scene.extensions = extensions;
+    Ok(scene)
+}
+
+/// The glTF extensions the loader reads.
+const READ_EXTENSIONS: [&str; 6] = [
+    "KHR_lights_punctual",
+    "KHR_materials_transmission",
+    "KHR_materials_ior",
+    "KHR_materials_emissive_strength",
+    "KHR_materials_volume",
+    "KHR_materials_dispersion",
+];
+
+/// Extensions the loader knows but does not render, and what it renders instead.
+const APPROXIMATED_EXTENSIONS: [(&str, &str); 9] = [
+    ("KHR_materials_specular", "specularFactor and specularColorFactor are ignored: glass reflects by the Fresnel law of its index, and diffuse surfaces have no specular layer"),
+    ("KHR_materials_clearcoat", "the clear coat is ignored: the base material is rendered alone"),
+    ("KHR_materials_sheen", "the sheen is ignored: the base material is rendered alone"),
+    ("KHR_materials_iridescence", "the iridescence is ignored: the base material is rendered alone"),
+    ("KHR_materials_anisotropy", "the anisotropy is ignored: rough materials are isotropic at their roughnessFactor"),
+    ("KHR_materials_unlit", "unlit materials are rendered as lit diffuse surfaces of their baseColorFactor"),
+    ("KHR_materials_variants", "each primitive's default material is used"),
+    ("KHR_texture_transform", "textures are not supported, so their transforms are ignored with them"),
+    ("KHR_materials_pbrSpecularGlossiness", "the specular-glossiness parameters are ignored: the metallic-roughness ones (or their defaults) are used"),
+];
+
+/// Reports, once per file, every extension the file uses: read, approximated (a warning saying what is rendered
+/// instead) or unknown (a warning). Returns each extension's name and whether it was read. (A required extension
+/// the loader cannot render even approximately was refused before.)
+fn check_extensions(document: &Document, b: &mut SceneBuilder) -> Vec<(String, bool)> {
+    let mut out = Vec::new();
+    for name in document.extensions_used() {
+        let read = READ_EXTENSIONS.contains(&name);
+        out.push((name.to_string(), read));
+        if read {
+            continue;
+        }
+        match APPROXIMATED_EXTENSIONS.iter().find(|(n, _)| *n == name) {
+            Some((_, what)) => b.warn(format!("extension {name}: {what}")),
+            None => b.warn(format!("extension {name} is not known to Caustic and is ignored")),
+        }
+    }
+    out
 }
 
 /// Rejects GLB headers the parser cannot handle safely: it subtracts the

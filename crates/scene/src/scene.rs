@@ -65,6 +65,9 @@ pub struct Scene {
     pub source: String,
     /// True when a material's medium absorbs ([`Scene::absorption`]); set when the scene is built.
     pub absorbing: bool,
+    /// The format extensions the file used (glTF's `extensionsUsed`), each with whether it was read; those not
+    /// read have a warning saying what was done instead.
+    pub extensions: Vec<(String, bool)>,
 }
 
 impl Scene {

@@ -905,3 +905,59 @@ fn khr_materials_dispersion_is_read_written_and_validated() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn every_extension_used_is_read_or_reported_once_and_an_unreadable_required_one_is_an_error() {
+    let dir = temp_dir("gltf", "extensions");
+    let path = dir.join("extensions.gltf");
+    minimal(|d| {
+        let glass = d.material(json!({
+            "name": "green glass",
+            "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "roughnessFactor": 0.0},
+            "extensions": {
+                "KHR_materials_transmission": {"transmissionFactor": 1.0},
+                "KHR_materials_volume": {"attenuationColor": [0.5, 0.8, 1.0], "attenuationDistance": 0.25},
+                "KHR_materials_specular": {"specularFactor": 0.5},
+                "KHR_materials_clearcoat": {"clearcoatFactor": 1.0}
+            }
+        }));
+        let (p, i) = cube();
+        let m = d.mesh(&p, &i, Some(glass));
+        d.root(json!({"mesh": m, "translation": [0.0, 0.0, -3.0]}));
+    })
+    .write_gltf(&path);
+    let mut doc: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let used = doc["extensionsUsed"].as_array_mut().unwrap();
+    for e in ["KHR_materials_volume", "KHR_materials_specular", "KHR_materials_clearcoat", "EXT_made_up"] {
+        used.push(json!(e));
+    }
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
+    // Read: the volume's absorption, -ln(colour) / distance per channel.
+    let glass = scene.materials.iter().find(|m| m.is_dielectric()).expect("the glass");
+    let want = [0.5f32, 0.8, 1.0].map(|c| -c.ln() / 0.25);
+    for (g, w) in glass.absorption.back.to_array().iter().zip(want) {
+        assert!((g - w).abs() <= 1e-5 * (1.0 + w), "absorption {:?}, want {want:?}", glass.absorption.back);
+    }
+    assert!(scene.extensions.contains(&("KHR_materials_volume".to_string(), true)), "{:?}", scene.extensions);
+    // Reported once each, saying what is rendered instead.
+    for (name, what) in [
+        ("KHR_materials_specular", "Fresnel"),
+        ("KHR_materials_clearcoat", "base material"),
+        ("EXT_made_up", "not known"),
+    ] {
+        let n = scene.warnings.iter().filter(|w| w.contains(name)).count();
+        assert_eq!(n, 1, "{name}: {:?}", scene.warnings);
+        assert!(scene.warnings.iter().any(|w| w.contains(name) && w.contains(what)), "{:?}", scene.warnings);
+        assert!(scene.extensions.contains(&(name.to_string(), false)));
+    }
+    let info = caustic_scene::SceneFeatures::of(&scene).to_string();
+    assert!(info.contains("absorbing glass: yes (green glass"), "{info}");
+    assert!(info.contains("KHR_materials_volume") && info.contains("EXT_made_up"), "{info}");
+    // A required extension that cannot be read is an error naming it and the file.
+    doc["extensionsRequired"] = json!(["EXT_made_up"]);
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let e = load_err(&path);
+    assert!(e.contains("requires the extension EXT_made_up"), "{e}");
+    let _ = std::fs::remove_dir_all(dir);
+}
