@@ -267,6 +267,11 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
         }
         a.first_pass = start;
         a.passes = Some(PassesArg { start: None, end: end - start });
+        if a.checkpoint.is_none() && resume.is_none() {
+            eprintln!(
+                "warning: --passes {start}..{end} without --checkpoint writes only this slice's image, which `caustic merge` cannot join to others; add --checkpoint PART.ckpt to keep the slice's sums"
+            );
+        }
     }
     let accel = a.accel.parse().map_err(input_error)?;
     let load = LoadOptions { light_units: a.light_units.into(), accel };

@@ -302,3 +302,14 @@ fn slices_merge_to_the_image_of_one_render_in_any_order_and_grouping() {
     let o = caustic().arg("merge").arg(&p).arg("-o").arg(tmp("ppm-merged.exr")).output().unwrap();
     assert_input_error(&o, "cannot be merged");
 }
+
+#[test]
+fn a_slice_without_a_checkpoint_warns_that_it_cannot_be_merged() {
+    let out = tmp("slice-alone.exr");
+    let o = run(caustic().args(small("pt")).args(["--passes", "1..3", "-o"]).arg(&out));
+    assert!(out.exists());
+    assert!(stderr(&o).contains("without --checkpoint"), "{}", stderr(&o));
+    let ck = tmp("slice-kept.ckpt");
+    let o = run(caustic().args(small("pt")).args(["--passes", "1..3", "-o"]).arg(&out).arg("--checkpoint").arg(&ck));
+    assert!(!stderr(&o).contains("without --checkpoint"), "{}", stderr(&o));
+}

@@ -118,7 +118,11 @@ impl fmt::Display for SceneFeatures {
         writeln!(
             f,
             "delta lights:    {}",
-            if self.has_delta_light { "yes (only photon mapping renders their caustics)" } else { "no" }
+            if self.has_delta_light {
+                "yes (pt cannot render their caustics; photon mapping, bdpt, vcm and mlt can, and only photon mapping and vcm those seen through glass or in a mirror)"
+            } else {
+                "no"
+            }
         )?;
         writeln!(f, "specular:        {}", if self.has_specular { "yes (mirror or glass)" } else { "no" })?;
         if self.glossy_materials.is_empty() {
