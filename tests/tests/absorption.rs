@@ -24,10 +24,9 @@ fn glass(absorption: &str) -> String {
     format!("[materials.glass]\ntype = \"dielectric\"\nior = {IOR:?}\n{absorption}\n")
 }
 
-/// A camera looking straight down, through a slab [-3, 3]^2 x [0.5, 1.5] of `glass`, at an emitting quad of
-/// radiance 1 at z = 0 that reflects nothing; a narrow field of view keeps every ray within 1.5 degrees of normal
-/// incidence.
-fn lamp_under_slab(glass: &str) -> caustic_scene::Scene {
+/// A camera looking straight down, through a slab [-3, 3]^2 x [0.5, 1.5] of `glass`, at what `below` adds (TOML
+/// tables); a narrow field of view keeps every ray within 1.5 degrees of normal incidence.
+fn slab_scene(glass: &str, below: &str) -> caustic_scene::Scene {
     scene(&format!(
         r#"
 [camera]
@@ -37,6 +36,20 @@ fov = 3.0
 resolution = [16, 16]
 
 {glass}
+[[shapes]]
+type = "cuboid"
+material = "glass"
+scale = [3.0, 3.0, 0.5]
+translate = [0.0, 0.0, 1.0]
+{below}"#
+    ))
+}
+
+/// [`slab_scene`] over an emitting quad of radiance 1 at z = 0 that reflects nothing.
+fn lamp_under_slab(glass: &str) -> caustic_scene::Scene {
+    slab_scene(
+        glass,
+        r#"
 [materials.lamp]
 type = "diffuse"
 reflectance = 0.0
@@ -44,17 +57,11 @@ emission = [1.0, 1.0, 1.0]
 two_sided = false
 
 [[shapes]]
-type = "cuboid"
-material = "glass"
-scale = [3.0, 3.0, 0.5]
-translate = [0.0, 0.0, 1.0]
-
-[[shapes]]
 type = "quad"
 material = "lamp"
 scale = 4.0
-"#
-    ))
+"#,
+    )
 }
 
 fn render(scene: &caustic_scene::Scene, integrator: Integrator, passes: u64, pm: PhotonMappingSettings) -> Image {
@@ -131,24 +138,12 @@ fn photons_through_tinted_glass_light_the_floor_dimmed_by_beer_lambert() {
     // follow the same paths and the ratio is nearly free of noise; its tolerance allows for the paths inside the
     // gather radius that cross the slab up to 2 degrees from the normal (0.1%).
     let slab = |glass: &str| {
-        scene(&format!(
+        slab_scene(
+            glass,
             r#"
-[camera]
-position = [0.0, 0.0, 4.0]
-look_at = [0.0, 0.0, 0.0]
-fov = 3.0
-resolution = [16, 16]
-
-{glass}
 [materials.floor]
 type = "diffuse"
 reflectance = 0.5
-
-[[shapes]]
-type = "cuboid"
-material = "glass"
-scale = [3.0, 3.0, 0.5]
-translate = [0.0, 0.0, 1.0]
 
 [[shapes]]
 type = "quad"
@@ -159,8 +154,8 @@ scale = 4.0
 type = "point"
 position = [0.0, 0.0, 2.5]
 intensity = 10.0
-"#
-        ))
+"#,
+        )
     };
     let tinted = slab(&glass(&format!("absorption = [{:?}, {:?}, {:?}]", SIGMA[0], SIGMA[1], SIGMA[2])));
     let clear = slab(&glass(""));

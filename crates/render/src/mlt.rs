@@ -298,6 +298,12 @@ pub(crate) struct MltRender<'a> {
     seed: u64,
     max_segments: u32,
     boot: Option<Bootstrap>,
+    counts: Counts,
+}
+
+/// What a render has counted so far.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+struct Counts {
     /// The normalisation's estimate: the luminance summed over every uniform state drawn (bootstrap states and
     /// large steps' proposals) and their number.
     y_sum: f64,
@@ -327,12 +333,7 @@ impl<'a> MltRender<'a> {
             seed: options.seed,
             max_segments: options.max_depth.saturating_add(1),
             boot: None,
-            y_sum: 0.0,
-            y_count: 0,
-            steps: 0,
-            accepted: 0,
-            passes: 0,
-            nonfinite: 0,
+            counts: Counts::default(),
         }
     }
 
@@ -396,10 +397,10 @@ impl<'a> MltRender<'a> {
             prior
         };
         let (second, nf2) = self.bootstrap_stage(&lengths, 1, n);
-        self.nonfinite += nf1 + nf2;
+        self.counts.nonfinite += nf1 + nf2;
         let ys: Vec<f64> = second.iter().map(|&(_, y)| y as f64).collect();
-        self.y_sum = first.iter().map(|&(_, y)| y as f64).sum::<f64>() + ys.iter().sum::<f64>();
-        self.y_count = 2 * n;
+        self.counts.y_sum = first.iter().map(|&(_, y)| y as f64).sum::<f64>() + ys.iter().sum::<f64>();
+        self.counts.y_count = 2 * n;
         let total: f64 = ys.iter().sum();
         let chains = if total > 0.0 {
             // Systematic resampling: chain c starts from the state where (c + u) / C of the luminance is reached.
@@ -477,12 +478,7 @@ fn run_chain(eval: &Evaluator, chain: &mut Chain, rng: &mut PathRng, steps: u64,
 struct MltState<'a> {
     sum: Cow<'a, [[ExactSum; 3]]>,
     boot: Option<Cow<'a, Bootstrap>>,
-    y_sum: f64,
-    y_count: u64,
-    steps: u64,
-    accepted: u64,
-    passes: u64,
-    nonfinite: u64,
+    counts: Counts,
 }
 
 impl crate::Progressive for MltRender<'_> {
@@ -515,38 +511,38 @@ impl crate::Progressive for MltRender<'_> {
                 s[1].add(v.g as f64);
                 s[2].add(v.b as f64);
             }
-            self.y_sum += y_large;
-            self.y_count += large;
-            self.accepted += accepted;
-            self.nonfinite += nonfinite;
+            self.counts.y_sum += y_large;
+            self.counts.y_count += large;
+            self.counts.accepted += accepted;
+            self.counts.nonfinite += nonfinite;
         }
         let pass_steps = steps * boot.chains.len() as u64;
-        self.steps += pass_steps;
+        self.counts.steps += pass_steps;
         self.boot = Some(boot);
-        self.passes += 1;
+        self.counts.passes += 1;
         crate::PassWork { paths: work + pass_steps, photons: 0 }
     }
 
     /// The deposits times b / M.
     fn image(&self) -> crate::Image {
-        let b = if self.y_count > 0 { self.y_sum / self.y_count as f64 } else { 0.0 };
-        if b <= 0.0 || self.steps == 0 {
+        let b = if self.counts.y_count > 0 { self.counts.y_sum / self.counts.y_count as f64 } else { 0.0 };
+        if b <= 0.0 || self.counts.steps == 0 {
             return crate::Image::new(self.film.width, self.film.height);
         }
-        self.film.to_image(self.steps as f64 / b)
+        self.film.to_image(self.counts.steps as f64 / b)
     }
 
     fn finish_stats(&self, stats: &mut crate::RenderStats) {
-        stats.nonfinite_samples = self.nonfinite;
-        stats.extra.insert("mutations".into(), self.steps.into());
-        let rate = if self.steps > 0 { self.accepted as f64 / self.steps as f64 } else { 0.0 };
+        stats.nonfinite_samples = self.counts.nonfinite;
+        stats.extra.insert("mutations".into(), self.counts.steps.into());
+        let rate = if self.counts.steps > 0 { self.counts.accepted as f64 / self.counts.steps as f64 } else { 0.0 };
         stats.extra.insert("acceptance_rate".into(), rate.into());
         if let Some(boot) = &self.boot {
             stats.extra.insert("chains".into(), (boot.chains.len() as u64).into());
         }
         stats.extra.insert("bootstrap_states".into(), (2 * bootstrap_states(self.pixels())).into());
-        if self.y_count > 0 {
-            stats.extra.insert("normalisation".into(), (self.y_sum / self.y_count as f64).into());
+        if self.counts.y_count > 0 {
+            stats.extra.insert("normalisation".into(), (self.counts.y_sum / self.counts.y_count as f64).into());
         }
     }
 
@@ -558,12 +554,7 @@ impl crate::Progressive for MltRender<'_> {
         let state = MltState {
             sum: Cow::Borrowed(&self.film.sum),
             boot: self.boot.as_ref().map(Cow::Borrowed),
-            y_sum: self.y_sum,
-            y_count: self.y_count,
-            steps: self.steps,
-            accepted: self.accepted,
-            passes: self.passes,
-            nonfinite: self.nonfinite,
+            counts: self.counts,
         };
         crate::checkpoint::encode(out, &state)
     }
@@ -575,8 +566,7 @@ impl crate::Progressive for MltRender<'_> {
         }
         self.film.sum = s.sum.into_owned();
         self.boot = s.boot.map(Cow::into_owned);
-        (self.y_sum, self.y_count, self.steps, self.accepted, self.passes, self.nonfinite) =
-            (s.y_sum, s.y_count, s.steps, s.accepted, s.passes, s.nonfinite);
+        self.counts = s.counts;
         Ok(())
     }
 }
