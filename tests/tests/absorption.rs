@@ -26,8 +26,8 @@ fn glass(absorption: &str) -> String {
 
 /// A camera looking straight down, through a slab [-3, 3]^2 x [0.5, 1.5] of `glass`, at what `below` adds (TOML
 /// tables); a narrow field of view keeps every ray within 1.5 degrees of normal incidence.
-fn slab_scene(glass: &str, below: &str) -> caustic_scene::Scene {
-    scene(&format!(
+fn slab_toml(glass: &str, below: &str) -> String {
+    format!(
         r#"
 [camera]
 position = [0.0, 0.0, 4.0]
@@ -42,8 +42,29 @@ material = "glass"
 scale = [3.0, 3.0, 0.5]
 translate = [0.0, 0.0, 1.0]
 {below}"#
-    ))
+    )
 }
+
+fn slab_scene(glass: &str, below: &str) -> caustic_scene::Scene {
+    scene(&slab_toml(glass, below))
+}
+
+/// A diffuse floor at z = 0 under a point light 2.5 above it.
+const FLOOR_UNDER_LIGHT: &str = r#"
+[materials.floor]
+type = "diffuse"
+reflectance = 0.5
+
+[[shapes]]
+type = "quad"
+material = "floor"
+scale = 4.0
+
+[[lights]]
+type = "point"
+position = [0.0, 0.0, 2.5]
+intensity = 10.0
+"#;
 
 /// [`slab_scene`] over an emitting quad of radiance 1 at z = 0 that reflects nothing.
 fn lamp_under_slab(glass: &str) -> caustic_scene::Scene {
@@ -109,7 +130,7 @@ fn the_camera_sees_a_lamp_through_tinted_glass_dimmed_by_beer_lambert() {
 #[test]
 fn glass_given_by_attenuation_colour_and_distance_absorbs_as_its_coefficients_say() {
     // glTF's parametrisation: after `attenuation_distance` light keeps `attenuation_color`, so the coefficients
-    // are -ln(colour) / distance; the same slab must render the same image.
+    // are -ln(colour) / distance: both ways of writing the same glass must give the same coefficients.
     let d = 0.8f64;
     let colour = SIGMA.map(|s| (-s * d).exp());
     let a = lamp_under_slab(&glass(&format!("absorption = [{:?}, {:?}, {:?}]", SIGMA[0], SIGMA[1], SIGMA[2])));
@@ -133,30 +154,11 @@ fn photons_through_tinted_glass_light_the_floor_dimmed_by_beer_lambert() {
     // A point light above the slab, a diffuse floor under it, seen from above through the slab: the floor right
     // below the light receives the slab's transmittance of what it would receive through clear glass, and the
     // camera sees that through the slab once more, so the image is the transmittance squared of the clear one's.
-    // The two renders share their seed, and
-    // absorption only scales a photon's flux (Russian roulette looks at each bounce's weight), so their photons
-    // follow the same paths and the ratio is nearly free of noise; its tolerance allows for the paths inside the
-    // gather radius that cross the slab up to 2 degrees from the normal (0.1%).
-    let slab = |glass: &str| {
-        slab_scene(
-            glass,
-            r#"
-[materials.floor]
-type = "diffuse"
-reflectance = 0.5
-
-[[shapes]]
-type = "quad"
-material = "floor"
-scale = 4.0
-
-[[lights]]
-type = "point"
-position = [0.0, 0.0, 2.5]
-intensity = 10.0
-"#,
-        )
-    };
+    // The two renders share their seed, and absorption only scales a photon's flux (Russian roulette looks at each
+    // bounce's weight), so their photons follow the same paths and the ratio is nearly free of noise; its
+    // tolerance allows for the paths inside the gather radius that cross the slab up to 2 degrees from the normal
+    // (0.1%).
+    let slab = |glass: &str| slab_scene(glass, FLOOR_UNDER_LIGHT);
     let tinted = slab(&glass(&format!("absorption = [{:?}, {:?}, {:?}]", SIGMA[0], SIGMA[1], SIGMA[2])));
     let clear = slab(&glass(""));
     let pm = PhotonMappingSettings { photons_per_pass: 200_000, spp: 1, ..Default::default() };
@@ -171,21 +173,6 @@ intensity = 10.0
 
 #[test]
 fn malformed_absorption_is_refused_with_a_clear_error() {
-    let text = r#"
-[camera]
-position = [0.0, 0.0, 4.0]
-look_at = [0.0, 0.0, 0.0]
-[materials.floor]
-type = "diffuse"
-reflectance = 0.5
-[[shapes]]
-type = "quad"
-material = "floor"
-[[lights]]
-type = "point"
-position = [0.0, 0.0, 2.5]
-intensity = 10.0
-"#;
     let bad = [
         ("absorption = [0.1, -0.2, 0.3]", "negative"),
         ("attenuation_color = [0.5, 0.5, 1.5]\nattenuation_distance = 1.0", "[0, 1]"),
@@ -194,7 +181,7 @@ intensity = 10.0
         ("absorption = [0.1, 0.1, 0.1]\nattenuation_distance = 1.0", "either"),
     ];
     for (extra, what) in bad {
-        let t = format!("{text}{}", glass(extra)) + "[[shapes]]\ntype = \"sphere\"\nmaterial = \"glass\"\n";
+        let t = slab_toml(&glass(extra), FLOOR_UNDER_LIGHT);
         let path = std::path::Path::new("scene.toml");
         let e = caustic_scene::load_toml_str(&t, path, std::path::Path::new("."), &Default::default())
             .err()

@@ -149,10 +149,11 @@ impl Sampler for Stream<'_> {
     }
 }
 
-/// What a state contributes: to which pixel, how much (already divided by the probabilities of its choices), and
-/// the luminance the chains follow.
+/// What a state contributes: the path length it picked, to which pixel, how much (already divided by the
+/// probabilities of its choices), and the luminance the chains follow (zero for a state that contributes nothing).
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 struct Contribution {
+    length: u32,
     pixel: u32,
     value: [f32; 3],
     y: f32,
@@ -231,6 +232,7 @@ impl Evaluator<'_> {
         let strategies = if k == 1 { 1 } else { k + 1 };
         let s = ((u_strategy * strategies as f32) as u32).min(strategies - 1);
         let t = k + 1 - s;
+        let nothing = Contribution { length: k, ..Contribution::default() };
         let work = PathWork {
             light_segments: s.saturating_sub(1),
             camera_segments: t.saturating_sub(1),
@@ -248,7 +250,7 @@ impl Evaluator<'_> {
         let (pixel, value) = if t == 1 {
             match scratch.splats.first() {
                 Some(&(pixel, c)) => (pixel, c),
-                None => return Contribution::default(),
+                None => return nothing,
             }
         } else {
             let mut camera = Stream { samples, rng, stream: CAMERA, next: 0 };
@@ -258,18 +260,17 @@ impl Evaluator<'_> {
             let (x, y) = ((film.x as u32).min(w - 1), (film.y as u32).min(h - 1));
             (y * w + x, l)
         };
-        let v = [value.r as f64 * scale, value.g as f64 * scale, value.b as f64 * scale];
-        let value = [v[0] as f32, v[1] as f32, v[2] as f32];
+        let value = [value.r, value.g, value.b].map(|c| (c as f64 * scale) as f32);
         let rgb = Rgb::new(value[0], value[1], value[2]);
-        if !rgb.is_valid() || v.iter().any(|x| !x.is_finite()) {
+        if !rgb.is_valid() {
             *nonfinite += 1;
-            return Contribution::default();
+            return nothing;
         }
         let y = rgb.luminance();
-        if y <= 0.0 || !y.is_finite() {
-            return Contribution::default();
+        if !(y > 0.0 && y.is_finite()) {
+            return nothing;
         }
-        Contribution { pixel, value, y }
+        Contribution { length: k, pixel, value, y }
     }
 }
 
@@ -280,7 +281,7 @@ struct Chain {
     current: Contribution,
 }
 
-/// What the bootstrap found: the chains, the length distribution, and the luminance sums of its states.
+/// What the bootstrap found: the chains and the length distribution.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct Bootstrap {
     chains: Vec<Chain>,
@@ -363,8 +364,7 @@ impl<'a> MltRender<'a> {
                 let mut samples = PrimarySamples::fresh();
                 let mut nonfinite = 0;
                 let c = eval.evaluate(&mut samples, &mut rng, scratch, &mut nonfinite);
-                let k = lengths.pick(samples.x.get(CHOICE).map_or(0.0, |c| c.value)).0;
-                ((k, c.y), nonfinite)
+                ((c.length, c.y), nonfinite)
             })
             .collect();
         let nonfinite = out.iter().map(|o| o.1).sum();
@@ -454,12 +454,13 @@ fn run_chain(eval: &Evaluator, chain: &mut Chain, rng: &mut PathRng, steps: u64,
             y_large += proposal.y as f64;
             large += 1;
         }
+        // A chain starts from a state of positive luminance and never accepts one of zero.
         let cur = chain.current;
-        let a = if cur.y > 0.0 { (proposal.y / cur.y).min(1.0) } else { 1.0 };
+        let a = (proposal.y / cur.y).min(1.0);
         if a > 0.0 {
             deposits.push((proposal.pixel, proposal.rgb() * (a / proposal.y)));
         }
-        if a < 1.0 && cur.y > 0.0 {
+        if a < 1.0 {
             deposits.push((cur.pixel, cur.rgb() * ((1.0 - a) / cur.y)));
         }
         if rng.next_1d() < a {
