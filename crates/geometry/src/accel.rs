@@ -72,6 +72,26 @@ pub struct Hit {
     pub b2: f32,
 }
 
+/// An any-hit filter: which triangle hits a query accepts, from the
+/// triangle's id and barycentrics `(b1, b2)`.
+pub trait HitFilter {
+    /// False only for [`KeepAll`], whose queries skip the filter entirely.
+    const FILTERS: bool = true;
+    fn keep(&self, prim: u32, b1: f32, b2: f32) -> bool;
+}
+
+/// The filter of plain queries: every hit counts.
+#[derive(Clone, Copy, Debug)]
+pub struct KeepAll;
+
+impl HitFilter for KeepAll {
+    const FILTERS: bool = false;
+    #[inline]
+    fn keep(&self, _: u32, _: f32, _: f32) -> bool {
+        true
+    }
+}
+
 /// Closest-hit and occlusion queries over triangles and analytic spheres.
 ///
 /// Triangles live in the structure of the chosen backend. Spheres are few
@@ -141,13 +161,25 @@ impl Accel {
     /// The closest hit along `ray` with `0 < t < ray.t_max`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        self.intersect_filtered(ray, &KeepAll)
+    }
+
+    /// The closest hit along `ray` that `keep(prim, b1, b2)` accepts: an
+    /// any-hit filter, asked about every triangle the ray crosses nearer than
+    /// the nearest one accepted so far, and given the triangle's id and
+    /// barycentrics (surfaces cut away by an alpha mask are refused).
+    /// Spheres are always kept.
+    #[inline]
+    pub fn intersect_filtered<F: HitFilter>(&self, ray: &Ray, keep: &F) -> Option<Hit> {
         let mut best = match &self.triangles {
             Triangles::None => None,
-            Triangles::Cwbvh(t) => t.intersect(ray),
-            Triangles::Bvh2(t) => t.intersect(ray),
+            Triangles::Cwbvh(t) => t.intersect(ray, keep),
+            Triangles::Bvh2(t) => t.intersect(ray, keep),
             #[cfg(feature = "embree")]
             Triangles::Embree(e) => {
-                e.intersect(ray.o, ray.d, ray.t_max).map(|(prim, t, b1, b2)| Hit { prim, t, b1, b2 })
+                let f = |p, b1, b2| keep.keep(p, b1, b2);
+                let filter = F::FILTERS.then_some(&f as &dyn Fn(u32, f32, f32) -> bool);
+                e.intersect(ray.o, ray.d, ray.t_max, filter).map(|(prim, t, b1, b2)| Hit { prim, t, b1, b2 })
             }
         };
         let mut t_max = best.map_or(ray.t_max, |h| h.t);
@@ -163,15 +195,25 @@ impl Accel {
     /// True when anything lies along `ray` with `0 < t < ray.t_max`.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
+        self.occluded_filtered(ray, &KeepAll)
+    }
+
+    /// True when a sphere, or a triangle that `keep(prim, b1, b2)` accepts,
+    /// lies along `ray` with `0 < t < ray.t_max` (see [`Accel::intersect_filtered`]).
+    #[inline]
+    pub fn occluded_filtered<F: HitFilter>(&self, ray: &Ray, keep: &F) -> bool {
         if self.spheres.iter().any(|s| s.intersect(ray).is_some()) {
             return true;
         }
         match &self.triangles {
             Triangles::None => false,
-            Triangles::Cwbvh(t) => t.occluded(ray),
-            Triangles::Bvh2(t) => t.occluded(ray),
+            Triangles::Cwbvh(t) => t.occluded(ray, keep),
+            Triangles::Bvh2(t) => t.occluded(ray, keep),
             #[cfg(feature = "embree")]
-            Triangles::Embree(e) => e.occluded(ray.o, ray.d, ray.t_max),
+            Triangles::Embree(e) => {
+                let f = |p, b1, b2| keep.keep(p, b1, b2);
+                e.occluded(ray.o, ray.d, ray.t_max, F::FILTERS.then_some(&f as &dyn Fn(u32, f32, f32) -> bool))
+            }
         }
     }
 }
@@ -248,11 +290,12 @@ impl<B: ObvhsTree + Send> ObvhsTriangles<B> {
     }
 
     #[inline]
-    fn intersect(&self, ray: &Ray) -> Option<Hit> {
+    fn intersect<F: HitFilter>(&self, ray: &Ray, keep: &F) -> Option<Hit> {
         let k = self.dir_scale;
         let mut rh = obvhs::ray::RayHit::none();
         let mut bary = (0.0f32, 0.0f32);
         let tris = &self.leaf_tris;
+        let ids = &self.leaf_to_prim;
         // Triangles are intersected with the caller's unit-direction ray;
         // distances cross to and from the traversal's units by the exact
         // power-of-two factor k.
@@ -260,11 +303,11 @@ impl<B: ObvhsTree + Send> ObvhsTriangles<B> {
         self.bvh.ray_traverse(self.traversal_ray(ray), &mut rh, |r, id| {
             let [p0, e1, e2] = tris[id];
             match intersect_triangle_edges(o, d, r.tmax * k, p0, e1, e2) {
-                Some(h) => {
+                Some(h) if keep.keep(ids[id], h.b1, h.b2) => {
                     bary = (h.b1, h.b2);
                     h.t / k
                 }
-                None => f32::INFINITY,
+                _ => f32::INFINITY,
             }
         });
         let t = rh.t * k;
@@ -277,13 +320,17 @@ impl<B: ObvhsTree + Send> ObvhsTriangles<B> {
     }
 
     #[inline]
-    fn occluded(&self, ray: &Ray) -> bool {
+    fn occluded<F: HitFilter>(&self, ray: &Ray, keep: &F) -> bool {
         let k = self.dir_scale;
         let tris = &self.leaf_tris;
+        let ids = &self.leaf_to_prim;
         let (o, d) = (Vec3A::from(ray.o), Vec3A::from(ray.d));
         !self.bvh.ray_traverse_miss(self.traversal_ray(ray), |r, id| {
             let [p0, e1, e2] = tris[id];
-            intersect_triangle_edges(o, d, r.tmax * k, p0, e1, e2).map_or(f32::INFINITY, |h| h.t / k)
+            match intersect_triangle_edges(o, d, r.tmax * k, p0, e1, e2) {
+                Some(h) if keep.keep(ids[id], h.b1, h.b2) => h.t / k,
+                _ => f32::INFINITY,
+            }
         })
     }
 
@@ -454,6 +501,47 @@ mod tests {
                 }
                 assert!(hits > 400, "{backend:?}: {hits} hits");
             }
+        }
+    }
+
+    /// A filter that refuses every third triangle and the half of every
+    /// other triangle where b1 > b2: every backend finds, for intersection
+    /// and occlusion alike, what brute force finds among the hits kept.
+    #[test]
+    fn filtered_queries_agree_with_brute_force() {
+        struct Cut;
+        impl HitFilter for Cut {
+            fn keep(&self, prim: u32, b1: f32, b2: f32) -> bool {
+                prim % 3 != 0 && b1 <= b2
+            }
+        }
+        let (tris, spheres) = test_scene(1.0);
+        for &backend in AccelBackend::AVAILABLE {
+            let accel = Accel::build(&tris, &spheres, backend);
+            let (mut hits, mut cut) = (0, 0);
+            for ray in random_rays(3000, 1.0) {
+                let mut brute: Option<(u32, f32)> = None;
+                let mut any = false;
+                for (i, t) in tris.iter().enumerate() {
+                    if let Some(h) = crate::triangle::intersect_triangle_ray(&ray, *t) {
+                        any = true;
+                        if Cut.keep(i as u32, h.b1, h.b2) && brute.is_none_or(|b| h.t < b.1) {
+                            brute = Some((i as u32, h.t));
+                        }
+                    }
+                }
+                if let Some(t) = spheres[0].intersect(&ray) {
+                    if brute.is_none_or(|b| t < b.1) {
+                        brute = Some((tris.len() as u32, t));
+                    }
+                }
+                let got = accel.intersect_filtered(&ray, &Cut);
+                assert_eq!(got.map(|h| h.prim), brute.map(|b| b.0), "{backend:?}");
+                assert_eq!(accel.occluded_filtered(&ray, &Cut), brute.is_some(), "{backend:?}");
+                hits += brute.is_some() as u32;
+                cut += (any && brute.is_none()) as u32;
+            }
+            assert!(hits > 100 && cut > 20, "{backend:?}: {hits} hits, {cut} rays through cut triangles only");
         }
     }
 

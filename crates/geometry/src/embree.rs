@@ -16,6 +16,11 @@
 //! built with `RTC_SCENE_FLAG_ROBUST`, which keeps Embree from the faster but
 //! less accurate box and triangle tests, so that the two backends agree on
 //! grazing rays and edges.
+//!
+//! An any-hit filter (alpha-masked surfaces) is passed with each query in
+//! its arguments (`RTC_SCENE_FLAG_FILTER_FUNCTION_IN_ARGUMENTS`), through a
+//! query context that carries the caller's closure; queries without one pass
+//! no arguments and pay nothing for it.
 
 // Calling a C library is unsafe by nature. This module is the one place in
 // the workspace allowed to do it, besides the CLI's one call of mallopt; each unsafe block says what it relies on.
@@ -67,7 +72,7 @@ impl EmbreeBvh {
             assert_eq!(major, 4, "the Embree library is version {major}, not 4");
             let scene = sys::rtcNewScene(device);
             assert!(!scene.is_null(), "Embree could not create a scene: {:?}", sys::rtcGetDeviceError(device));
-            sys::rtcSetSceneFlags(scene, sys::RTCSceneFlags::ROBUST);
+            sys::rtcSetSceneFlags(scene, sys::RTCSceneFlags::ROBUST | sys::RTCSceneFlags::FILTER_FUNCTION_IN_ARGUMENTS);
             sys::rtcSetSceneBuildQuality(scene, sys::RTCBuildQuality::MEDIUM);
             if n > 0 {
                 let geometry = sys::rtcNewGeometry(device, sys::RTCGeometryType::TRIANGLE);
@@ -114,28 +119,104 @@ impl EmbreeBvh {
         }
     }
 
-    /// The closest triangle along `o + t d` with `0 < t < t_max`: its id,
+    /// The closest triangle along `o + t d` with `0 < t < t_max` that
+    /// `keep(prim, b1, b2)` accepts (every one without a filter): its id,
     /// distance and barycentrics `(b1, b2)`, the weights of its second and
     /// third vertices, which is what Embree's `(u, v)` are.
     #[inline]
-    pub(crate) fn intersect(&self, o: Vec3, d: Vec3, t_max: f32) -> Option<(u32, f32, f32, f32)> {
+    pub(crate) fn intersect(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_max: f32,
+        keep: Option<&dyn Fn(u32, f32, f32) -> bool>,
+    ) -> Option<(u32, f32, f32, f32)> {
         let ray = query_ray(o, d, t_max)?;
         let mut rh = RayHit { inner: sys::RTCRayHit { ray, hit: sys::RTCHit::default() }, _spare: [0; 16] };
-        // SAFETY: the scene is committed; `rh` is 16-byte aligned and large
-        // enough for the hit record of any Embree 4 (see `RayHit`).
-        unsafe { sys::rtcIntersect1(self.scene, &mut rh.inner, ptr::null_mut()) };
+        match keep {
+            // SAFETY: the scene is committed; `rh` is 16-byte aligned and large
+            // enough for the hit record of any Embree 4 (see `RayHit`).
+            None => unsafe { sys::rtcIntersect1(self.scene, &mut rh.inner, ptr::null_mut()) },
+            Some(keep) => {
+                let mut context = FilterContext { base: query_context(), keep };
+                let mut args = sys::RTCIntersectArguments {
+                    flags: sys::RTCRayQueryFlags::INVOKE_ARGUMENT_FILTER,
+                    feature_mask: sys::RTCFeatureFlags::RTC_FEATURE_FLAG_ALL,
+                    context: &mut context.base,
+                    filter: Some(any_hit_filter),
+                    intersect: None,
+                };
+                // SAFETY: as above; `context` outlives the call and starts
+                // with the `RTCRayQueryContext` Embree hands to the filter.
+                unsafe { sys::rtcIntersect1(self.scene, &mut rh.inner, &mut args) }
+            }
+        }
         let h = rh.inner.hit;
         (h.geomID != sys::RTC_INVALID_GEOMETRY_ID).then_some((h.primID, rh.inner.ray.tfar, h.u, h.v))
     }
 
-    /// True when a triangle lies along `o + t d` with `0 < t < t_max`.
+    /// True when a triangle that `keep` accepts (any, without a filter) lies
+    /// along `o + t d` with `0 < t < t_max`.
     #[inline]
-    pub(crate) fn occluded(&self, o: Vec3, d: Vec3, t_max: f32) -> bool {
+    pub(crate) fn occluded(&self, o: Vec3, d: Vec3, t_max: f32, keep: Option<&dyn Fn(u32, f32, f32) -> bool>) -> bool {
         let Some(mut ray) = query_ray(o, d, t_max) else { return false };
-        // SAFETY: the scene is committed and `ray` is a valid, aligned RTCRay,
-        // which `rtcOccluded1` only writes `tfar` of.
-        unsafe { sys::rtcOccluded1(self.scene, &mut ray, ptr::null_mut()) };
+        match keep {
+            // SAFETY: the scene is committed and `ray` is a valid, aligned
+            // RTCRay, which `rtcOccluded1` only writes `tfar` of.
+            None => unsafe { sys::rtcOccluded1(self.scene, &mut ray, ptr::null_mut()) },
+            Some(keep) => {
+                let mut context = FilterContext { base: query_context(), keep };
+                let mut args = sys::RTCOccludedArguments {
+                    flags: sys::RTCRayQueryFlags::INVOKE_ARGUMENT_FILTER,
+                    feature_mask: sys::RTCFeatureFlags::RTC_FEATURE_FLAG_ALL,
+                    context: &mut context.base,
+                    filter: Some(any_hit_filter),
+                    occluded: None,
+                };
+                // SAFETY: as above, with `context` as in `intersect`.
+                unsafe { sys::rtcOccluded1(self.scene, &mut ray, &mut args) }
+            }
+        }
         ray.tfar == f32::NEG_INFINITY
+    }
+}
+
+/// A query context that carries the any-hit filter to [`any_hit_filter`].
+/// Embree passes the pointer it was given back to the filter, so the
+/// closure can ride behind the context it expects.
+#[repr(C)]
+struct FilterContext<'a> {
+    base: sys::RTCRayQueryContext,
+    keep: &'a dyn Fn(u32, f32, f32) -> bool,
+}
+
+/// What `rtcInitRayQueryContext`, an inline function of the C header, sets.
+fn query_context() -> sys::RTCRayQueryContext {
+    sys::RTCRayQueryContext { instID: [sys::RTC_INVALID_GEOMETRY_ID] }
+}
+
+/// Embree's argument filter: refuses each candidate hit that the context's
+/// closure does not keep, by clearing its `valid` flag.
+unsafe extern "C" fn any_hit_filter(args: *const sys::RTCFilterFunctionNArguments) {
+    // SAFETY: Embree passes `N` valid flags and an `RTCHitN` of `N` hits in
+    // its structure-of-arrays layout (Ng_x, Ng_y, Ng_z, u, v, primID, ... each
+    // `N` wide), and the context it was given, which is a `FilterContext`.
+    unsafe {
+        let a = &*args;
+        let context = &*(a.context as *const FilterContext);
+        let n = a.N as usize;
+        let hit = a.hit as *const f32;
+        for i in 0..n {
+            let valid = a.valid.add(i);
+            if *valid == 0 {
+                continue;
+            }
+            let (u, v) = (*hit.add(3 * n + i), *hit.add(4 * n + i));
+            let prim = *(hit as *const u32).add(5 * n + i);
+            if !(context.keep)(prim, u, v) {
+                *valid = 0;
+            }
+        }
     }
 }
 

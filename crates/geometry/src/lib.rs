@@ -12,7 +12,7 @@ pub mod procedural;
 mod sphere;
 mod triangle;
 
-pub use accel::{Accel, AccelBackend, Hit};
+pub use accel::{Accel, AccelBackend, Hit, HitFilter, KeepAll};
 pub use mesh::Mesh;
 pub use sphere::Sphere;
 pub use triangle::{intersect_triangle, intersect_triangle_edges, intersect_triangle_ray, TriangleHit};

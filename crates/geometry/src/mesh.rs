@@ -1,13 +1,18 @@
-use caustic_math::{Mat3, Mat4, Vec2, Vec3};
+use caustic_math::{Mat3, Mat4, Vec2, Vec3, Vec4};
 
 /// An indexed triangle mesh. Faces wind counter-clockwise seen from their
 /// front side, so the geometric normal `(p1 - p0) x (p2 - p0)` points out of
-/// the front. `normals` and `uvs` are either empty or one per position.
+/// the front. `normals`, `uvs` (texture coordinates, set 0), `uvs1` (set 1)
+/// and `tangents` are each either empty or one per position. A tangent is
+/// glTF's: a unit vector along increasing u in `xyz` and in `w` the sign
+/// (+1 or -1) of the bitangent `w (n x t)`, which points along increasing v.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Mesh {
     pub positions: Vec<Vec3>,
     pub normals: Vec<Vec3>,
     pub uvs: Vec<Vec2>,
+    pub uvs1: Vec<Vec2>,
+    pub tangents: Vec<Vec4>,
     pub indices: Vec<[u32; 3]>,
 }
 
@@ -47,7 +52,14 @@ impl Mesh {
         for n in &mut self.normals {
             *n = (normal_matrix * *n).normalize_or_zero();
         }
-        if linear.determinant() < 0.0 {
+        // A tangent is a direction on the surface and moves with it; a
+        // mirror reverses the handedness of (t, b, n), which the sign keeps.
+        let mirrored = linear.determinant() < 0.0;
+        for t in &mut self.tangents {
+            let w = if mirrored { -t.w } else { t.w };
+            *t = (linear * t.truncate()).normalize_or_zero().extend(w);
+        }
+        if mirrored {
             for t in &mut self.indices {
                 t.swap(1, 2);
             }
@@ -61,6 +73,10 @@ impl Mesh {
         }
         for n in &mut self.normals {
             *n = -*n;
+        }
+        // The bitangent w (n x t) keeps pointing along v with n reversed.
+        for t in &mut self.tangents {
+            t.w = -t.w;
         }
     }
 
@@ -85,25 +101,33 @@ impl Mesh {
         if !self.uvs.is_empty() && self.uvs.len() != self.positions.len() {
             self.uvs.clear();
         }
+        if !self.uvs1.is_empty() && self.uvs1.len() != self.positions.len() {
+            self.uvs1.clear();
+        }
+        if !self.tangents.is_empty() && self.tangents.len() != self.positions.len() {
+            self.tangents.clear();
+        }
         before - self.indices.len()
     }
 
     /// Appends another mesh.
+    /// Appends another mesh. A per-vertex attribute survives only when
+    /// both meshes have it (or this one is empty).
     pub fn append(&mut self, other: &Mesh) {
         let base = self.positions.len() as u32;
-        let had_normals = !self.normals.is_empty() || self.positions.is_empty();
-        let had_uvs = !self.uvs.is_empty() || self.positions.is_empty();
+        let empty = self.positions.is_empty();
+        fn extend<T: Copy>(mine: &mut Vec<T>, theirs: &[T], empty: bool) {
+            if (empty || !mine.is_empty()) && !theirs.is_empty() {
+                mine.extend_from_slice(theirs);
+            } else {
+                mine.clear();
+            }
+        }
         self.positions.extend_from_slice(&other.positions);
-        if had_normals && !other.normals.is_empty() {
-            self.normals.extend_from_slice(&other.normals);
-        } else {
-            self.normals.clear();
-        }
-        if had_uvs && !other.uvs.is_empty() {
-            self.uvs.extend_from_slice(&other.uvs);
-        } else {
-            self.uvs.clear();
-        }
+        extend(&mut self.normals, &other.normals, empty);
+        extend(&mut self.uvs, &other.uvs, empty);
+        extend(&mut self.uvs1, &other.uvs1, empty);
+        extend(&mut self.tangents, &other.tangents, empty);
         self.indices.extend(other.indices.iter().map(|t| t.map(|i| i + base)));
     }
 

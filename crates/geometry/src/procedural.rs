@@ -71,7 +71,9 @@ pub fn cuboid() -> Mesh {
     m
 }
 
-/// The square `[-1, 1]^2` at z = 0 facing +z.
+/// The square `[-1, 1]^2` at z = 0 facing +z. Its texture coordinates put
+/// an image upright on it seen from the front with +y up: (0, 0), the
+/// image's top-left corner as in glTF, at (-1, 1).
 pub fn quad() -> Mesh {
     Mesh {
         positions: vec![
@@ -81,8 +83,9 @@ pub fn quad() -> Mesh {
             Vec3::new(-1.0, 1.0, 0.0),
         ],
         normals: vec![Vec3::Z; 4],
-        uvs: vec![Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0), Vec2::new(0.0, 1.0)],
+        uvs: vec![Vec2::new(0.0, 1.0), Vec2::new(1.0, 1.0), Vec2::new(1.0, 0.0), Vec2::new(0.0, 0.0)],
         indices: vec![[0, 1, 2], [0, 2, 3]],
+        ..Default::default()
     }
 }
 

@@ -470,7 +470,7 @@ mod tests {
         // other vertex indices of the same positions); the last is the first
         // seen from the other side.
         let indices = vec![[0, 1, 2], [1, 2, 0], [4, 2, 3], [0, 2, 1]];
-        let mut mesh = Mesh { positions, normals: vec![], uvs: vec![], indices };
+        let mut mesh = Mesh { positions, indices, ..Default::default() };
         assert_eq!(remove_duplicate_triangles(&mut mesh), 2);
         assert_eq!(mesh.indices, vec![[0, 1, 2], [0, 2, 1]]);
     }

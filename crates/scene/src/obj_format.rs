@@ -390,7 +390,7 @@ fn model_mesh(model: &tobj::Model, warn: &mut dyn FnMut(String)) -> Option<Mesh>
         warn(format!("object `{}`: only some vertices have texture coordinates; ignored", model.name));
         uvs.clear();
     }
-    Some(Mesh { positions, normals, uvs, indices })
+    Some(Mesh { positions, normals, uvs, indices, ..Default::default() })
 }
 
 /// An RGB colour from an MTL parameter tobj did not interpret: one number
