@@ -274,7 +274,7 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
         }
     }
     let accel = a.accel.parse().map_err(input_error)?;
-    let load = LoadOptions { light_units: a.light_units.into(), accel };
+    let load = LoadOptions { light_units: a.light_units.into(), accel, ..Default::default() };
     let mut scene = load_scene(a.scene.as_deref(), &load)?;
     if let Some((w, h)) = a.resolution {
         scene.camera.width = w;

@@ -483,7 +483,7 @@ impl<'a> PathWork<'a> {
             d_vcm /= mis(cos_in);
             d_vc /= mis(cos_in);
             d_vm /= mis(cos_in);
-            let le = scene.material(hit.material).emitted(hit.front);
+            let le = scene.material_at(&hit).emitted(hit.front);
             if let Some(weighted) = self.counts(0, depth + 1).filter(|_| !le.is_black()) {
                 let w = if weighted { self.emitter_weight(&hit, ray, depth, d_vcm, d_vc) } else { 1.0 };
                 l += beta * le * w;

@@ -92,7 +92,7 @@ pub fn radiance<S: Sampler>(scene: &Scene, mut ray: Ray, settings: &PtSettings, 
         if let Some(tr) = scene.absorption(&hit, ray.o) {
             beta *= tr;
         }
-        let mat = scene.material(hit.material);
+        let mat = scene.material_at(&hit);
         let le = mat.emitted(hit.front);
         if !le.is_black() {
             let w = match hit.light {

@@ -1,11 +1,18 @@
+use crate::light::EmissionMap;
+use crate::texture::{AlphaMode, Image, MaterialTextures, TextureRef, Textures, NO_TEXTURE};
 use crate::{
     Camera, Coincident, EmitterTriangle, Light, LightSet, Scene, SceneError, SphereShape, Triangles, NO_LIGHT,
 };
 use caustic_geometry::{Accel, AccelBackend, Mesh, Sphere};
 use caustic_materials::{Material, MaterialId, MaterialKind};
-use caustic_math::{Rgb, Vec2, Vec3};
+use caustic_math::{Rgb, Vec2, Vec3, Vec4};
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::Arc;
+
+/// Decoded texels a scene may hold by default, in bytes (see
+/// [`SceneBuilder::set_texture_budget`]).
+pub const DEFAULT_TEXTURE_BUDGET: usize = 1 << 30;
 
 /// Collects materials, meshes, lights and a camera from a loader, validates
 /// them and builds the [`Scene`]. Every loader goes through it, so every
@@ -21,6 +28,9 @@ pub struct SceneBuilder {
     lights: Vec<(Light, String)>,
     camera: Option<Camera>,
     warnings: Vec<String>,
+    images: Vec<Image>,
+    textures: Vec<Option<MaterialTextures>>,
+    texture_budget: usize,
 }
 
 /// The default resolution when a scene names none.
@@ -128,7 +138,90 @@ impl SceneBuilder {
             lights: Vec::new(),
             camera: None,
             warnings: Vec::new(),
+            images: Vec::new(),
+            textures: Vec::new(),
+            texture_budget: DEFAULT_TEXTURE_BUDGET,
         }
+    }
+
+    /// Adds a decoded image and returns its index for [`TextureRef`]s.
+    pub fn add_image(&mut self, image: Image) -> u32 {
+        self.images.push(image);
+        self.images.len() as u32 - 1
+    }
+
+    /// Bytes of the images added so far.
+    pub fn image_bytes(&self) -> usize {
+        self.images.iter().map(Image::bytes).sum()
+    }
+
+    /// The decoded texels the scene may hold. Past it, the largest images are
+    /// halved (with a warning naming them) until the textures fit.
+    pub fn set_texture_budget(&mut self, bytes: usize) {
+        self.texture_budget = bytes;
+    }
+
+    /// Gives material `m` its textures, after checking that they refer to
+    /// images that exist and that their factors are finite.
+    pub fn set_textures(&mut self, m: MaterialId, t: MaterialTextures) -> Result<(), SceneError> {
+        let name = self.names.get(m.0 as usize).cloned().unwrap_or_default();
+        let refs = [t.base_color, t.metallic_roughness, t.emissive, t.normal, t.transmission];
+        for r in refs.iter().flatten() {
+            if r.image as usize >= self.images.len() {
+                return Err(self.error(format!(
+                    "material `{name}`: texture refers to image {} of {}",
+                    r.image,
+                    self.images.len()
+                )));
+            }
+            if !r.transform.iter().all(|v| v.is_finite()) {
+                return Err(self.error(format!("material `{name}`: texture transform {:?} is not finite", r.transform)));
+            }
+        }
+        if !t.normal_scale.is_finite() || !(0.0..=1.0).contains(&t.alpha_factor) {
+            return Err(self.error(format!(
+                "material `{name}`: normal scale {} must be finite and alpha {} in [0, 1]",
+                t.normal_scale, t.alpha_factor
+            )));
+        }
+        if let AlphaMode::Mask { cutoff } = t.alpha {
+            if !cutoff.is_finite() {
+                return Err(self.error(format!("material `{name}`: alphaCutoff {cutoff} is not a finite number")));
+            }
+        }
+        if self.textures.len() <= m.0 as usize {
+            self.textures.resize(m.0 as usize + 1, None);
+        }
+        self.textures[m.0 as usize] = Some(t);
+        Ok(())
+    }
+
+    /// Halves the largest images until the textures fit the budget.
+    fn fit_texture_budget(&mut self) {
+        let before = self.image_bytes();
+        if before <= self.texture_budget {
+            return;
+        }
+        while self.image_bytes() > self.texture_budget {
+            let Some((i, _)) =
+                self.images.iter().enumerate().filter(|(_, im)| im.texels.len() > 1).max_by_key(|(_, im)| im.bytes())
+            else {
+                break;
+            };
+            self.images[i] = self.images[i].halved();
+        }
+        let reduced: Vec<String> = self
+            .images
+            .iter()
+            .filter(|im| im.reduced > 0)
+            .map(|im| format!("{} to {}x{}", im.name, im.width, im.height))
+            .collect();
+        self.warn(format!(
+            "the textures take {:.0} MB decoded, more than the budget of {:.0} MB (`--texture-memory`): reduced {}",
+            before as f64 / 1e6,
+            self.texture_budget as f64 / 1e6,
+            reduced.join(", ")
+        ));
     }
 
     pub(crate) fn error(&self, message: impl Into<String>) -> SceneError {
@@ -314,11 +407,27 @@ impl SceneBuilder {
         }
         let camera = self.camera.unwrap();
         let bounds = self.bounds().unwrap_or((Vec3::ZERO, Vec3::ZERO));
-        let mut lights = LightSet { scene_center: 0.5 * (bounds.0 + bounds.1), ..Default::default() };
+        self.fit_texture_budget();
+        self.textures.resize(self.materials.len(), None);
+        let textures = Arc::new(Textures::new(std::mem::take(&mut self.images), std::mem::take(&mut self.textures)));
+        let mut lights =
+            LightSet { scene_center: 0.5 * (bounds.0 + bounds.1), textures: textures.clone(), ..Default::default() };
         lights.scene_radius = (0.5 * (bounds.1 - bounds.0).length()).max(1e-6);
         let mut tris = Triangles::default();
-        for (mesh, material, what) in &self.meshes {
+        let any_uvs1 = self.meshes.iter().any(|(m, _, _)| !m.uvs1.is_empty());
+        let normal_mapped =
+            (0..self.materials.len() as u32).any(|m| textures.of(m).is_some_and(|t| t.normal.is_some()));
+        let meshes = std::mem::take(&mut self.meshes);
+        for (mesh, material, what) in &meshes {
             let mat = &self.materials[material.0 as usize];
+            let mat_textures = textures.of(material.0);
+            let corner = |set: &[Vec2], i: usize| {
+                if set.is_empty() {
+                    [Vec2::ZERO; 3]
+                } else {
+                    mesh.indices[i].map(|j| set[j as usize])
+                }
+            };
             let light_id = if mat.is_emissive() {
                 let first = lights.emitters.len() as u32;
                 let mut area = 0.0f64;
@@ -327,7 +436,12 @@ impl SceneBuilder {
                     let a = mesh.triangle_area(i);
                     area += a as f64;
                     let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize();
-                    lights.emitters.push(EmitterTriangle { p, n, area: a });
+                    lights.emitters.push(EmitterTriangle {
+                        p,
+                        n,
+                        area: a,
+                        uv: [corner(&mesh.uvs, i), corner(&mesh.uvs1, i)],
+                    });
                 }
                 if !(area > 0.0 && area.is_finite()) {
                     return Err(self.error(format!("{what}: zero-area light")));
@@ -339,10 +453,25 @@ impl SceneBuilder {
                 }
                 *lights.emitter_cdf.last_mut().unwrap() = 1.0;
                 let count = mesh.triangle_count() as u32;
-                lights.lights.push(Light::Area { first, count, radiance: mat.emission, area: area as f32 });
+                let texture = match mat_textures.and_then(|t| t.emissive) {
+                    Some(t) => {
+                        let emitters = &lights.emitters[first as usize..];
+                        let mean = mean_over_triangles(&textures, &t, emitters);
+                        lights.emission_maps.push(EmissionMap { texture: t, mean });
+                        lights.emission_maps.len() as u32 - 1
+                    }
+                    None => NO_TEXTURE,
+                };
+                lights.lights.push(Light::Area { first, count, radiance: mat.emission, area: area as f32, texture });
                 lights.lights.len() as u32 - 1
             } else {
                 NO_LIGHT
+            };
+            let tangents = if normal_mapped {
+                let wanted = mat_textures.is_some_and(|t| t.normal.is_some());
+                corner_tangents(mesh, wanted, what, &mut self.warnings)
+            } else {
+                Vec::new()
             };
             for i in 0..mesh.triangle_count() {
                 let idx = mesh.indices[i];
@@ -352,7 +481,13 @@ impl SceneBuilder {
                 } else {
                     idx.map(|j| mesh.normals[j as usize])
                 });
-                tris.uvs.push(if mesh.uvs.is_empty() { [Vec2::ZERO; 3] } else { idx.map(|j| mesh.uvs[j as usize]) });
+                tris.uvs.push(corner(&mesh.uvs, i));
+                if any_uvs1 {
+                    tris.uvs1.push(corner(&mesh.uvs1, i));
+                }
+                if normal_mapped {
+                    tris.tangents.push(tangents.get(i).copied().unwrap_or([Vec4::ZERO; 3]));
+                }
                 tris.material.push(*material);
                 tris.light.push(light_id);
             }
@@ -375,7 +510,16 @@ impl SceneBuilder {
         let coincident = Coincident::find(&tris.positions, &tris.material, &mut self.materials, &mut self.names);
         let accel = Accel::build(&tris.positions, &spheres.iter().map(|s| s.sphere).collect::<Vec<_>>(), backend);
         let absorbing = self.materials.iter().any(Material::absorbs);
+        let all = || (0..self.materials.len() as u32).filter_map(|m| textures.of(m));
+        let textured = all().any(|t| {
+            t.base_color.is_some() || t.metallic_roughness.is_some() || t.emissive.is_some() || t.transmission.is_some()
+        });
+        let alpha_tested = all().any(|t| t.alpha != AlphaMode::Opaque);
         Ok(Scene {
+            textures,
+            textured,
+            normal_mapped,
+            alpha_tested,
             absorbing,
             extensions: Vec::new(),
             accel,
@@ -392,6 +536,81 @@ impl SceneBuilder {
             source: self.path.display().to_string(),
         })
     }
+}
+
+/// The mean of an emissive texture over an area light's triangles, weighted
+/// by area, from 64 stratified points per triangle: what the light's power,
+/// and so how often it is chosen, is scaled by.
+fn mean_over_triangles(textures: &Textures, t: &TextureRef, emitters: &[EmitterTriangle]) -> Rgb {
+    const N: u32 = 8;
+    let (mut sum, mut area) = (Rgb::BLACK, 0.0f64);
+    for e in emitters {
+        let mut c = Rgb::BLACK;
+        for i in 0..N * N {
+            let u = Vec2::new(((i % N) as f32 + 0.5) / N as f32, ((i / N) as f32 + 0.5) / N as f32);
+            let b = caustic_sampling::warp::uniform_triangle(u);
+            let uv = e.uv.map(|[t0, t1, t2]| t0 * b.x + t1 * b.y + t2 * (1.0 - b.x - b.y));
+            let [r, g, bl, _] = textures.lookup(t, uv, true);
+            c += Rgb::new(r, g, bl);
+        }
+        sum += c * (e.area / (N * N) as f32);
+        area += e.area as f64;
+    }
+    sum * (1.0 / area.max(1e-30) as f32)
+}
+
+/// Per-corner tangents of a mesh whose material has a normal map (`wanted`):
+/// the file's, or MikkTSpace's, which glTF prescribes when a file has none,
+/// computed per corner as the standard asks. Empty when not wanted, or when
+/// the mesh has no texture coordinates to orient them (with a warning).
+fn corner_tangents(mesh: &Mesh, wanted: bool, what: &str, warnings: &mut Vec<String>) -> Vec<[Vec4; 3]> {
+    if !wanted {
+        return Vec::new();
+    }
+    if !mesh.tangents.is_empty() {
+        return mesh.indices.iter().map(|t| t.map(|j| mesh.tangents[j as usize])).collect();
+    }
+    if mesh.uvs.is_empty() {
+        warnings.push(format!(
+            "{what}: its material has a normal map but the mesh has no texture coordinates; the map is ignored"
+        ));
+        return Vec::new();
+    }
+    struct Corners<'a> {
+        mesh: &'a Mesh,
+        out: Vec<[Vec4; 3]>,
+    }
+    impl bevy_mikktspace::Geometry for Corners<'_> {
+        fn num_faces(&self) -> usize {
+            self.mesh.indices.len()
+        }
+        fn num_vertices_of_face(&self, _: usize) -> usize {
+            3
+        }
+        fn position(&self, face: usize, vert: usize) -> [f32; 3] {
+            self.mesh.positions[self.mesh.indices[face][vert] as usize].to_array()
+        }
+        fn normal(&self, face: usize, vert: usize) -> [f32; 3] {
+            if self.mesh.normals.is_empty() {
+                let [a, b, c] = self.mesh.triangle(face);
+                (b - a).cross(c - a).normalize_or_zero().to_array()
+            } else {
+                self.mesh.normals[self.mesh.indices[face][vert] as usize].to_array()
+            }
+        }
+        fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
+            self.mesh.uvs[self.mesh.indices[face][vert] as usize].to_array()
+        }
+        fn set_tangent_encoded(&mut self, t: [f32; 4], face: usize, vert: usize) {
+            self.out[face][vert] = Vec4::from_array(t);
+        }
+    }
+    let mut corners = Corners { mesh, out: vec![[Vec4::ZERO; 3]; mesh.indices.len()] };
+    if !bevy_mikktspace::generate_tangents(&mut corners) {
+        warnings.push(format!("{what}: no tangents could be generated for its normal map; the map is ignored"));
+        return Vec::new();
+    }
+    corners.out
 }
 
 /// The largest vertex coordinate accepted. Far beyond any scene: at 10^15

@@ -27,10 +27,11 @@
 //!   camera, 512 pixels high with its `aspectRatio` (512x512 without one).
 
 use crate::gltf_check::check_references;
-use crate::{Camera, Light, LightUnits, LoadOptions, Scene, SceneBuilder, SceneError};
+use crate::texture::{decode_image, AlphaMode, Filter, MaterialTextures, Pbr, TextureRef, TextureSampler, Wrap};
+use crate::{Camera, Image, Light, LightUnits, LoadOptions, Scene, SceneBuilder, SceneError};
 use caustic_geometry::Mesh;
 use caustic_materials::{Material, MaterialId, MaterialKind};
-use caustic_math::{Mat4, Quat, Rgb, Vec2, Vec3};
+use caustic_math::{Mat4, Quat, Rgb, Vec2, Vec3, Vec4};
 use gltf::accessor::{DataType, Dimensions};
 use gltf::mesh::Mode;
 use gltf::{buffer, Document, Semantic};
@@ -94,13 +95,15 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
         return Err(err(format!("glTF version {version} is not supported: only glTF 2.x files can be loaded")));
     }
     let mut b = SceneBuilder::new(path);
+    b.set_texture_budget(options.texture_budget());
     let extensions = check_extensions(&document, &mut b);
     let buffers = load_buffers(&document, path, blob).map_err(err)?;
 
     let instances = walk_scene(&document, &mut b).map_err(err)?;
 
     let nodes: Vec<gltf::Node> = document.nodes().collect();
-    let mut materials = MaterialTable::default();
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut materials = MaterialTable { ids: HashMap::new(), images: HashMap::new(), buffers: &buffers, base };
     let mut meshes: HashMap<usize, Vec<LocalPrimitive>> = HashMap::new();
     for inst in &instances {
         let node = &nodes[inst.node];
@@ -153,8 +156,9 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
 }
 
 /// The glTF extensions the loader reads.
-const READ_EXTENSIONS: [&str; 6] = [
+const READ_EXTENSIONS: [&str; 7] = [
     "KHR_lights_punctual",
+    "KHR_texture_transform",
     "KHR_materials_transmission",
     "KHR_materials_ior",
     "KHR_materials_emissive_strength",
@@ -163,7 +167,7 @@ const READ_EXTENSIONS: [&str; 6] = [
 ];
 
 /// Extensions the loader knows but does not render, and what it renders instead.
-const APPROXIMATED_EXTENSIONS: [(&str, &str); 9] = [
+const APPROXIMATED_EXTENSIONS: [(&str, &str); 8] = [
     ("KHR_materials_specular", "specularFactor and specularColorFactor are ignored: glass reflects by the Fresnel law of its index, and diffuse surfaces have no specular layer"),
     ("KHR_materials_clearcoat", "the clear coat is ignored: the base material is rendered alone"),
     ("KHR_materials_sheen", "the sheen is ignored: the base material is rendered alone"),
@@ -171,7 +175,6 @@ const APPROXIMATED_EXTENSIONS: [(&str, &str); 9] = [
     ("KHR_materials_anisotropy", "the anisotropy is ignored: rough materials are isotropic at their roughnessFactor"),
     ("KHR_materials_unlit", "unlit materials are rendered as lit diffuse surfaces of their baseColorFactor"),
     ("KHR_materials_variants", "each primitive's default material is used"),
-    ("KHR_texture_transform", "textures are not supported, so their transforms are ignored with them"),
     ("KHR_materials_pbrSpecularGlossiness", "the specular-glossiness parameters are ignored: the metallic-roughness ones (or their defaults) are used"),
 ];
 
@@ -219,8 +222,7 @@ fn check_glb_header(bytes: &[u8]) -> Result<(), String> {
 }
 
 /// Reads every buffer: the GLB's BIN chunk, data URIs or files next to the
-/// glTF. Images are not loaded, since textures are ignored, so a missing or
-/// unreadable texture does not stop the scene from loading.
+/// glTF. Images are decoded later, when a material uses them.
 fn load_buffers(document: &Document, path: &Path, mut blob: Option<Vec<u8>>) -> Result<Vec<buffer::Data>, String> {
     let base = path.parent().unwrap_or(Path::new("."));
     let mut out = Vec::new();
@@ -439,6 +441,34 @@ fn read_mesh(mesh: &gltf::Mesh, buffers: &[buffer::Data], b: &mut SceneBuilder) 
                 uvs.clear();
             }
         }
+        let mut uvs1 = Vec::new();
+        if let Some(acc) = attr(Semantic::TexCoords(1)) {
+            uvs1 = read_floats(&acc, buffers, 2)
+                .map_err(|e| format!("{what}: TEXCOORD_1 {e}"))?
+                .chunks_exact(2)
+                .map(|c| Vec2::new(c[0], c[1]))
+                .collect();
+            if uvs1.len() != positions.len() {
+                b.warn(format!("{what}: {} TEXCOORD_1 for {} positions; ignored", uvs1.len(), positions.len()));
+                uvs1.clear();
+            }
+        }
+        let mut tangents = Vec::new();
+        if let Some(acc) = attr(Semantic::Tangents) {
+            tangents = read_floats(&acc, buffers, 4)
+                .map_err(|e| format!("{what}: TANGENT {e}"))?
+                .chunks_exact(4)
+                .map(|c| Vec4::new(c[0], c[1], c[2], c[3]))
+                .collect();
+            if tangents.len() != positions.len() || tangents.iter().any(|t| !t.is_finite()) {
+                b.warn(format!(
+                    "{what}: {} TANGENT for {} positions, or not finite; MikkTSpace tangents are used",
+                    tangents.len(),
+                    positions.len()
+                ));
+                tangents.clear();
+            }
+        }
         let flat: Vec<u32> = match prim.indices() {
             Some(acc) => read_indices(&acc, buffers).map_err(|e| format!("{what}: indices {e}"))?,
             None => {
@@ -459,7 +489,7 @@ fn read_mesh(mesh: &gltf::Mesh, buffers: &[buffer::Data], b: &mut SceneBuilder) 
             b.warn(format!("{what}: morph targets are not supported; the base shape is used"));
         }
         out.push(LocalPrimitive {
-            mesh: Mesh { positions, normals, uvs, indices },
+            mesh: Mesh { positions, normals, uvs, uvs1, tangents, indices },
             material: prim.material().index(),
             what,
         });
@@ -643,14 +673,20 @@ fn read_indices(acc: &gltf::Accessor, buffers: &[buffer::Data]) -> Result<Vec<u3
     })
 }
 
+/// A texture slot of a material: the texture, its coordinate set and its `KHR_texture_transform`.
+type Slot<'d> = (gltf::texture::Texture<'d>, u32, Option<serde_json::Value>);
+
 /// Scene materials made from glTF materials on first use; `None` is the
-/// glTF default material of primitives that name none.
-#[derive(Default)]
-struct MaterialTable {
+/// glTF default material of primitives that name none. Images are decoded
+/// on first use too, once however many textures share them.
+struct MaterialTable<'a> {
     ids: HashMap<Option<usize>, MaterialId>,
+    images: HashMap<usize, u32>,
+    buffers: &'a [buffer::Data],
+    base: &'a Path,
 }
 
-impl MaterialTable {
+impl MaterialTable<'_> {
     fn get(
         &mut self,
         document: &Document,
@@ -664,7 +700,12 @@ impl MaterialTable {
             Some(m) => {
                 let name = m.name().map_or_else(|| format!("material {}", index.unwrap_or(0)), str::to_string);
                 let material = convert_material(&m, &name, b)?;
-                b.add_material(&name, material)?
+                let textures = self.textures(&m, &name, &material, b)?;
+                let id = b.add_material(&name, material)?;
+                if let Some(t) = textures {
+                    b.set_textures(id, t)?;
+                }
+                id
             }
             None => {
                 // The glTF default: white, metallic 1, roughness 1 and single
@@ -680,6 +721,178 @@ impl MaterialTable {
         };
         self.ids.insert(index, id);
         Ok(id)
+    }
+
+    /// The textures of glTF material `m` and its alpha mode, or `None` when
+    /// it has neither.
+    fn textures(
+        &mut self,
+        m: &gltf::Material,
+        name: &str,
+        material: &Material,
+        b: &mut SceneBuilder,
+    ) -> Result<Option<MaterialTextures>, SceneError> {
+        let what = format!("material `{name}`");
+        let pbr = m.pbr_metallic_roughness();
+        let mut t = MaterialTextures {
+            normal_scale: 1.0,
+            alpha_factor: pbr.base_color_factor()[3].clamp(0.0, 1.0),
+            ..Default::default()
+        };
+        fn info<'d>(i: gltf::texture::Info<'d>) -> Slot<'d> {
+            let transform = i.extension_value("KHR_texture_transform").cloned();
+            (i.texture(), i.tex_coord(), transform)
+        }
+        let slots = [
+            (pbr.base_color_texture().map(info), "baseColorTexture"),
+            (pbr.metallic_roughness_texture().map(info), "metallicRoughnessTexture"),
+            (m.emissive_texture().map(info), "emissiveTexture"),
+            (m.transmission().and_then(|x| x.transmission_texture()).map(info), "transmissionTexture"),
+            (
+                m.normal_texture().map(|n| {
+                    t.normal_scale = n.scale();
+                    let transform = n.extensions().and_then(|e| e.get("KHR_texture_transform")).cloned();
+                    (n.texture(), n.tex_coord(), transform)
+                }),
+                "normalTexture",
+            ),
+        ];
+        let mut refs = [None; 5];
+        for (r, (slot, slot_name)) in refs.iter_mut().zip(slots) {
+            if let Some((tex, set, transform)) = slot {
+                *r = Some(self.texture_ref(&tex, set, transform.as_ref(), &format!("{what} {slot_name}"), b)?);
+            }
+        }
+        [t.base_color, t.metallic_roughness, t.emissive, t.transmission, t.normal] = refs;
+        t.alpha = match m.alpha_mode() {
+            gltf::material::AlphaMode::Opaque => AlphaMode::Opaque,
+            gltf::material::AlphaMode::Mask => AlphaMode::Mask { cutoff: m.alpha_cutoff().unwrap_or(0.5) },
+            gltf::material::AlphaMode::Blend => AlphaMode::Blend,
+        };
+        // Blending a surface that is opaque everywhere changes nothing, and would cost every ray an any-hit test.
+        if t.alpha == AlphaMode::Blend && t.base_color.is_none() && t.alpha_factor >= 1.0 {
+            t.alpha = AlphaMode::Opaque;
+        }
+        let textured = t.base_color.is_some() || t.metallic_roughness.is_some() || t.transmission.is_some();
+        if textured {
+            let transmission = m.transmission().map_or(0.0, |x| x.transmission_factor());
+            let (ior, cauchy_b) = match material.kind {
+                MaterialKind::Dielectric { ior, cauchy_b, .. }
+                | MaterialKind::RoughDielectric { ior, cauchy_b, .. } => (ior, cauchy_b),
+                _ => (m.ior().unwrap_or(1.5), 0.0),
+            };
+            let [r, g, bl, _] = pbr.base_color_factor();
+            t.pbr = Some(Pbr {
+                base: Rgb::new(r, g, bl),
+                metallic: pbr.metallic_factor(),
+                roughness: pbr.roughness_factor(),
+                transmission,
+                ior,
+                cauchy_b,
+            });
+        }
+        let any = textured || t.emissive.is_some() || t.normal.is_some() || t.alpha != AlphaMode::Opaque;
+        Ok(any.then_some(t))
+    }
+
+    /// A texture reference: its image (decoded on first use), sampler,
+    /// coordinate set and `KHR_texture_transform`.
+    fn texture_ref(
+        &mut self,
+        tex: &gltf::texture::Texture,
+        set: u32,
+        transform: Option<&serde_json::Value>,
+        what: &str,
+        b: &mut SceneBuilder,
+    ) -> Result<TextureRef, SceneError> {
+        let source = tex.source();
+        let image = match self.images.get(&source.index()) {
+            Some(&i) => i,
+            None => {
+                let image = self.decode(&source).map_err(|e| b.error(format!("{what}: {e}")))?;
+                let i = b.add_image(image);
+                self.images.insert(source.index(), i);
+                i
+            }
+        };
+        let s = tex.sampler();
+        let wrap = |w: gltf::texture::WrappingMode| match w {
+            gltf::texture::WrappingMode::ClampToEdge => Wrap::ClampToEdge,
+            gltf::texture::WrappingMode::MirroredRepeat => Wrap::MirroredRepeat,
+            gltf::texture::WrappingMode::Repeat => Wrap::Repeat,
+        };
+        let filter = match s.mag_filter() {
+            Some(gltf::texture::MagFilter::Nearest) => Filter::Nearest,
+            _ => Filter::Linear,
+        };
+        let sampler = TextureSampler { wrap_u: wrap(s.wrap_s()), wrap_v: wrap(s.wrap_t()), filter };
+        let mut r = TextureRef { image, sampler, tex_coord: 0, transform: TextureRef::IDENTITY };
+        let mut set = set;
+        if let Some(v) = transform {
+            let pair = |key: &str, default: [f32; 2]| -> Result<[f32; 2], SceneError> {
+                match v.get(key) {
+                    None => Ok(default),
+                    Some(x) => x
+                        .as_array()
+                        .filter(|a| a.len() == 2)
+                        .and_then(|a| Some([a[0].as_f64()? as f32, a[1].as_f64()? as f32]))
+                        .ok_or_else(|| b.error(format!("{what}: KHR_texture_transform {key} {x} is not two numbers"))),
+                }
+            };
+            let offset = pair("offset", [0.0, 0.0])?;
+            let scale = pair("scale", [1.0, 1.0])?;
+            let rotation = match v.get("rotation") {
+                None => 0.0,
+                Some(x) => x
+                    .as_f64()
+                    .ok_or_else(|| b.error(format!("{what}: KHR_texture_transform rotation {x} is not a number")))?
+                    as f32,
+            };
+            if let Some(c) = v.get("texCoord").and_then(serde_json::Value::as_u64) {
+                set = c as u32;
+            }
+            r.transform = TextureRef::transform_from(offset, rotation, scale);
+        }
+        if set > 1 {
+            b.warn(format!("{what}: texture coordinate set {set} is not read (only 0 and 1); set 0 is used"));
+            set = 0;
+        }
+        r.tex_coord = set as u8;
+        Ok(r)
+    }
+
+    /// Decodes a glTF image from its buffer view, data URI or file.
+    fn decode(&self, image: &gltf::Image) -> Result<Image, String> {
+        let name = match image.name() {
+            Some(n) => format!("image {} `{n}`", image.index()),
+            None => format!("image {}", image.index()),
+        };
+        match image.source() {
+            gltf::image::Source::View { view, .. } => {
+                let bytes = view_bytes(&view, self.buffers).map_err(|e| format!("{name}: {e}"))?;
+                decode_image(bytes, &name)
+            }
+            gltf::image::Source::Uri { uri, .. } => {
+                if let Some(rest) = uri.strip_prefix("data:") {
+                    let Some((_, data)) = rest.split_once(";base64,") else {
+                        return Err(format!("{name}: a data URI that is not base64"));
+                    };
+                    let bytes =
+                        base64::decode(data).map_err(|e| format!("{name}: the data URI is not valid base64: {e}"))?;
+                    return decode_image(&bytes, &name);
+                }
+                let relative = uri.strip_prefix("file://").or_else(|| uri.strip_prefix("file:")).unwrap_or(uri);
+                if relative.contains("://") {
+                    return Err(format!("{name}: `{uri}`: only relative paths, file: and data: URIs are supported"));
+                }
+                let decoded = urlencoding::decode(relative)
+                    .map_err(|_| format!("{name}: the URI `{uri}` percent-decodes to bytes that are not UTF-8"))?;
+                let file = self.base.join(decoded.as_ref());
+                let bytes =
+                    std::fs::read(&file).map_err(|e| format!("{name}: cannot read `{}`: {e}", file.display()))?;
+                decode_image(&bytes, &format!("{name} ({})", file.display()))
+            }
+        }
     }
 }
 
@@ -732,22 +945,6 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Res
     } else {
         MaterialKind::Diffuse { reflectance: base }
     };
-    let mut ignored = Vec::new();
-    if pbr.base_color_texture().is_some() {
-        ignored.push("baseColorTexture");
-    }
-    if m.emissive_texture().is_some() {
-        ignored.push("emissiveTexture");
-    }
-    if !ignored.is_empty() {
-        b.warn(format!(
-            "{what}: textures are not supported; {} ignored, the factors alone are used",
-            ignored.join(" and ")
-        ));
-    }
-    if m.alpha_mode() == gltf::material::AlphaMode::Blend {
-        b.warn(format!("{what}: alphaMode BLEND is ignored; the surface is opaque"));
-    }
     let emission = Rgb::from_array(m.emissive_factor()) * m.emissive_strength().unwrap_or(1.0);
     Ok(Material { kind, emission, two_sided: m.double_sided(), absorption })
 }

@@ -16,16 +16,21 @@ mod gltf_write;
 mod light;
 mod obj_format;
 mod scene;
+mod texture;
 mod toml_format;
 
-pub use builder::{SceneBuilder, DEFAULT_RESOLUTION};
+pub use builder::{SceneBuilder, DEFAULT_RESOLUTION, DEFAULT_TEXTURE_BUDGET};
 pub use camera::Camera;
 pub use coincident::Coincident;
 pub use error::SceneError;
 pub use features::SceneFeatures;
 pub use gltf_write::{glb_container, to_glb, write_glb, SPHERE_LIGHT_SEGMENTS};
-pub use light::{spot_falloff, EmittedPhoton, EmitterTriangle, Light, LightId, LightSample, LightSet};
+pub use light::{spot_falloff, EmissionMap, EmittedPhoton, EmitterTriangle, Light, LightId, LightSample, LightSet};
 pub use scene::{Scene, SphereShape, SurfaceHit, Triangles, NO_LIGHT};
+pub use texture::{
+    decode_image, load_image_file, AlphaMode, Filter, Image, MaterialTextures, Pbr, TextureRef, TextureSampler,
+    Textures, Wrap, NO_TEXTURE,
+};
 
 use caustic_geometry::AccelBackend;
 use std::path::Path;
@@ -46,6 +51,16 @@ pub enum LightUnits {
 pub struct LoadOptions {
     pub light_units: LightUnits,
     pub accel: AccelBackend,
+    /// Bytes of decoded texels the scene may hold (`None`: [`DEFAULT_TEXTURE_BUDGET`]); past it the largest images
+    /// are halved until the textures fit, with a warning.
+    pub texture_memory: Option<usize>,
+}
+
+impl LoadOptions {
+    /// The texture budget in bytes.
+    pub fn texture_budget(&self) -> usize {
+        self.texture_memory.unwrap_or(DEFAULT_TEXTURE_BUDGET)
+    }
 }
 
 /// The built-in default scene: a Cornell box with a glass sphere, a mirror

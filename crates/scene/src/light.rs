@@ -9,30 +9,65 @@
 //! | area | an emissive triangle mesh, radiance L of its material | W m^-2 sr^-1 from front faces |
 //! | sphere | centre, radius, radiance L | W m^-2 sr^-1 outward |
 
+use crate::texture::{TextureRef, Textures, NO_TEXTURE};
 use caustic_math::{Frame, Rgb, Vec2, Vec3, PI};
 use caustic_sampling::warp;
+use std::sync::Arc;
 
 /// Index of a light in the scene's light table.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct LightId(pub u32);
 
-/// One triangle of an area light, with its unit front normal and area.
+/// One triangle of an area light, with its unit front normal, area and
+/// texture coordinates (sets 0 and 1, for an emissive texture).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EmitterTriangle {
     pub p: [Vec3; 3],
     pub n: Vec3,
     pub area: f32,
+    pub uv: [[Vec2; 3]; 2],
+}
+
+/// An area light's emissive texture, which multiplies its radiance, and the
+/// texture's mean over the light's triangles, which its power is scaled by.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EmissionMap {
+    pub texture: TextureRef,
+    pub mean: Rgb,
 }
 
 /// A light source. Area lights refer to a contiguous range of
 /// [`EmitterTriangle`]s held by the [`LightSet`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Light {
-    Point { position: Vec3, intensity: Rgb },
-    Spot { position: Vec3, direction: Vec3, intensity: Rgb, cos_inner: f32, cos_outer: f32 },
-    Directional { direction: Vec3, irradiance: Rgb },
-    Area { first: u32, count: u32, radiance: Rgb, area: f32 },
-    Sphere { center: Vec3, radius: f32, radiance: Rgb },
+    Point {
+        position: Vec3,
+        intensity: Rgb,
+    },
+    Spot {
+        position: Vec3,
+        direction: Vec3,
+        intensity: Rgb,
+        cos_inner: f32,
+        cos_outer: f32,
+    },
+    Directional {
+        direction: Vec3,
+        irradiance: Rgb,
+    },
+    /// `texture` indexes [`LightSet::emission_maps`], or is [`NO_TEXTURE`].
+    Area {
+        first: u32,
+        count: u32,
+        radiance: Rgb,
+        area: f32,
+        texture: u32,
+    },
+    Sphere {
+        center: Vec3,
+        radius: f32,
+        radiance: Rgb,
+    },
 }
 
 /// Incident light sampled towards a reference point.
@@ -79,6 +114,9 @@ pub struct LightSet {
     pub emitter_cdf: Vec<f32>,
     pub scene_center: Vec3,
     pub scene_radius: f32,
+    pub emission_maps: Vec<EmissionMap>,
+    /// The scene's images, for the emission maps.
+    pub textures: Arc<Textures>,
 }
 
 impl LightSet {
@@ -95,7 +133,10 @@ impl LightSet {
                 (2.0 * std::f64::consts::PI * ((1.0 - ci) + (ci - co) / 3.0), intensity)
             }
             Light::Directional { irradiance, .. } => (std::f64::consts::PI * r * r, irradiance),
-            Light::Area { radiance, area, .. } => (std::f64::consts::PI * area as f64, radiance),
+            Light::Area { radiance, area, texture, .. } => {
+                let mean = self.emission_maps.get(texture as usize).map_or(Rgb::WHITE, |m| m.mean);
+                (std::f64::consts::PI * area as f64, radiance * mean)
+            }
             Light::Sphere { radius, radiance, .. } => {
                 (std::f64::consts::PI * 4.0 * std::f64::consts::PI * (radius as f64).powi(2), radiance)
             }
@@ -114,15 +155,30 @@ impl LightSet {
         (first as usize + i, remapped)
     }
 
-    /// Samples a point on an area light uniformly by area: returns the point
-    /// and the triangle's unit normal.
+    /// Samples a point on an area light uniformly by area: returns the point,
+    /// the triangle's unit normal and the radiance there (`radiance` times
+    /// the light's emission map, if it has one).
     #[inline]
-    fn sample_area_point(&self, first: u32, count: u32, u_pick: f32, u: Vec2) -> (Vec3, Vec3) {
+    fn sample_area_point(
+        &self,
+        first: u32,
+        count: u32,
+        u_pick: f32,
+        u: Vec2,
+        radiance: Rgb,
+        texture: u32,
+    ) -> (Vec3, Vec3, Rgb) {
         let (i, _) = self.pick_emitter(first, count, u_pick);
         let e = &self.emitters[i];
         let b = warp::uniform_triangle(u);
-        let p = e.p[0] * b.x + e.p[1] * b.y + e.p[2] * (1.0 - b.x - b.y);
-        (p, e.n)
+        let b2 = 1.0 - b.x - b.y;
+        let p = e.p[0] * b.x + e.p[1] * b.y + e.p[2] * b2;
+        if texture == NO_TEXTURE {
+            return (p, e.n, radiance);
+        }
+        let uv = e.uv.map(|[t0, t1, t2]| t0 * b.x + t1 * b.y + t2 * b2);
+        let [r, g, bl, _] = self.textures.lookup(&self.emission_maps[texture as usize].texture, uv, true);
+        (p, e.n, radiance * Rgb::new(r, g, bl))
     }
 
     /// Samples incident light at `p` from `light`.
@@ -161,8 +217,8 @@ impl LightSet {
             Light::Directional { direction, irradiance } => {
                 Some(LightSample { wi: -direction, distance: f32::INFINITY, li: irradiance, pdf: 1.0, delta: true })
             }
-            Light::Area { first, count, radiance, area } => {
-                let (q, n) = self.sample_area_point(first, count, u_pick, u);
+            Light::Area { first, count, radiance, area, texture } => {
+                let (q, n, radiance) = self.sample_area_point(first, count, u_pick, u, radiance, texture);
                 let d = q - p;
                 let dist2 = d.length_squared();
                 let dist = dist2.sqrt();
@@ -247,8 +303,8 @@ impl LightSet {
                 let area = PI * self.scene_radius * self.scene_radius;
                 EmittedPhoton { origin, direction, normal: Vec3::ZERO, flux: irradiance * area }
             }
-            Light::Area { first, count, radiance, area } => {
-                let (q, n) = self.sample_area_point(first, count, u_pick, u_pos);
+            Light::Area { first, count, radiance, area, texture } => {
+                let (q, n, radiance) = self.sample_area_point(first, count, u_pick, u_pos, radiance, texture);
                 let dir = Frame::from_normal(n).to_world(warp::cosine_hemisphere(u_dir));
                 EmittedPhoton { origin: q, direction: dir, normal: n, flux: radiance * (PI * area) }
             }

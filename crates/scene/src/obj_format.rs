@@ -25,6 +25,7 @@ use std::path::{Path, PathBuf};
 pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
     let obj = parse(path, true)?;
     let mut b = SceneBuilder::new(path);
+    b.set_texture_budget(options.texture_budget());
     for w in &obj.warnings {
         b.warn(w.clone());
     }

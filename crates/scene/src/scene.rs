@@ -1,7 +1,9 @@
-use crate::{Camera, Coincident, LightId, LightSet, SceneFeatures};
-use caustic_geometry::{Accel, Hit, Sphere};
+use crate::texture::AlphaMode;
+use crate::{Camera, Coincident, LightId, LightSet, SceneFeatures, Textures};
+use caustic_geometry::{Accel, Hit, HitFilter, Sphere};
 use caustic_materials::{Material, MaterialId};
-use caustic_math::{gamma, Ray, Rgb, Vec2, Vec3};
+use caustic_math::{gamma, Ray, Rgb, Vec2, Vec3, Vec4};
+use std::sync::Arc;
 
 /// Sentinel for "this primitive is not part of a light".
 pub const NO_LIGHT: u32 = u32::MAX;
@@ -13,6 +15,10 @@ pub struct Triangles {
     /// Per-corner shading normals; all zero when the mesh had none.
     pub normals: Vec<[Vec3; 3]>,
     pub uvs: Vec<[Vec2; 3]>,
+    /// Per-corner texture coordinates of set 1; empty when no mesh has them.
+    pub uvs1: Vec<[Vec2; 3]>,
+    /// Per-corner tangents (glTF's, see `Mesh`); empty when no material has a normal map.
+    pub tangents: Vec<[Vec4; 3]>,
     pub material: Vec<MaterialId>,
     pub light: Vec<u32>,
 }
@@ -37,6 +43,8 @@ pub struct SurfaceHit {
     /// Unit shading normal, on the same side as `ng`.
     pub ns: Vec3,
     pub uv: Vec2,
+    /// Texture coordinates of set 1 (zero without them).
+    pub uv1: Vec2,
     /// True when the ray arrived at the front face.
     pub front: bool,
     pub material: MaterialId,
@@ -68,6 +76,51 @@ pub struct Scene {
     /// The format extensions the file used (glTF's `extensionsUsed`), each with whether it was read; those not
     /// read have a warning saying what was done instead.
     pub extensions: Vec<(String, bool)>,
+    /// The images and the textures of each material, shared with the lights.
+    pub textures: Arc<Textures>,
+    /// What the textures call for, so that a scene without them pays one branch per query:
+    /// a texture changing a BSDF or an emission, a normal map, an alpha test.
+    pub textured: bool,
+    pub normal_mapped: bool,
+    pub alpha_tested: bool,
+}
+
+/// The any-hit filter of alpha-tested surfaces: a hit on a masked triangle
+/// counts where its alpha reaches the cutoff, one on a blended triangle with
+/// probability alpha (from a hash of the ray and the triangle).
+struct AlphaFilter<'a> {
+    scene: &'a Scene,
+    ray: &'a Ray,
+}
+
+impl HitFilter for AlphaFilter<'_> {
+    #[inline]
+    fn keep(&self, prim: u32, b1: f32, b2: f32) -> bool {
+        let s = self.scene;
+        let m = s.triangles.material[prim as usize];
+        let Some(t) = s.textures.of(m.0) else { return true };
+        let uv = |sets: &[[Vec2; 3]]| {
+            sets.get(prim as usize).map_or(Vec2::ZERO, |[t0, t1, t2]| *t0 * (1.0 - b1 - b2) + *t1 * b1 + *t2 * b2)
+        };
+        let uvs = [uv(&s.triangles.uvs), uv(&s.triangles.uvs1)];
+        match t.alpha {
+            AlphaMode::Opaque => true,
+            AlphaMode::Mask { cutoff } => s.textures.alpha(t, uvs) >= cutoff,
+            AlphaMode::Blend => coverage_hash(self.ray, prim) < s.textures.alpha(t, uvs),
+        }
+    }
+}
+
+/// A uniform number in [0, 1) from a ray and a triangle: the same for every
+/// query of that ray, so that a closest-hit and a shadow query agree.
+#[inline]
+fn coverage_hash(ray: &Ray, prim: u32) -> f32 {
+    let mut h = 0x9e37_79b9_7f4a_7c15u64 ^ prim as u64;
+    for v in [ray.o.x, ray.o.y, ray.o.z, ray.d.x, ray.d.y, ray.d.z] {
+        h = (h ^ v.to_bits() as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        h ^= h >> 31;
+    }
+    (h >> 40) as f32 / (1u64 << 24) as f32
 }
 
 impl Scene {
@@ -77,10 +130,27 @@ impl Scene {
         &self.materials[id.0 as usize]
     }
 
+    /// The material at a hit, with its textures applied.
+    #[inline]
+    pub fn material_at(&self, hit: &SurfaceHit) -> Material {
+        let m = &self.materials[hit.material.0 as usize];
+        if !self.textured {
+            return *m;
+        }
+        match self.textures.of(hit.material.0) {
+            Some(t) => self.textures.apply(m, t, [hit.uv, hit.uv1]),
+            None => *m,
+        }
+    }
+
     /// The closest surface along `ray`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<SurfaceHit> {
-        let hit = self.accel.intersect(ray)?;
+        let hit = if self.alpha_tested {
+            self.accel.intersect_filtered(ray, &AlphaFilter { scene: self, ray })?
+        } else {
+            self.accel.intersect(ray)?
+        };
         Some(self.surface_hit(ray, &hit))
     }
 
@@ -104,7 +174,11 @@ impl Scene {
     /// True when something blocks `ray` before `ray.t_max`.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
-        self.accel.occluded(ray)
+        if self.alpha_tested {
+            self.accel.occluded_filtered(ray, &AlphaFilter { scene: self, ray })
+        } else {
+            self.accel.occluded(ray)
+        }
     }
 
     /// Builds the shading record of a hit from the primitive's data.
@@ -127,6 +201,7 @@ impl Scene {
                 ng,
                 ns: ng,
                 uv: Vec2::ZERO,
+                uv1: Vec2::ZERO,
                 front: ray.d.dot(ng) < 0.0,
                 material: s.material,
                 light,
@@ -157,12 +232,27 @@ impl Scene {
         let ng = (p1 - p0).cross(p2 - p0).normalize();
         let [n0, n1, n2] = self.triangles.normals[i];
         let interp = n0 * b0 + n1 * b1 + n2 * b2;
-        let ns = match interp.try_normalize() {
+        let mut ns = match interp.try_normalize() {
             Some(n) if n.dot(ng) > 0.0 => n,
             Some(n) => -n,
             None => ng,
         };
-        let [t0, t1, t2] = self.triangles.uvs[i];
+        let interpolate =
+            |sets: &[[Vec2; 3]]| sets.get(i).map_or(Vec2::ZERO, |[t0, t1, t2]| *t0 * b0 + *t1 * b1 + *t2 * b2);
+        let (uv, uv1) = (interpolate(&self.triangles.uvs), interpolate(&self.triangles.uvs1));
+        let material = self.triangles.material[i];
+        if self.normal_mapped {
+            if let (Some(t), Some([t0, t1, t2])) = (self.textures.of(material.0), self.triangles.tangents.get(i)) {
+                let tangent = *t0 * b0 + *t1 * b1 + *t2 * b2;
+                // A mapped normal below the geometric surface would turn
+                // reflection into transmission; the interpolated one stays.
+                if let Some(n) = self.textures.mapped_normal(t, [uv, uv1], ns, tangent) {
+                    if n.dot(ng) > 0.0 {
+                        ns = n;
+                    }
+                }
+            }
+        }
         let light = self.triangles.light[i];
         SurfaceHit {
             p,
@@ -170,9 +260,10 @@ impl Scene {
             t,
             ng,
             ns,
-            uv: t0 * b0 + t1 * b1 + t2 * b2,
+            uv,
+            uv1,
             front: ray.d.dot(ng) < 0.0,
-            material: self.triangles.material[i],
+            material,
             light: (light != NO_LIGHT).then_some(LightId(light)),
             prim,
         }

@@ -181,6 +181,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
 pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
     let file: File = toml::from_str(text).map_err(|e| SceneError::new(path, describe_toml_error(text, &e)))?;
     let mut b = SceneBuilder::new(path);
+    b.set_texture_budget(options.texture_budget());
     for (name, m) in &file.materials {
         let m = material(m).map_err(|e| SceneError::new(path, format!("material `{name}`: {e}")))?;
         b.add_material(name, m)?;

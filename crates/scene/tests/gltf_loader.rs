@@ -192,9 +192,13 @@ fn cube() -> (Vec<[f32; 3]>, Vec<u32>) {
     (p, i)
 }
 
-const PHOTOMETRIC: LoadOptions =
-    LoadOptions { light_units: LightUnits::Photometric, accel: caustic_geometry::AccelBackend::Obvhs };
-const RAW: LoadOptions = LoadOptions { light_units: LightUnits::Raw, accel: caustic_geometry::AccelBackend::Obvhs };
+const PHOTOMETRIC: LoadOptions = LoadOptions {
+    light_units: LightUnits::Photometric,
+    accel: caustic_geometry::AccelBackend::Obvhs,
+    texture_memory: None,
+};
+const RAW: LoadOptions =
+    LoadOptions { light_units: LightUnits::Raw, accel: caustic_geometry::AccelBackend::Obvhs, texture_memory: None };
 
 fn quat(q: Quat) -> [f32; 4] {
     q.to_array()
@@ -511,15 +515,14 @@ fn a_primitive_without_material_gets_the_gltf_default_material() {
 }
 
 #[test]
-fn a_rough_metal_is_a_conductor_and_textures_are_ignored_with_a_warning() {
+fn a_rough_metal_is_a_conductor() {
     let dir = temp_dir("gltf", "rough_metal");
     let path = dir.join("metal.gltf");
     minimal(|d| {
         let m = d.material(json!({
             "name": "brushed",
             "pbrMetallicRoughness": {
-                "baseColorFactor": [0.6, 0.6, 0.6, 1.0], "metallicFactor": 1.0, "roughnessFactor": 0.4,
-                "baseColorTexture": {"index": 0}
+                "baseColorFactor": [0.6, 0.6, 0.6, 1.0], "metallicFactor": 1.0, "roughnessFactor": 0.4
             }
         }));
         let a = d.mesh(&[[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, -1.0]], &[0, 1, 2], Some(m));
@@ -528,18 +531,10 @@ fn a_rough_metal_is_a_conductor_and_textures_are_ignored_with_a_warning() {
         d.root(json!({"mesh": b}));
     })
     .write_gltf(&path);
-    // A texture needs an image and a texture object; the image file does not
-    // exist, which must not matter since textures are not loaded.
-    let mut doc: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
-    doc["images"] = json!([{"uri": "missing.png"}]);
-    doc["textures"] = json!([{"source": 0}]);
-    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
     let scene = load_safely_with(&path, &PHOTOMETRIC).unwrap();
     let (m, _, _) = material_where(&scene, |c| (c.z + 1.0).abs() < 1e-6);
     assert!(matches!(m.kind, MaterialKind::Conductor { roughness, .. } if roughness == 0.4), "{:?}", m.kind);
-    let texture = scene.warnings.iter().filter(|w| w.contains("brushed") && w.contains("baseColorTexture")).count();
-    assert_eq!(texture, 1, "{:?}", scene.warnings);
-    assert_eq!(scene.warnings.len(), 2, "only the texture and the missing camera: {:?}", scene.warnings);
+    assert_eq!(scene.warnings.len(), 1, "only the missing camera: {:?}", scene.warnings);
     let _ = std::fs::remove_dir_all(dir);
 }
 

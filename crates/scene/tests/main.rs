@@ -6,6 +6,7 @@ mod common;
 mod fuzz;
 mod gltf_loader;
 mod gltf_roundtrip;
+mod gltf_textures;
 mod obj_loader;
 mod sweep;
 mod toml_loader;

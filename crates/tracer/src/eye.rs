@@ -183,7 +183,7 @@ fn trace_branch(
     if let Some(tr) = scene.absorption(&hit, b.ray.o) {
         b.beta *= tr;
     }
-    let mat = scene.material(hit.material);
+    let mat = scene.material_at(&hit);
     let distance = b.distance + hit.t;
     let le = mat.emitted(hit.front);
     if !le.is_black() {

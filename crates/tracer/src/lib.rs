@@ -34,7 +34,7 @@ impl Shading {
     pub fn at(scene: &Scene, hit: &SurfaceHit, dir: Vec3) -> Self {
         let frame = Frame::from_normal(hit.ns);
         let wo = frame.to_local(-dir);
-        let bsdf = scene.material(hit.material).bsdf(hit.front);
+        let bsdf = scene.material_at(hit).bsdf(hit.front);
         Self { frame, wo, bsdf }
     }
 }
@@ -53,7 +53,7 @@ impl Shading {
     ) -> Self {
         let frame = Frame::from_normal(hit.ns);
         let wo = frame.to_local(-dir);
-        let bsdf = carrier.bsdf(scene.material(hit.material), hit.front, sampler);
+        let bsdf = carrier.bsdf(&scene.material_at(hit), hit.front, sampler);
         Self { frame, wo, bsdf }
     }
 }

@@ -83,7 +83,7 @@ fn trace_path<C: Carrier>(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32,
             let w = beta.weight(tr);
             *beta.rgb_mut() *= w;
         }
-        let mat = scene.material(hit.material);
+        let mat = scene.material_at(&hit);
         let le = mat.emitted(hit.front);
         if !le.is_black() {
             out.direct += beta.rgb() * beta.weight(le);
