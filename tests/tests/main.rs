@@ -18,3 +18,4 @@ mod gltf_external;
 mod radius_extremes;
 mod scale;
 mod scenes;
+mod textures;

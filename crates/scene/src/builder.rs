@@ -150,6 +150,11 @@ impl SceneBuilder {
         self.images.len() as u32 - 1
     }
 
+    /// The images added so far.
+    pub fn images(&self) -> &[Image] {
+        &self.images
+    }
+
     /// Bytes of the images added so far.
     pub fn image_bytes(&self) -> usize {
         self.images.iter().map(Image::bytes).sum()

@@ -4,7 +4,15 @@
 //! with a material from the MTL library: `Kd` is the diffuse reflectance,
 //! `Ke` the emitted radiance, `illum 3` a mirror (reflectance `Ks`, else
 //! white), `illum 4`, `6` or `7` a smooth dielectric with IOR `Ni` (default
-//! 1.5) and tint `Tf` (default white). OBJ materials are two-sided. An OBJ
+//! 1.5) and tint `Tf` (default white). OBJ materials are two-sided.
+//! Textures: `map_Kd` multiplies the diffuse reflectance (or a mirror's or
+//! glass's colour), `map_Ke` the emission, `norm` is a tangent-space normal
+//! map, and so is `map_Bump`/`bump` when its image is one (most exporters,
+//! Blender's among them, write normal maps there; a height map is reported
+//! and ignored); `-o` and `-s` offset and scale the coordinates, `-clamp on`
+//! clamps them and `-bm` scales a normal map. Paths are relative to the OBJ
+//! file's directory. OBJ's `vt` counts v from the bottom of the image; it is
+//! flipped on load to glTF's convention, which Caustic uses. An OBJ
 //! has no camera (the builder frames the bounds) and no punctual lights, so
 //! a scene needs an emissive material to be renderable.
 //!
@@ -12,6 +20,7 @@
 //! face or number is reported with its line and never reaches the parser's
 //! unchecked index arithmetic.
 
+use crate::texture::{load_image_file, Image, MaterialTextures, TextureRef, Wrap};
 use crate::{LoadOptions, Scene, SceneBuilder, SceneError};
 use caustic_geometry::Mesh;
 use caustic_materials::{Material, MaterialId, MaterialKind};
@@ -37,6 +46,8 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
         }
     }
     let mut ids: HashMap<Option<usize>, MaterialId> = HashMap::new();
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut images = ImageCache { dir, ids: HashMap::new() };
     for model in &obj.models {
         let Some(mesh) = model_mesh(model, &mut |m| b.warn(m)) else { continue };
         let index = model.mesh.material_id.filter(|&i| i < obj.materials.len());
@@ -46,8 +57,13 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
                 let id = match index {
                     Some(i) => {
                         let m = &obj.materials[i];
-                        let material = convert_material(m, &mut b);
-                        b.add_material(&m.name, material)?
+                        let material = convert_material(m);
+                        let textures = images.textures(m, &mut b)?;
+                        let id = b.add_material(&m.name, material)?;
+                        if let Some(t) = textures {
+                            b.set_textures(id, t)?;
+                        }
+                        id
                     }
                     None => b.add_material(
                         "OBJ default material",
@@ -386,7 +402,7 @@ fn model_mesh(model: &tobj::Model, warn: &mut dyn FnMut(String)) -> Option<Mesh>
         warn(format!("object `{}`: only some vertices have normals; normals ignored", model.name));
         normals.clear();
     }
-    let mut uvs: Vec<Vec2> = m.texcoords.chunks_exact(2).map(|c| Vec2::new(c[0], c[1])).collect();
+    let mut uvs: Vec<Vec2> = m.texcoords.chunks_exact(2).map(|c| Vec2::new(c[0], 1.0 - c[1])).collect();
     if !uvs.is_empty() && uvs.len() != positions.len() {
         warn(format!("object `{}`: only some vertices have texture coordinates; ignored", model.name));
         uvs.clear();
@@ -405,7 +421,7 @@ fn param_rgb(m: &tobj::Material, key: &str) -> Option<Rgb> {
     }
 }
 
-fn convert_material(m: &tobj::Material, b: &mut SceneBuilder) -> Material {
+fn convert_material(m: &tobj::Material) -> Material {
     let kd = m.diffuse.map_or(Rgb::WHITE, Rgb::from_array);
     let emission = m.emissive.map(Rgb::from_array).or_else(|| param_rgb(m, "Ke")).unwrap_or(Rgb::BLACK);
     let kind = match m.illumination_model {
@@ -420,8 +436,121 @@ fn convert_material(m: &tobj::Material, b: &mut SceneBuilder) -> Material {
         },
         _ => MaterialKind::Diffuse { reflectance: kd },
     };
-    if m.diffuse_texture.is_some() {
-        b.warn(format!("material `{}`: textures are not supported; map_Kd ignored, Kd alone is used", m.name));
-    }
     Material { kind, emission, two_sided: true, absorption: caustic_materials::Absorption::NONE }
+}
+
+/// Texture images of an OBJ's materials, each file decoded once.
+struct ImageCache<'a> {
+    dir: &'a Path,
+    ids: HashMap<PathBuf, u32>,
+}
+
+impl ImageCache<'_> {
+    /// The textures of MTL material `m`, or `None` without any.
+    fn textures(&mut self, m: &tobj::Material, b: &mut SceneBuilder) -> Result<Option<MaterialTextures>, SceneError> {
+        let what = |key: &str| format!("material `{}` {key}", m.name);
+        let mut t = MaterialTextures { normal_scale: 1.0, alpha_factor: 1.0, ..Default::default() };
+        if let Some(spec) = &m.diffuse_texture {
+            t.base_color = Some(self.map(spec, &what("map_Kd"), b)?.0);
+        }
+        if let Some(spec) = m.unknown_param.get("map_Ke") {
+            t.emissive = Some(self.map(spec, &what("map_Ke"), b)?.0);
+        }
+        let normal = match (m.unknown_param.get("norm"), &m.normal_texture) {
+            (Some(spec), _) => Some((spec, "norm", true)),
+            (None, Some(spec)) => Some((spec, "map_Bump", false)),
+            (None, None) => None,
+        };
+        if let Some((spec, key, declared)) = normal {
+            let (r, scale) = self.map(spec, &what(key), b)?;
+            if declared || looks_like_a_normal_map(&b.images()[r.image as usize]) {
+                t.normal = Some(r);
+                t.normal_scale = scale;
+            } else {
+                b.warn(format!(
+                    "{}: the image is a height map, not a normal map; bump mapping is not supported, so it is ignored",
+                    what(key)
+                ));
+            }
+        }
+        let any = t.base_color.is_some() || t.emissive.is_some() || t.normal.is_some();
+        Ok(any.then_some(t))
+    }
+
+    /// A texture map statement's image and options (`-o`, `-s`, `-clamp`, `-bm`; others are skipped), and the
+    /// bump multiplier.
+    fn map(&mut self, spec: &str, what: &str, b: &mut SceneBuilder) -> Result<(TextureRef, f32), SceneError> {
+        let words: Vec<&str> = spec.split_whitespace().collect();
+        let (mut offset, mut scale, mut clamp, mut bm) = ([0.0f32; 2], [1.0f32; 2], false, 1.0f32);
+        let mut i = 0;
+        // Each option takes a fixed number of arguments, up to three numbers for -o and -s.
+        while i < words.len() && words[i].starts_with('-') && words.len() - i > 1 {
+            let option = words[i];
+            let numbers = |i: usize, max: usize| {
+                let mut v = Vec::new();
+                while v.len() < max && i + 1 + v.len() < words.len() - 1 {
+                    match words[i + 1 + v.len()].parse::<f32>() {
+                        Ok(x) if x.is_finite() => v.push(x),
+                        _ => break,
+                    }
+                }
+                v
+            };
+            match option {
+                "-o" | "-s" => {
+                    let v = numbers(i, 3);
+                    let target = if option == "-o" { &mut offset } else { &mut scale };
+                    for (k, x) in v.iter().take(2).enumerate() {
+                        target[k] = *x;
+                    }
+                    i += 1 + v.len();
+                }
+                "-clamp" => {
+                    clamp = words.get(i + 1) == Some(&"on");
+                    i += 2;
+                }
+                "-bm" => {
+                    bm = numbers(i, 1).first().copied().unwrap_or(1.0);
+                    i += 2;
+                }
+                "-blendu" | "-blendv" | "-cc" | "-imfchan" | "-type" | "-texres" | "-boost" => i += 2,
+                "-mm" => i += 3,
+                "-t" => i += 1 + numbers(i, 3).len(),
+                _ => break,
+            }
+        }
+        let file = words.get(i..).map(|w| w.join(" ")).unwrap_or_default();
+        if file.is_empty() {
+            return Err(b.error(format!("{what}: `{spec}` names no image file")));
+        }
+        let path = self.dir.join(file.replace('\\', "/"));
+        let image = match self.ids.get(&path) {
+            Some(&i) => i,
+            None => {
+                let image = load_image_file(&path).map_err(|e| b.error(format!("{what}: {e}")))?;
+                let i = b.add_image(image);
+                self.ids.insert(path, i);
+                i
+            }
+        };
+        let mut r = TextureRef::new(image);
+        if clamp {
+            r.sampler.wrap_u = Wrap::ClampToEdge;
+            r.sampler.wrap_v = Wrap::ClampToEdge;
+        }
+        // MTL's offset and scale act on OBJ's coordinates, whose v runs up: in
+        // the flipped coordinates v' = 1 - v they become v' -> s v' + (1 - s - o).
+        r.transform = [scale[0], 0.0, 0.0, scale[1], offset[0], 1.0 - scale[1] - offset[1]];
+        Ok((r, bm))
+    }
+}
+
+/// True for an image whose texels, read as tangent-space normals, point
+/// mostly out of the surface with no preferred tilt: blue high, red and
+/// green around one half. A height map is grey (all three equal).
+fn looks_like_a_normal_map(image: &Image) -> bool {
+    let n = image.texels.len().max(1) as f64;
+    let mean = |c: usize| image.texels.iter().map(|t| t[c] as f64).sum::<f64>() / (255.0 * n);
+    let (r, g, bl) = (mean(0), mean(1), mean(2));
+    bl > 0.7 && (r - 0.5).abs() < 0.15 && (g - 0.5).abs() < 0.15
 }

@@ -2,13 +2,14 @@
 //! shapes (procedural or mesh files) and lights. `docs/scene-format.md`
 //! documents every key.
 
+use crate::texture::{load_image_file, AlphaMode, Filter, MaterialTextures, TextureRef, Wrap};
 use crate::{Camera, Light, LoadOptions, Scene, SceneBuilder, SceneError, DEFAULT_RESOLUTION};
 use caustic_geometry::{procedural, Mesh};
 use caustic_materials::{Material, MaterialKind};
 use caustic_math::{Mat4, Quat, Rgb, Vec3};
 use serde::Deserialize;
-use std::collections::BTreeMap;
-use std::path::Path;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
 
 /// A colour given as one number (grey) or three.
 #[derive(Deserialize, Clone, Copy, Debug)]
@@ -42,6 +43,8 @@ struct File {
     #[serde(default)]
     materials: BTreeMap<String, MaterialDesc>,
     #[serde(default)]
+    textures: BTreeMap<String, TextureDesc>,
+    #[serde(default)]
     shapes: Vec<ShapeDesc>,
     #[serde(default)]
     lights: Vec<LightDesc>,
@@ -60,6 +63,42 @@ struct CameraDesc {
     aperture: f32,
     focus_distance: Option<f32>,
     resolution: Option<[u32; 2]>,
+}
+
+/// An image and how it is sampled; materials name it in their `texture`,
+/// `emission_texture` and `normal_texture` keys (which also take a file name
+/// directly, for the defaults).
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct TextureDesc {
+    file: String,
+    /// "linear" (the default) or "nearest".
+    filter: Option<String>,
+    /// "repeat" (the default), "clamp" or "mirror"; one for both directions or [u, v].
+    wrap: Option<WrapDesc>,
+    scale: Option<[f32; 2]>,
+    offset: Option<[f32; 2]>,
+    /// Degrees, counter-clockwise, as glTF's KHR_texture_transform (in radians there).
+    rotation: Option<f32>,
+    /// The texture coordinate set, 0 or 1.
+    uv: Option<u32>,
+}
+
+#[derive(Deserialize, Clone, Debug)]
+#[serde(untagged, expecting = "a wrap mode (\"repeat\", \"clamp\" or \"mirror\") or two of them")]
+enum WrapDesc {
+    Both(String),
+    PerAxis([String; 2]),
+}
+
+/// The texture keys of a material.
+#[derive(Default)]
+struct Maps<'a> {
+    color: Option<&'a str>,
+    emission: Option<&'a str>,
+    normal: Option<&'a str>,
+    normal_scale: Option<f32>,
+    alpha_cutoff: Option<f32>,
 }
 
 fn default_up() -> [f32; 3] {
@@ -86,10 +125,19 @@ enum MaterialDesc {
         emission: Option<Color>,
         #[serde(default = "default_true")]
         two_sided: bool,
+        texture: Option<String>,
+        emission_texture: Option<String>,
+        normal_texture: Option<String>,
+        normal_scale: Option<f32>,
+        alpha_cutoff: Option<f32>,
     },
     Mirror {
         reflectance: Option<Color>,
         emission: Option<Color>,
+        texture: Option<String>,
+        emission_texture: Option<String>,
+        normal_texture: Option<String>,
+        normal_scale: Option<f32>,
     },
     Dielectric {
         #[serde(default = "default_ior")]
@@ -107,6 +155,9 @@ enum MaterialDesc {
         /// The same as glTF says it: the colour light keeps after `attenuation_distance` inside.
         attenuation_color: Option<Color>,
         attenuation_distance: Option<f32>,
+        texture: Option<String>,
+        normal_texture: Option<String>,
+        normal_scale: Option<f32>,
     },
     Conductor {
         roughness: f32,
@@ -114,7 +165,41 @@ enum MaterialDesc {
         k: Option<Color>,
         reflectance: Option<Color>,
         edge_tint: Option<Color>,
+        normal_texture: Option<String>,
+        normal_scale: Option<f32>,
     },
+}
+
+impl MaterialDesc {
+    fn maps(&self) -> Maps<'_> {
+        fn s(o: &Option<String>) -> Option<&str> {
+            o.as_deref()
+        }
+        match self {
+            MaterialDesc::Diffuse { texture, emission_texture, normal_texture, normal_scale, alpha_cutoff, .. } => {
+                Maps {
+                    color: s(texture),
+                    emission: s(emission_texture),
+                    normal: s(normal_texture),
+                    normal_scale: *normal_scale,
+                    alpha_cutoff: *alpha_cutoff,
+                }
+            }
+            MaterialDesc::Mirror { texture, emission_texture, normal_texture, normal_scale, .. } => Maps {
+                color: s(texture),
+                emission: s(emission_texture),
+                normal: s(normal_texture),
+                normal_scale: *normal_scale,
+                alpha_cutoff: None,
+            },
+            MaterialDesc::Dielectric { texture, normal_texture, normal_scale, .. } => {
+                Maps { color: s(texture), normal: s(normal_texture), normal_scale: *normal_scale, ..Default::default() }
+            }
+            MaterialDesc::Conductor { normal_texture, normal_scale, .. } => {
+                Maps { normal: s(normal_texture), normal_scale: *normal_scale, ..Default::default() }
+            }
+        }
+    }
 }
 
 #[derive(Deserialize, Debug, Default)]
@@ -182,9 +267,15 @@ pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> R
     let file: File = toml::from_str(text).map_err(|e| SceneError::new(path, describe_toml_error(text, &e)))?;
     let mut b = SceneBuilder::new(path);
     b.set_texture_budget(options.texture_budget());
-    for (name, m) in &file.materials {
-        let m = material(m).map_err(|e| SceneError::new(path, format!("material `{name}`: {e}")))?;
-        b.add_material(name, m)?;
+    let mut images = HashMap::new();
+    for (name, desc) in &file.materials {
+        let m = material(desc).map_err(|e| SceneError::new(path, format!("material `{name}`: {e}")))?;
+        let id = b.add_material(name, m)?;
+        let t = material_textures(&desc.maps(), &file.textures, dir, &mut images, &mut b)
+            .map_err(|e| SceneError::new(path, format!("material `{name}`: {e}")))?;
+        if let Some(t) = t {
+            b.set_textures(id, t)?;
+        }
     }
     for (i, s) in file.shapes.iter().enumerate() {
         let what = match &s.name {
@@ -236,15 +327,106 @@ fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
+/// The textures a material's keys name: each a `[textures]` entry, or else an image file with the defaults.
+fn material_textures(
+    maps: &Maps,
+    table: &BTreeMap<String, TextureDesc>,
+    dir: &Path,
+    images: &mut HashMap<PathBuf, u32>,
+    b: &mut SceneBuilder,
+) -> Result<Option<MaterialTextures>, String> {
+    let mut reference = |key: &str, value: Option<&str>| -> Result<Option<TextureRef>, String> {
+        let Some(value) = value else { return Ok(None) };
+        let plain = TextureDesc {
+            file: value.to_string(),
+            filter: None,
+            wrap: None,
+            scale: None,
+            offset: None,
+            rotation: None,
+            uv: None,
+        };
+        let desc = table.get(value).unwrap_or(&plain);
+        let what = if table.contains_key(value) { format!("{key} `{value}`") } else { key.to_string() };
+        let file = dir.join(&desc.file);
+        let image = match images.get(&file) {
+            Some(&i) => i,
+            None => {
+                let image = load_image_file(&file).map_err(|e| {
+                    if table.is_empty() || table.contains_key(value) {
+                        format!("{what}: {e}")
+                    } else {
+                        let known: Vec<&str> = table.keys().map(String::as_str).collect();
+                        format!(
+                            "{what}: `{value}` is neither a texture of [textures] ({}) nor a readable image: {e}",
+                            known.join(", ")
+                        )
+                    }
+                })?;
+                let i = b.add_image(image);
+                images.insert(file, i);
+                i
+            }
+        };
+        texture_ref(desc, image).map(Some).map_err(|e| format!("{what}: {e}"))
+    };
+    let t = MaterialTextures {
+        base_color: reference("texture", maps.color)?,
+        emissive: reference("emission_texture", maps.emission)?,
+        normal: reference("normal_texture", maps.normal)?,
+        normal_scale: maps.normal_scale.unwrap_or(1.0),
+        alpha: match maps.alpha_cutoff {
+            Some(cutoff) => AlphaMode::Mask { cutoff },
+            None => AlphaMode::Opaque,
+        },
+        alpha_factor: 1.0,
+        ..Default::default()
+    };
+    if maps.alpha_cutoff.is_some() && t.base_color.is_none() {
+        return Err("`alpha_cutoff` cuts by the alpha of `texture`, which the material has not".into());
+    }
+    let any = t.base_color.is_some() || t.emissive.is_some() || t.normal.is_some();
+    Ok(any.then_some(t))
+}
+
+fn texture_ref(d: &TextureDesc, image: u32) -> Result<TextureRef, String> {
+    let mut r = TextureRef::new(image);
+    r.sampler.filter = match d.filter.as_deref() {
+        None | Some("linear") => Filter::Linear,
+        Some("nearest") => Filter::Nearest,
+        Some(other) => return Err(format!("unknown filter `{other}` (expected \"linear\" or \"nearest\")")),
+    };
+    let wrap = |w: &str| match w {
+        "repeat" => Ok(Wrap::Repeat),
+        "clamp" => Ok(Wrap::ClampToEdge),
+        "mirror" => Ok(Wrap::MirroredRepeat),
+        other => Err(format!("unknown wrap mode `{other}` (expected \"repeat\", \"clamp\" or \"mirror\")")),
+    };
+    (r.sampler.wrap_u, r.sampler.wrap_v) = match &d.wrap {
+        None => (Wrap::Repeat, Wrap::Repeat),
+        Some(WrapDesc::Both(w)) => (wrap(w)?, wrap(w)?),
+        Some(WrapDesc::PerAxis([u, v])) => (wrap(u)?, wrap(v)?),
+    };
+    r.tex_coord = match d.uv {
+        None | Some(0) => 0,
+        Some(1) => 1,
+        Some(n) => return Err(format!("uv {n}: only texture coordinate sets 0 and 1 exist")),
+    };
+    let (offset, scale, rotation) =
+        (d.offset.unwrap_or([0.0; 2]), d.scale.unwrap_or([1.0; 2]), d.rotation.unwrap_or(0.0));
+    r.transform = TextureRef::transform_from(offset, rotation.to_radians(), scale);
+    Ok(r)
+}
+
 fn material(m: &MaterialDesc) -> Result<Material, String> {
     Ok(match m {
-        MaterialDesc::Diffuse { reflectance, emission, two_sided } => Material {
+        MaterialDesc::Diffuse { reflectance, emission, two_sided, .. } => Material {
             kind: MaterialKind::Diffuse { reflectance: reflectance.rgb() },
             emission: emission.map_or(Rgb::BLACK, Color::rgb),
             two_sided: *two_sided,
             absorption: caustic_materials::Absorption::NONE,
         },
-        MaterialDesc::Mirror { reflectance, emission } => Material {
+        MaterialDesc::Mirror { reflectance, emission, .. } => Material {
             kind: MaterialKind::Mirror { reflectance: reflectance.map_or(Rgb::WHITE, Color::rgb) },
             emission: emission.map_or(Rgb::BLACK, Color::rgb),
             two_sided: true,
@@ -259,6 +441,7 @@ fn material(m: &MaterialDesc) -> Result<Material, String> {
             absorption,
             attenuation_color,
             attenuation_distance,
+            ..
         } => {
             let sigma = match (absorption, attenuation_color, attenuation_distance) {
                 (None, None, None) => Rgb::BLACK,
@@ -299,7 +482,7 @@ fn material(m: &MaterialDesc) -> Result<Material, String> {
             };
             Material { absorption, ..Material::new(kind) }
         }
-        MaterialDesc::Conductor { roughness, eta, k, reflectance, edge_tint } => {
+        MaterialDesc::Conductor { roughness, eta, k, reflectance, edge_tint, .. } => {
             let (eta, k) = match (eta, k, reflectance) {
                 (Some(eta), Some(k), None) if edge_tint.is_none() => (eta.rgb(), k.rgb()),
                 (None, None, Some(r)) => {

@@ -110,6 +110,7 @@ fn obj_with_mtl_maps_every_material_kind() {
     std::fs::write(dir.join("scene.mtl"), MTL).unwrap();
     let path = dir.join("scene.obj");
     std::fs::write(&path, OBJ).unwrap();
+    image::RgbaImage::from_pixel(1, 1, image::Rgba([188, 188, 188, 255])).save(dir.join("grey.png")).unwrap();
     let scene = load_safely(&path).unwrap();
 
     let at = |y: f32| move |c: Vec3| (c.y - y).abs() < 1e-5;
@@ -152,9 +153,14 @@ fn obj_with_mtl_maps_every_material_kind() {
     let t = scene.triangles.positions.iter().position(|p| p[0].y == 0.0).unwrap();
     assert_eq!(scene.triangles.normals[t], [Vec3::Y; 3]);
 
-    // No camera in an OBJ: the builder frames the bounds. Textures are ignored.
+    // No camera in an OBJ: the builder frames the bounds.
     assert!(scene.warnings.iter().any(|w| w.contains("no camera")), "{:?}", scene.warnings);
-    assert!(scene.warnings.iter().any(|w| w.contains("grey") && w.contains("map_Kd")), "{:?}", scene.warnings);
+    // map_Kd multiplies Kd: sRGB 188 is linear 0.503.
+    let t = scene.triangles.positions.iter().position(|p| p[0].y == 5.0).unwrap();
+    let hit = scene.intersect(&caustic_math::Ray::new(Vec3::new(0.2, 6.0, 0.2), Vec3::NEG_Y)).unwrap();
+    assert_eq!(hit.prim as usize, t);
+    let MaterialKind::Diffuse { reflectance } = scene.material_at(&hit).kind else { panic!() };
+    assert!((reflectance.r - 0.25 * 0.503).abs() < 1e-3, "{reflectance:?}");
     assert!((scene.bounds.0 - Vec3::new(-1.0, 0.0, -1.0)).length() < 1e-5);
     assert!((scene.bounds.1 - Vec3::new(1.3, 5.0, 1.3)).length() < 1e-5);
     let _ = std::fs::remove_dir_all(dir);
@@ -350,5 +356,41 @@ fn a_missing_obj_file_is_an_error() {
     let dir = temp_dir("obj", "missing");
     let path = dir.join("absent.obj");
     load_err(&path, "absent.obj");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn mtl_texture_maps_follow_their_options_and_the_flipped_v() {
+    let dir = temp_dir("obj", "texture_maps");
+    // Red on the image's top row, blue on its bottom row.
+    let img = image::RgbaImage::from_fn(1, 2, |_, y| {
+        if y == 0 {
+            image::Rgba([255, 0, 0, 255])
+        } else {
+            image::Rgba([0, 0, 255, 255])
+        }
+    });
+    img.save(dir.join("rows.png")).unwrap();
+    // A grey image under map_Bump is a height map.
+    image::RgbaImage::from_pixel(2, 2, image::Rgba([90, 90, 90, 255])).save(dir.join("height.png")).unwrap();
+    let mtl = "newmtl rows\nKd 1 1 1\nmap_Kd -clamp on rows.png\nmap_Bump -bm 0.5 height.png\nnewmtl lamp\nKe 1 1 1\n";
+    std::fs::write(dir.join("m.mtl"), mtl).unwrap();
+    // A quad at z = 0 with v = 0 at y = -1 and v = 1 at y = 1, and a lamp above.
+    let obj = "mtllib m.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nusemtl rows\nf 1/1 2/2 3/3 4/4\nv 0 0 3\nv 1 0 3\nv 0 1 3\nusemtl lamp\nf 5 7 6\n";
+    let path = dir.join("rows.obj");
+    std::fs::write(&path, obj).unwrap();
+    let scene = load_safely(&path).unwrap();
+    let colour = |y: f32| {
+        let hit = scene.intersect(&caustic_math::Ray::new(Vec3::new(0.0, y, 1.0), Vec3::NEG_Z)).unwrap();
+        match scene.material_at(&hit).kind {
+            MaterialKind::Diffuse { reflectance } => reflectance,
+            other => panic!("{other:?}"),
+        }
+    };
+    // OBJ's v = 1 is the image's top row.
+    assert!(colour(0.9).r > 0.99 && colour(0.9).b < 0.01, "{:?}", colour(0.9));
+    assert!(colour(-0.9).b > 0.99 && colour(-0.9).r < 0.01, "{:?}", colour(-0.9));
+    assert!(!scene.normal_mapped);
+    assert!(scene.warnings.iter().any(|w| w.contains("map_Bump") && w.contains("height map")), "{:?}", scene.warnings);
     let _ = std::fs::remove_dir_all(dir);
 }
