@@ -161,3 +161,68 @@ fn a_normal_map_moves_a_mirrors_reflection_by_the_law_of_reflection() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_normal_mapped_lambertian_plane_reflects_the_irradiance_through_its_mapped_normal() {
+    // Light straight down (irradiance pi) on a white plane whose normal map tilts every normal by 30 degrees:
+    // L = cos 30 deg, for pt's next-event estimation and for the photons of ppm and sppm alike, which carry the
+    // ratio of the cosines to the mapped and the geometric normal. ppm and sppm: the image's mean within 4.5
+    // standard errors of the mean over renders of different seeds.
+    let dir = temp_dir("lambert_normal_map");
+    let (s, c) = 30f32.to_radians().sin_cos();
+    let enc = |v: f32| ((v * 0.5 + 0.5) * 255.0).round() as u8;
+    image::RgbaImage::from_pixel(1, 1, image::Rgba([enc(s), 128, enc(c), 255])).save(dir.join("tilt.png")).unwrap();
+    let toml = r#"
+[camera]
+position = [0.0, 0.0, 20.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 4.0
+resolution = [16, 16]
+
+[materials.floor]
+type = "diffuse"
+reflectance = 1.0
+normal_texture = "tilt.png"
+
+[[shapes]]
+type = "quad"
+material = "floor"
+
+[[lights]]
+type = "directional"
+direction = [0.0, 0.0, -1.0]
+irradiance = 3.14159265
+"#;
+    let scene = load(toml, &dir);
+    // The texel quantises the tilt: the cosine the renderer sees is that of the decoded normal.
+    let want = decoded_z(enc(s), 128, enc(c));
+    let mean = |img: &Image| img.pixels.iter().map(|p| p.to_array()[1] as f64).sum::<f64>() / img.pixels.len() as f64;
+    let pt = mean(&render(&scene, Integrator::Pt, 2));
+    assert!((pt - want).abs() < 1e-3, "pt: {pt}, want {want}");
+    for integrator in [Integrator::Ppm, Integrator::Sppm] {
+        let v: Vec<f64> = (0..8)
+            .map(|seed| {
+                let options = RenderOptions {
+                    integrator,
+                    passes: Some(4),
+                    seed,
+                    photon_mapping: PhotonMappingSettings { photons_per_pass: 20_000, ..Default::default() },
+                    ..Default::default()
+                };
+                mean(&caustic_render::render(&scene, &options, &mut Silent, &AtomicBool::new(false)).unwrap().image)
+            })
+            .collect();
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        let se = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() as f64 - 1.0) / v.len() as f64).sqrt();
+        // Without the correction the mean would be 1, many standard errors away.
+        assert!((m - want).abs() < 4.5 * se + 2e-3, "{integrator:?}: {m} +- {se}, want {want}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The z of a normal decoded from an 8-bit texel as the renderer decodes it, normalised.
+fn decoded_z(r: u8, g: u8, b: u8) -> f64 {
+    let d = |v: u8| 2.0 * v as f64 / 255.0 - 1.0;
+    let (x, y, z) = (d(r), d(g), d(b));
+    z / (x * x + y * y + z * z).sqrt()
+}

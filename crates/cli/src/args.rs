@@ -110,6 +110,9 @@ pub struct InfoArgs {
     /// How glTF punctual light intensities are read.
     #[arg(long, value_enum, default_value_t = LightUnitsArg::Photometric)]
     pub light_units: LightUnitsArg,
+    /// Decoded texture memory allowed, in MiB; past it the largest images are halved until the textures fit.
+    #[arg(long, value_name = "MIB", default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..=1 << 20))]
+    pub texture_memory: u64,
 }
 
 /// The options of a render; a checkpoint keeps them (as JSON) for `caustic resume`.
@@ -239,6 +242,10 @@ pub struct RenderArgs {
     /// How glTF punctual light intensities are read.
     #[arg(long, value_enum, default_value_t = LightUnitsArg::Photometric)]
     pub light_units: LightUnitsArg,
+    #[serde(default = "default_texture_memory")]
+    /// Decoded texture memory allowed, in MiB; past it the largest images are halved until the textures fit.
+    #[arg(long, value_name = "MIB", default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..=1 << 20))]
+    pub texture_memory: u64,
     /// Ray-tracing backend: obvhs (the compressed wide BVH), obvhs-bvh2 (its binary tree), or embree
     /// (builds with the `embree` feature).
     #[arg(long, default_value = "obvhs")]
@@ -342,4 +349,8 @@ mod tests {
         assert!(parse_resolution("640").is_err());
         assert!(parse_resolution("0x10").is_err());
     }
+}
+
+fn default_texture_memory() -> u64 {
+    1024
 }

@@ -106,7 +106,11 @@ fn run_info(a: InfoArgs) -> Result<()> {
         let _ = std::io::stdout().write_all(ck.to_string().as_bytes());
         return Ok(());
     }
-    let options = LoadOptions { light_units: a.light_units.into(), ..Default::default() };
+    let options = LoadOptions {
+        light_units: a.light_units.into(),
+        texture_memory: Some((a.texture_memory << 20) as usize),
+        ..Default::default()
+    };
     let scene = load_scene(a.scene.as_deref(), &options)?;
     let c = &scene.camera;
     let (lo, hi) = scene.bounds;
@@ -274,7 +278,11 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
         }
     }
     let accel = a.accel.parse().map_err(input_error)?;
-    let load = LoadOptions { light_units: a.light_units.into(), accel, ..Default::default() };
+    let load = LoadOptions {
+        light_units: a.light_units.into(),
+        accel,
+        texture_memory: Some((a.texture_memory << 20) as usize),
+    };
     let mut scene = load_scene(a.scene.as_deref(), &load)?;
     if let Some((w, h)) = a.resolution {
         scene.camera.width = w;

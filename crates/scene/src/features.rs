@@ -1,4 +1,6 @@
+use crate::texture::{AlphaMode, MaterialTextures};
 use crate::{Light, Scene};
+use caustic_materials::Material;
 use std::collections::BTreeSet;
 use std::fmt;
 
@@ -20,6 +22,12 @@ pub struct SceneFeatures {
     pub absorbing_materials: Vec<String>,
     /// The file's format extensions, each with whether it was read.
     pub extensions: Vec<(String, bool)>,
+    /// The images textures read: name, width, height, and how often each was halved to fit the budget.
+    pub images: Vec<(String, u32, u32, u32)>,
+    pub texture_bytes: usize,
+    /// Names of the materials with a normal map, and with an alpha mask or blend.
+    pub normal_mapped: Vec<String>,
+    pub alpha_tested: Vec<String>,
     pub camera_aperture: bool,
     pub triangles: usize,
     pub spheres: usize,
@@ -33,10 +41,24 @@ impl SceneFeatures {
             scene.triangles.material.iter().chain(scene.spheres.iter().map(|s| &s.material)).map(|m| m.0).collect();
         for &m in &used {
             let mat = &scene.materials[m as usize];
-            f.material_kinds.insert(mat.kind_name());
-            f.has_specular |= mat.is_delta();
-            if mat.is_glossy() {
-                f.glossy_materials.push(scene.material_names[m as usize].clone());
+            let name = &scene.material_names[m as usize];
+            // A texture may change the model per texel: every model it can reach counts.
+            let mut kinds = vec![*mat];
+            if let Some(t) = scene.textures.of(m) {
+                kinds.extend(texel_models(mat, t));
+                if t.normal.is_some() {
+                    f.normal_mapped.push(name.clone());
+                }
+                if t.alpha != AlphaMode::Opaque {
+                    f.alpha_tested.push(name.clone());
+                }
+            }
+            for k in &kinds {
+                f.material_kinds.insert(k.kind_name());
+                f.has_specular |= k.is_delta();
+            }
+            if kinds.iter().any(Material::is_glossy) {
+                f.glossy_materials.push(name.clone());
             }
             if mat.is_dispersive() {
                 f.dispersive_materials.push(scene.material_names[m as usize].clone());
@@ -58,12 +80,39 @@ impl SceneFeatures {
             f.has_delta_light |= delta;
         }
         f.extensions = scene.extensions.clone();
+        f.images = scene.textures.images.iter().map(|i| (i.name.clone(), i.width, i.height, i.reduced)).collect();
+        f.texture_bytes = scene.textures.bytes();
         f.camera_aperture = scene.camera.aperture_radius > 0.0;
         f.triangles = scene.triangles.positions.len();
         f.spheres = scene.spheres.len();
         f.lights = scene.lights.lights.len();
         f
     }
+}
+
+/// The models a glTF material's textures can turn it into: its parameters at
+/// the ends of the ranges the metallic-roughness and transmission textures
+/// span (each texture scales its factor by a value in [0, 1]).
+fn texel_models(mat: &Material, t: &MaterialTextures) -> Vec<Material> {
+    let Some(p) = t.pbr else { return Vec::new() };
+    let mut out = Vec::new();
+    let metallic: &[f32] = if t.metallic_roughness.is_some() { &[0.0, 1.0] } else { &[1.0] };
+    let roughness: &[f32] = if t.metallic_roughness.is_some() { &[0.0, 0.5, 1.0] } else { &[1.0] };
+    let transmission: &[f32] = if t.transmission.is_some() { &[0.0, 1.0] } else { &[1.0] };
+    for &m in metallic {
+        for &r in roughness {
+            for &tr in transmission {
+                let q = crate::Pbr {
+                    metallic: p.metallic * m,
+                    roughness: p.roughness * r,
+                    transmission: p.transmission * tr,
+                    ..p
+                };
+                out.push(Material { kind: q.kind(), ..*mat });
+            }
+        }
+    }
+    out
 }
 
 impl SceneFeatures {
@@ -145,6 +194,27 @@ impl fmt::Display for SceneFeatures {
                 }
             };
             writeln!(f, "extensions:      read: {}; ignored (see the warnings): {}", list(true), list(false))?;
+        }
+        if self.images.is_empty() {
+            writeln!(f, "textures:        none")?;
+        } else {
+            let list: Vec<String> = self
+                .images
+                .iter()
+                .map(|(name, w, h, reduced)| {
+                    let note = if *reduced > 0 { format!(", halved {reduced}x to fit") } else { String::new() };
+                    format!("{name} {w}x{h}{note}")
+                })
+                .collect();
+            let b = self.texture_bytes as f64;
+            let size = if b < 1e6 { format!("{:.1} kB", b / 1e3) } else { format!("{:.1} MB", b / 1e6) };
+            writeln!(f, "textures:        {} images, {size} decoded ({})", self.images.len(), list.join("; "))?;
+        }
+        if !self.normal_mapped.is_empty() {
+            writeln!(f, "normal maps:     {}", self.normal_mapped.join(", "))?;
+        }
+        if !self.alpha_tested.is_empty() {
+            writeln!(f, "alpha cut-outs:  {} (an any-hit test on every ray)", self.alpha_tested.join(", "))?;
         }
         writeln!(f, "transport:       {}", self.transport_line())?;
         writeln!(f, "camera aperture: {}", if self.camera_aperture { "yes (depth of field)" } else { "no (pinhole)" })?;

@@ -176,13 +176,24 @@ fn trace_photon<C: Carrier>(
         let sh = Shading::with_carrier(scene, &hit, ray.d, &mut flux, &mut rng);
         let wi = -ray.d;
         if let Bsdf::Diffuse(d) = sh.bsdf {
-            if !d.reflectance.is_black() {
-                let n = if wi.dot(hit.ng) >= 0.0 { hit.ng } else { -hit.ng };
+            // A textured surface keeps its photons where a texel is black: they light the points around it.
+            let textures = if scene.textured || scene.normal_mapped { scene.textures.of(hit.material.0) } else { None };
+            if !d.reflectance.is_black() || textures.is_some() {
+                let front = wi.dot(hit.ng) >= 0.0;
+                let n = if front { hit.ng } else { -hit.ng };
                 if !flux.is_valid() {
                     st.nonfinite += 1;
                     return;
                 }
-                deposit(&PhotonHit { p: hit.p, wi, n, flux: flux.rgb() });
+                let mut phi = flux.rgb();
+                // Under a normal map a Lambertian surface reflects the irradiance through its mapped normal: the
+                // photon's flux, per area of the geometric surface, is scaled by |wi . ns| / |wi . ng|, which
+                // the point's density estimate cannot apply since photons keep no direction.
+                if textures.is_some_and(|t| t.normal.is_some()) {
+                    let cos_s = if front { wi.dot(hit.ns) } else { -wi.dot(hit.ns) };
+                    phi *= cos_s.max(0.0) / wi.dot(hit.ng).abs().max(1e-8);
+                }
+                deposit(&PhotonHit { p: hit.p, wi, n, flux: phi });
                 st.deposited += 1;
             }
         }
