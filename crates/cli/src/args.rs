@@ -319,6 +319,10 @@ fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
     }
 }
 
+fn default_texture_memory() -> u64 {
+    1024
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -349,8 +353,4 @@ mod tests {
         assert!(parse_resolution("640").is_err());
         assert!(parse_resolution("0x10").is_err());
     }
-}
-
-fn default_texture_memory() -> u64 {
-    1024
 }
