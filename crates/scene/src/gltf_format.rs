@@ -5,8 +5,9 @@
 //! - Units are metres; radiometric quantities are per RGB channel.
 //! - The default scene (or the first one) is walked depth-first, composing
 //!   node transforms; every mesh instance is transformed into world space.
-//!   Only `TRIANGLES` primitives are read; `POSITION` is required, `NORMAL`
-//!   and `TEXCOORD_0` are optional, and missing indices mean sequential ones.
+//!   Only `TRIANGLES` primitives are read; `POSITION` is required, `NORMAL`,
+//!   `TEXCOORD_0`, `TEXCOORD_1` and `TANGENT` are optional, and missing
+//!   indices mean sequential ones.
 //! - Materials: `KHR_materials_transmission` > 0 is a dielectric with the
 //!   `KHR_materials_ior` IOR (default 1.5) tinted by `baseColorFactor`,
 //!   smooth at `roughnessFactor == 0` and rough (GGX) otherwise, absorbing
@@ -19,7 +20,9 @@
 //!   `baseColorFactor`. `emissiveFactor` times
 //!   `KHR_materials_emissive_strength` is the radiance emitted by the front
 //!   (counter-clockwise) face. `doubleSided` decides whether the back of a
-//!   diffuse surface scatters. Textures are ignored.
+//!   diffuse surface scatters. Textures (`texture.rs`) scale the factors,
+//!   and the model is chosen again from them at every texel; alpha MASK
+//!   and BLEND cut surfaces away through the any-hit filter.
 //! - `KHR_lights_punctual` intensities are photometric (candela, lux) and
 //!   divided by 683 lm/W unless [`LightUnits::Raw`] says they are already
 //!   radiometric. Lights shine along their node's local -Z; `range` is ignored.
