@@ -12,6 +12,7 @@ mod determinism;
 mod dielectrics;
 mod dispersion;
 mod edge;
+mod environment;
 mod error_bound;
 mod geometry_robustness;
 mod gltf_external;

@@ -107,6 +107,16 @@ pub struct InfoArgs {
     /// Scene file (.toml, .gltf, .glb, .obj), or a checkpoint (what render it holds and how far it got); the
     /// built-in scene when omitted.
     pub scene: Option<PathBuf>,
+    /// An environment light: an equirectangular image (.exr, .hdr, .png, .jpg) or a constant radiance (one
+    /// number or R,G,B); it replaces the scene file's.
+    #[arg(long, value_name = "FILE|R,G,B")]
+    pub environment: Option<String>,
+    /// Turns the environment image about +Y, counter-clockwise seen from above, in degrees.
+    #[arg(long, value_name = "DEG", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub environment_rotate: f32,
+    /// Multiplies the environment's radiance.
+    #[arg(long, value_name = "K", default_value_t = 1.0, allow_negative_numbers = true)]
+    pub environment_strength: f32,
     /// How glTF punctual light intensities are read.
     #[arg(long, value_enum, default_value_t = LightUnitsArg::Photometric)]
     pub light_units: LightUnitsArg,
@@ -250,6 +260,20 @@ pub struct RenderArgs {
     /// (builds with the `embree` feature).
     #[arg(long, default_value = "obvhs")]
     pub accel: String,
+    #[serde(default)]
+    /// An environment light: an equirectangular image (.exr, .hdr, .png, .jpg) or a constant radiance (one
+    /// number or R,G,B); it replaces the scene file's.
+    #[arg(long, value_name = "FILE|R,G,B")]
+    pub environment: Option<String>,
+    /// Turns the environment image about +Y, counter-clockwise seen from above, in degrees.
+    #[serde(default)]
+    #[arg(long, value_name = "DEG", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub environment_rotate: f32,
+    /// Multiplies the environment's radiance.
+    #[serde(default = "one")]
+    #[arg(long, value_name = "K", default_value_t = 1.0, allow_negative_numbers = true)]
+    pub environment_strength: f32,
+
     /// No progress bar or summary.
     #[arg(short, long)]
     pub quiet: bool,
@@ -317,6 +341,23 @@ fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
         (Some(w), Some(h)) => Ok((w, h)),
         _ => Err(format!("`{s}`: width and height must be whole numbers from 1 to 65536")),
     }
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+/// The environment that `--environment`, `--environment-rotate` and `--environment-strength` describe: a colour
+/// when the value is one number or three separated by commas, else a file.
+pub fn environment_source(value: Option<&str>, rotate: f32, strength: f32) -> Option<caustic_scene::EnvironmentSource> {
+    let value = value?;
+    let numbers: Option<Vec<f32>> = value.split(',').map(|v| v.trim().parse::<f32>().ok()).collect();
+    let kind = match numbers.as_deref() {
+        Some([g]) => caustic_scene::EnvironmentKind::Constant(caustic_math::Rgb::splat(*g)),
+        Some([r, g, b]) => caustic_scene::EnvironmentKind::Constant(caustic_math::Rgb::new(*r, *g, *b)),
+        _ => caustic_scene::EnvironmentKind::File(PathBuf::from(value)),
+    };
+    Some(caustic_scene::EnvironmentSource { kind, strength, rotation_degrees: rotate })
 }
 
 fn default_texture_memory() -> u64 {

@@ -109,6 +109,11 @@ fn run_info(a: InfoArgs) -> Result<()> {
     let options = LoadOptions {
         light_units: a.light_units.into(),
         texture_memory: Some((a.texture_memory << 20) as usize),
+        environment: crate::args::environment_source(
+            a.environment.as_deref(),
+            a.environment_rotate,
+            a.environment_strength,
+        ),
         ..Default::default()
     };
     let scene = load_scene(a.scene.as_deref(), &options)?;
@@ -282,6 +287,11 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
         light_units: a.light_units.into(),
         accel,
         texture_memory: Some((a.texture_memory << 20) as usize),
+        environment: crate::args::environment_source(
+            a.environment.as_deref(),
+            a.environment_rotate,
+            a.environment_strength,
+        ),
     };
     let mut scene = load_scene(a.scene.as_deref(), &load)?;
     if let Some((w, h)) = a.resolution {

@@ -190,6 +190,13 @@ fn emission_pdfs(scene: &Scene, light: &Light, normal: Vec3, dir: Vec3) -> Emiss
             EmissionPdfs { pdf_w: warp::uniform_cone_pdf(cos_outer), cos: 1.0, delta: true, infinite: false }
         }
         Light::Directional { .. } => EmissionPdfs { pdf_w: 1.0 / (PI * r * r), cos: 1.0, delta: true, infinite: true },
+        // A direction from the environment's distribution and a point on the scene's bounding disc.
+        Light::Environment => EmissionPdfs {
+            pdf_w: scene.lights.pdf_environment(-dir) / (PI * r * r),
+            cos: 1.0,
+            delta: false,
+            infinite: true,
+        },
         Light::Area { .. } | Light::Sphere { .. } => {
             let cos = normal.dot(dir).max(0.0);
             EmissionPdfs { pdf_w: cos / (PI * emitter_area(light)), cos, delta: false, infinite: false }
@@ -302,7 +309,12 @@ impl<'a> PathWork<'a> {
         let is_sphere = matches!(light, Light::Sphere { .. });
         // The area density of next-event estimation at the emission point, for a sphere deferred to the first
         // hit, from which it is seen.
-        let direct_a = if is_sphere { pmf } else { pmf * nee_area_pdf(scene, light, Vec3::ZERO, e.origin, e.normal) };
+        let direct_a = match light {
+            Light::Sphere { .. } => pmf,
+            // An infinite light's next-event density is per solid angle.
+            Light::Environment => pmf * scene.lights.pdf_environment(-e.direction),
+            _ => pmf * nee_area_pdf(scene, light, Vec3::ZERO, e.origin, e.normal),
+        };
         let mut d_vcm = mis(direct_a / emission);
         let mut d_vc = if em.delta { 0.0 } else { mis(if em.infinite { 1.0 } else { em.cos } / emission) };
         let mut d_vm = d_vc * self.mis_vc;
@@ -470,7 +482,16 @@ impl<'a> PathWork<'a> {
         let mut beta = Rgb::WHITE;
         let mut l = Rgb::BLACK;
         for depth in 1..=self.camera_segments.min(self.max_segments) {
-            let Some(hit) = scene.intersect(&ray) else { break };
+            let Some(hit) = scene.intersect(&ray) else {
+                // A path leaving the scene sees the environment (strategy s = 0 of an infinite light), weighted
+                // before the missing segment's distance and cosine, which an infinite light has not.
+                if let Some(weighted) = self.counts(0, depth + 1).filter(|_| scene.lights.environment.is_some()) {
+                    let le = scene.lights.environment_radiance(ray.d);
+                    let w = if weighted && depth > 1 { self.environment_weight(ray.d, d_vcm, d_vc) } else { 1.0 };
+                    l += beta * le * w;
+                }
+                break;
+            };
             if let Some(tr) = scene.absorption(&hit, ray.o) {
                 beta *= tr;
             }
@@ -544,6 +565,18 @@ impl<'a> PathWork<'a> {
         1.0 / (1.0 + mis(direct_a) * d_vcm + mis(emission) * d_vc)
     }
 
+    /// The weight of a camera path of at least two segments that left the scene along `d` and found the
+    /// environment, against next-event estimation (solid-angle density) and light paths (direction and disc).
+    fn environment_weight(&self, d: Vec3, d_vcm: f32, d_vc: f32) -> f32 {
+        let scene = self.scene;
+        let Some(id) = scene.lights.lights.iter().position(|l| matches!(l, Light::Environment)) else { return 1.0 };
+        let pmf = scene.light_distribution.pmf(id);
+        let r = scene.lights.scene_radius;
+        let direct = pmf * scene.lights.pdf_environment(d);
+        let emission = direct / (PI * r * r);
+        1.0 / (1.0 + mis(direct) * d_vcm + mis(emission) * d_vc)
+    }
+
     /// Next-event estimation (s = 1) at a camera vertex, weighted against the camera path finding the light (by
     /// the BSDF's density) and against the light paths.
     fn connect_to_light<S: Sampler>(
@@ -575,6 +608,7 @@ impl<'a> PathWork<'a> {
                 (0.0, warp::uniform_cone_pdf(cos_outer) * ev.cos / (ls.distance * ls.distance))
             }
             Light::Directional { .. } => (0.0, ev.cos / (PI * r * r)),
+            Light::Environment => (mis(ev.fwd / (pmf * ls.pdf)), ev.cos / (PI * r * r)),
             Light::Area { .. } | Light::Sphere { .. } => {
                 (mis(ev.fwd / (pmf * ls.pdf)), ev.cos / (PI * emitter_area(light) * ls.pdf))
             }

@@ -88,7 +88,18 @@ pub fn radiance<S: Sampler>(scene: &Scene, mut ray: Ray, settings: &PtSettings, 
     let mut prev_pdf = 0.0f32;
     let mut prev_p = ray.o;
     for depth in 0..settings.max_depth {
-        let Some(hit) = scene.intersect(&ray) else { break };
+        let Some(hit) = scene.intersect(&ray) else {
+            // The environment, weighted against next-event estimation's choice of the same direction.
+            if let Some(env) = scene.environment_light() {
+                let w = if specular {
+                    1.0
+                } else {
+                    power_heuristic(prev_pdf, env.pmf * scene.lights.pdf_environment(ray.d))
+                };
+                l += beta * scene.lights.environment_radiance(ray.d) * w;
+            }
+            break;
+        };
         if let Some(tr) = scene.absorption(&hit, ray.o) {
             beta *= tr;
         }

@@ -1,3 +1,4 @@
+use crate::environment::{Environment, EnvironmentSource};
 use crate::light::EmissionMap;
 use crate::texture::{AlphaMode, Image, MaterialTextures, TextureRef, Textures, NO_TEXTURE};
 use crate::{
@@ -31,6 +32,7 @@ pub struct SceneBuilder {
     images: Vec<Image>,
     textures: Vec<Option<MaterialTextures>>,
     texture_budget: usize,
+    environment: Option<Environment>,
 }
 
 /// The default resolution when a scene names none.
@@ -141,7 +143,25 @@ impl SceneBuilder {
             images: Vec::new(),
             textures: Vec::new(),
             texture_budget: DEFAULT_TEXTURE_BUDGET,
+            environment: None,
         }
+    }
+
+    /// Sets the environment light, replacing one set before.
+    pub fn set_environment(&mut self, environment: Environment) {
+        self.environment = Some(environment);
+    }
+
+    /// True when an environment was set.
+    pub fn has_environment(&self) -> bool {
+        self.environment.is_some()
+    }
+
+    /// Loads the environment that `source` describes (a file relative to the working directory, or a colour).
+    pub fn load_environment(&mut self, source: &EnvironmentSource) -> Result<(), SceneError> {
+        let env = source.load().map_err(|e| self.error(format!("environment: {e}")))?;
+        self.environment = Some(env);
+        Ok(())
     }
 
     /// Adds a decoded image and returns its index for [`TextureRef`]s.
@@ -329,8 +349,11 @@ impl SceneBuilder {
                 }
                 check_rgb(irradiance, "irradiance", None).map_err(err)?;
             }
-            Light::Area { .. } | Light::Sphere { .. } => {
-                return Err(err("area and sphere lights are added as emissive meshes or with add_sphere_light".into()));
+            Light::Area { .. } | Light::Sphere { .. } | Light::Environment => {
+                return Err(err(
+                    "area and sphere lights are added as emissive meshes or with add_sphere_light, an environment with set_environment"
+                        .into(),
+                ));
             }
         }
         self.lights.push((light, what.to_string()));
@@ -505,6 +528,10 @@ impl SceneBuilder {
         }
         for (l, _) in &self.lights {
             lights.lights.push(*l);
+        }
+        if let Some(env) = self.environment.take() {
+            lights.environment = Some(Arc::new(env));
+            lights.lights.push(Light::Environment);
         }
         let powers: Vec<f64> = lights.lights.iter().map(|l| lights.power(l)).collect();
         let Some(light_distribution) = caustic_sampling::Distribution1D::new(powers) else {

@@ -28,6 +28,8 @@ pub struct SceneFeatures {
     /// Names of the materials with a normal map, and with an alpha mask or blend.
     pub normal_mapped: Vec<String>,
     pub alpha_tested: Vec<String>,
+    /// The environment light, described.
+    pub environment: Option<String>,
     pub camera_aperture: bool,
     pub triangles: usize,
     pub spheres: usize,
@@ -75,6 +77,7 @@ impl SceneFeatures {
                 Light::Directional { .. } => ("directional", true),
                 Light::Area { .. } => ("area", false),
                 Light::Sphere { .. } => ("sphere", false),
+                Light::Environment => ("environment", false),
             };
             f.light_kinds.insert(name);
             f.has_delta_light |= delta;
@@ -82,6 +85,20 @@ impl SceneFeatures {
         f.extensions = scene.extensions.clone();
         f.images = scene.textures.images.iter().map(|i| (i.name.clone(), i.width, i.height, i.reduced)).collect();
         f.texture_bytes = scene.textures.bytes();
+        f.environment = scene.lights.environment.as_ref().map(|e| {
+            if e.is_constant() {
+                format!("constant radiance {:?}", e.radiance[0].to_array())
+            } else {
+                format!(
+                    "{} ({}x{}, strength {}, rotated {} deg; importance-sampled)",
+                    e.name,
+                    e.width,
+                    e.height,
+                    e.strength,
+                    e.rotation.to_degrees()
+                )
+            }
+        });
         f.camera_aperture = scene.camera.aperture_radius > 0.0;
         f.triangles = scene.triangles.positions.len();
         f.spheres = scene.spheres.len();
@@ -215,6 +232,10 @@ impl fmt::Display for SceneFeatures {
         }
         if !self.alpha_tested.is_empty() {
             writeln!(f, "alpha cut-outs:  {} (an any-hit test on every ray)", self.alpha_tested.join(", "))?;
+        }
+        match &self.environment {
+            Some(e) => writeln!(f, "environment:     {e}")?,
+            None => writeln!(f, "environment:     none (black)")?,
         }
         writeln!(f, "transport:       {}", self.transport_line())?;
         writeln!(f, "camera aperture: {}", if self.camera_aperture { "yes (depth of field)" } else { "no (pinhole)" })?;

@@ -153,6 +153,9 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
             }
         }
     }
+    if let Some(e) = &options.environment {
+        b.load_environment(e)?;
+    }
     let mut scene = b.build(options.accel)?;
     scene.extensions = extensions;
     Ok(scene)

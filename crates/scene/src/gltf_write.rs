@@ -179,7 +179,8 @@ pub fn to_glb(scene: &Scene) -> Vec<u8> {
             Light::Directional { direction, irradiance } => {
                 ("directional", None, Some(direction), irradiance, json!({}))
             }
-            Light::Area { .. } | Light::Sphere { .. } => continue,
+            // An environment has no glTF form: the writer leaves it out, and it is passed with `--environment`.
+            Light::Area { .. } | Light::Sphere { .. } | Light::Environment => continue,
         };
         let (colour, strength) = normalise(power);
         let mut l = json!({ "type": kind, "color": colour, "intensity": strength * LUMENS_PER_WATT });

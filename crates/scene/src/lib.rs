@@ -8,6 +8,7 @@
 mod builder;
 mod camera;
 mod coincident;
+mod environment;
 mod error;
 mod features;
 mod gltf_check;
@@ -22,11 +23,12 @@ mod toml_format;
 pub use builder::{SceneBuilder, DEFAULT_RESOLUTION, DEFAULT_TEXTURE_BUDGET};
 pub use camera::Camera;
 pub use coincident::Coincident;
+pub use environment::{Environment, EnvironmentKind, EnvironmentSource};
 pub use error::SceneError;
 pub use features::SceneFeatures;
 pub use gltf_write::{glb_container, to_glb, write_glb, SPHERE_LIGHT_SEGMENTS};
 pub use light::{spot_falloff, EmissionMap, EmittedPhoton, EmitterTriangle, Light, LightId, LightSample, LightSet};
-pub use scene::{Scene, SphereShape, SurfaceHit, Triangles, NO_LIGHT};
+pub use scene::{EnvironmentLight, Scene, SphereShape, SurfaceHit, Triangles, NO_LIGHT};
 pub use texture::{
     decode_image, load_image_file, AlphaMode, Filter, Image, MaterialTextures, Pbr, TextureRef, TextureSampler,
     Textures, Wrap, NO_TEXTURE,
@@ -47,13 +49,15 @@ pub enum LightUnits {
 }
 
 /// Options that affect how a file becomes a scene.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct LoadOptions {
     pub light_units: LightUnits,
     pub accel: AccelBackend,
     /// Bytes of decoded texels the scene may hold (`None`: [`DEFAULT_TEXTURE_BUDGET`]); past it the largest images
     /// are halved until the textures fit, with a warning.
     pub texture_memory: Option<usize>,
+    /// An environment light, replacing the one the file sets (`--environment`).
+    pub environment: Option<EnvironmentSource>,
 }
 
 impl LoadOptions {

@@ -8,7 +8,9 @@
 //! | directional | direction of travel, irradiance E | W/m^2 on a surface facing it |
 //! | area | an emissive triangle mesh, radiance L of its material | W m^-2 sr^-1 from front faces |
 //! | sphere | centre, radius, radiance L | W m^-2 sr^-1 outward |
+//! | environment | an equirectangular image or a constant (`environment.rs`) | W m^-2 sr^-1 arriving from infinitely far |
 
+use crate::environment::Environment;
 use crate::texture::{TextureRef, Textures, NO_TEXTURE};
 use caustic_math::{Frame, Rgb, Vec2, Vec3, PI};
 use caustic_sampling::warp;
@@ -68,6 +70,8 @@ pub enum Light {
         radius: f32,
         radiance: Rgb,
     },
+    /// The scene's [`LightSet::environment`].
+    Environment,
 }
 
 /// Incident light sampled towards a reference point.
@@ -117,6 +121,8 @@ pub struct LightSet {
     pub emission_maps: Vec<EmissionMap>,
     /// The scene's images, for the emission maps.
     pub textures: Arc<Textures>,
+    /// The environment, which [`Light::Environment`] stands for.
+    pub environment: Option<Arc<Environment>>,
 }
 
 impl LightSet {
@@ -139,6 +145,11 @@ impl LightSet {
             }
             Light::Sphere { radius, radiance, .. } => {
                 (std::f64::consts::PI * 4.0 * std::f64::consts::PI * (radius as f64).powi(2), radiance)
+            }
+            // The flux through the scene's bounding disc from every direction: pi r^2 times the integral of the
+            // radiance over the sphere.
+            Light::Environment => {
+                (std::f64::consts::PI * r * r, self.environment.as_ref().map_or(Rgb::BLACK, |e| e.integral))
             }
         };
         scale * c.average() as f64
@@ -237,7 +248,24 @@ impl LightSet {
                 let (wi, distance, pdf) = sample_sphere_solid_angle(center, radius, p, u)?;
                 Some(LightSample { wi, distance, li: radiance, pdf, delta: false })
             }
+            Light::Environment => {
+                let (wi, li, pdf) = self.environment.as_ref()?.sample(u)?;
+                (pdf > 0.0).then_some(LightSample { wi, distance: f32::INFINITY, li, pdf, delta: false })
+            }
         }
+    }
+
+    /// The radiance of the environment arriving along `-d` (a ray travelling along `d` that left the scene), and
+    /// black without one.
+    #[inline]
+    pub fn environment_radiance(&self, d: Vec3) -> Rgb {
+        self.environment.as_ref().map_or(Rgb::BLACK, |e| e.radiance(d))
+    }
+
+    /// The solid-angle density with which [`LightSet::sample_li`] picks direction `d` of the environment.
+    #[inline]
+    pub fn pdf_environment(&self, d: Vec3) -> f32 {
+        self.environment.as_ref().map_or(0.0, |e| e.pdf(d))
     }
 
     /// Solid-angle density with which [`LightSet::sample_li`] picks the
@@ -307,6 +335,20 @@ impl LightSet {
                 let (q, n, radiance) = self.sample_area_point(first, count, u_pick, u_pos, radiance, texture);
                 let dir = Frame::from_normal(n).to_world(warp::cosine_hemisphere(u_dir));
                 EmittedPhoton { origin: q, direction: dir, normal: n, flux: radiance * (PI * area) }
+            }
+            Light::Environment => {
+                // A direction towards the environment from its distribution; the photon starts on a disc as wide
+                // as the scene's bounding sphere, outside it, and travels the other way: flux L pi r^2 / pdf.
+                let (wi, l, pdf) = self.environment.as_ref()?.sample(u_dir)?;
+                if pdf <= 0.0 {
+                    return None;
+                }
+                let direction = -wi;
+                let frame = Frame::from_normal(direction);
+                let d = warp::concentric_disk(u_pos) * self.scene_radius;
+                let origin = self.scene_center - direction * self.scene_radius + frame.s * d.x + frame.t * d.y;
+                let area = PI * self.scene_radius * self.scene_radius;
+                EmittedPhoton { origin, direction, normal: Vec3::ZERO, flux: l * (area / pdf) }
             }
             Light::Sphere { center, radius, radiance } => {
                 let n = warp::uniform_sphere(u_pos);

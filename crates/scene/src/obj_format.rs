@@ -80,6 +80,9 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
         };
         b.add_mesh(mesh, id, &what)?;
     }
+    if let Some(e) = &options.environment {
+        b.load_environment(e)?;
+    }
     b.build(options.accel)
 }
 

@@ -85,6 +85,14 @@ pub struct Scene {
     pub alpha_tested: bool,
 }
 
+/// The environment's place among the lights.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnvironmentLight {
+    pub id: LightId,
+    /// The probability that light selection picks it.
+    pub pmf: f32,
+}
+
 /// The any-hit filter of alpha-tested surfaces: a hit on a masked triangle
 /// counts where its alpha reaches the cutoff, one on a blended triangle with
 /// probability alpha (from a hash of the ray and the triangle).
@@ -128,6 +136,14 @@ impl Scene {
     #[inline]
     pub fn material(&self, id: MaterialId) -> &Material {
         &self.materials[id.0 as usize]
+    }
+
+    /// The environment light, with the probability that light selection picks it; `None` in a scene without one.
+    #[inline]
+    pub fn environment_light(&self) -> Option<EnvironmentLight> {
+        self.lights.environment.as_ref()?;
+        let id = self.lights.lights.iter().rposition(|l| matches!(l, crate::Light::Environment))?;
+        Some(EnvironmentLight { id: LightId(id as u32), pmf: self.light_distribution.pmf(id) })
     }
 
     /// The material at a hit, with its textures applied.

@@ -3,7 +3,9 @@
 //! documents every key.
 
 use crate::texture::{load_image_file, AlphaMode, Filter, MaterialTextures, TextureRef, Wrap};
-use crate::{Camera, Light, LoadOptions, Scene, SceneBuilder, SceneError, DEFAULT_RESOLUTION};
+use crate::{
+    Camera, EnvironmentKind, EnvironmentSource, Light, LoadOptions, Scene, SceneBuilder, SceneError, DEFAULT_RESOLUTION,
+};
 use caustic_geometry::{procedural, Mesh};
 use caustic_materials::{Material, MaterialKind};
 use caustic_math::{Mat4, Quat, Rgb, Vec3};
@@ -48,6 +50,34 @@ struct File {
     shapes: Vec<ShapeDesc>,
     #[serde(default)]
     lights: Vec<LightDesc>,
+    environment: Option<EnvironmentDesc>,
+}
+
+/// `[environment]`: an equirectangular image or a constant radiance arriving from every direction.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct EnvironmentDesc {
+    file: Option<String>,
+    radiance: Option<Color>,
+    #[serde(default = "default_strength")]
+    strength: f32,
+    #[serde(default)]
+    rotation: f32,
+}
+
+fn default_strength() -> f32 {
+    1.0
+}
+
+impl EnvironmentDesc {
+    fn source(&self, dir: &Path) -> Result<EnvironmentSource, String> {
+        let kind = match (&self.file, self.radiance) {
+            (Some(f), None) => EnvironmentKind::File(dir.join(f)),
+            (None, Some(c)) => EnvironmentKind::Constant(c.rgb()),
+            _ => return Err("give either `file` (an .exr, .hdr, .png or .jpg image) or `radiance`".into()),
+        };
+        Ok(EnvironmentSource { kind, strength: self.strength, rotation_degrees: self.rotation })
+    }
 }
 
 #[derive(Deserialize, Debug)]
@@ -308,6 +338,13 @@ pub fn load_str(text: &str, path: &Path, dir: &Path, options: &LoadOptions) -> R
             ..cam
         };
         b.set_camera(cam)?;
+    }
+    if let Some(env) = &file.environment {
+        let source = env.source(dir).map_err(|e| SceneError::new(path, format!("environment: {e}")))?;
+        b.load_environment(&source)?;
+    }
+    if let Some(e) = &options.environment {
+        b.load_environment(e)?;
     }
     // Light units concern glTF punctual lights only; native lights are radiometric.
     b.build(options.accel)

@@ -196,9 +196,14 @@ const PHOTOMETRIC: LoadOptions = LoadOptions {
     light_units: LightUnits::Photometric,
     accel: caustic_geometry::AccelBackend::Obvhs,
     texture_memory: None,
+    environment: None,
 };
-const RAW: LoadOptions =
-    LoadOptions { light_units: LightUnits::Raw, accel: caustic_geometry::AccelBackend::Obvhs, texture_memory: None };
+const RAW: LoadOptions = LoadOptions {
+    light_units: LightUnits::Raw,
+    accel: caustic_geometry::AccelBackend::Obvhs,
+    texture_memory: None,
+    environment: None,
+};
 
 fn quat(q: Quat) -> [f32; 4] {
     q.to_array()

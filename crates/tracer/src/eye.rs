@@ -179,7 +179,12 @@ fn trace_branch(
     direct: &mut Rgb,
     stats: &mut EyePassStats,
 ) {
-    let Some(hit) = scene.intersect(&b.ray) else { return };
+    let Some(hit) = scene.intersect(&b.ray) else {
+        // A branch that leaves the scene through mirrors and glass (or straight from the camera) sees the
+        // environment; on diffuse surfaces its light arrives as photons.
+        *direct += b.beta * scene.lights.environment_radiance(b.ray.d);
+        return;
+    };
     if let Some(tr) = scene.absorption(&hit, b.ray.o) {
         b.beta *= tr;
     }

@@ -77,7 +77,11 @@ fn trace_path<C: Carrier>(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32,
     let mut distance = 0.0f32;
     let mut out = PathResult::default();
     for depth in 0..s.max_depth {
-        let Some(hit) = scene.intersect(&ray) else { break };
+        let Some(hit) = scene.intersect(&ray) else {
+            // As in the eye pass: the environment seen through specular surfaces, or straight from the camera.
+            out.direct += beta.rgb() * beta.weight(scene.lights.environment_radiance(ray.d));
+            break;
+        };
         distance += hit.t;
         if let Some(tr) = scene.absorption(&hit, ray.o) {
             let w = beta.weight(tr);
