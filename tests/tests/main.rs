@@ -5,6 +5,7 @@ mod absorption;
 mod agreement;
 mod analytic;
 mod backends;
+mod blender;
 mod budget;
 mod checkpoint;
 mod convergence;
