@@ -495,7 +495,8 @@ impl<'a> PathWork<'a> {
             if let Some(tr) = scene.absorption(&hit, ray.o) {
                 beta *= tr;
             }
-            let sh = Shading::at(scene, &hit, ray.d);
+            let mat = scene.material_at(&hit);
+            let sh = Shading::of(&mat, &hit, ray.d);
             let cos_in = sh.wo.z.abs();
             if cos_in <= 0.0 {
                 break;
@@ -504,7 +505,7 @@ impl<'a> PathWork<'a> {
             d_vcm /= mis(cos_in);
             d_vc /= mis(cos_in);
             d_vm /= mis(cos_in);
-            let le = scene.material_at(&hit).emitted(hit.front);
+            let le = mat.emitted(hit.front);
             if let Some(weighted) = self.counts(0, depth + 1).filter(|_| !le.is_black()) {
                 let w = if weighted { self.emitter_weight(&hit, ray, depth, d_vcm, d_vc) } else { 1.0 };
                 l += beta * le * w;

@@ -112,7 +112,7 @@ pub fn radiance<S: Sampler>(scene: &Scene, mut ray: Ray, settings: &PtSettings, 
             };
             l += beta * le * w;
         }
-        let sh = Shading::at(scene, &hit, ray.d);
+        let sh = Shading::of(&mat, &hit, ray.d);
         if !sh.bsdf.is_delta() {
             l += beta * sample_direct(scene, &hit, &sh, -ray.d, sampler);
         }

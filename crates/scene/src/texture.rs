@@ -95,6 +95,24 @@ impl Image {
         Image { name: self.name.clone(), width: w, height: h, texels, reduced: self.reduced + 1 }
     }
 
+    /// Texel `i` and the one after it along u (`along_u`) or v, both wrapped into the image.
+    #[inline]
+    fn neighbours(&self, i: i64, along_u: bool, mode: Wrap) -> (usize, usize) {
+        let n = if along_u { self.width } else { self.height } as i64;
+        let a = wrap(i, n, mode);
+        let b = match mode {
+            Wrap::Repeat => {
+                if a + 1 == n {
+                    0
+                } else {
+                    a + 1
+                }
+            }
+            _ => wrap(i + 1, n, mode),
+        };
+        (a as usize, b as usize)
+    }
+
     #[inline]
     fn texel(&self, x: i64, y: i64, sampler: &TextureSampler) -> [u8; 4] {
         let x = wrap(x, self.width as i64, sampler.wrap_u);
@@ -357,11 +375,15 @@ impl Textures {
                 let (x, y) = (x - 0.5, y - 0.5);
                 let (x0, y0) = (x.floor(), y.floor());
                 let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
-                let (x0, y0) = (x0 as i64, y0 as i64);
-                let t00 = decode(image.texel(x0, y0, &t.sampler));
-                let t10 = decode(image.texel(x0 + 1, y0, &t.sampler));
-                let t01 = decode(image.texel(x0, y0 + 1, &t.sampler));
-                let t11 = decode(image.texel(x0 + 1, y0 + 1, &t.sampler));
+                // The two columns and rows, each wrapped once (one remainder per axis for repeat, the neighbour
+                // found from it), rather than four wraps per axis.
+                let (xs, ys) = (
+                    image.neighbours(x0 as i64, true, t.sampler.wrap_u),
+                    image.neighbours(y0 as i64, false, t.sampler.wrap_v),
+                );
+                let w = image.width as usize;
+                let at = |xi: usize, yi: usize| decode(image.texels[yi * w + xi]);
+                let (t00, t10, t01, t11) = (at(xs.0, ys.0), at(xs.1, ys.0), at(xs.0, ys.1), at(xs.1, ys.1));
                 std::array::from_fn(|c| {
                     let top = t00[c] + (t10[c] - t00[c]) * fx;
                     let bottom = t01[c] + (t11[c] - t01[c]) * fx;

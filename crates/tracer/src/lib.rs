@@ -14,7 +14,7 @@ pub use eye::{trace_measurement_points, EyePassStats, EyeSettings, MeasurementPo
 pub use photon::{PhotonHit, PhotonPassStats, PhotonSettings, PhotonTracer, PHOTON_CHUNK};
 pub use visible::{trace_visible_points, trace_visible_points_with, VisiblePassStats, VisiblePoints, VisibleSettings};
 
-use caustic_materials::{Bsdf, TransportMode};
+use caustic_materials::{Bsdf, Material, TransportMode};
 use caustic_math::{spawn_ray, Frame, Ray, Rgb, Vec3};
 use caustic_sampling::Sampler;
 use caustic_scene::{Scene, SurfaceHit};
@@ -40,6 +40,29 @@ impl Shading {
 }
 
 impl Shading {
+    /// Shading at `hit` for a ray travelling along `dir`, with the material already looked up
+    /// (`Scene::material_at`), so that a textured hit is looked up once.
+    #[inline]
+    pub fn of(material: &Material, hit: &SurfaceHit, dir: Vec3) -> Self {
+        let frame = Frame::from_normal(hit.ns);
+        let wo = frame.to_local(-dir);
+        Self { frame, wo, bsdf: material.bsdf(hit.front) }
+    }
+
+    /// [`Shading::with_carrier`] with the material already looked up.
+    #[inline]
+    pub fn of_with_carrier<C: Carrier, S: Sampler>(
+        material: &Material,
+        hit: &SurfaceHit,
+        dir: Vec3,
+        carrier: &mut C,
+        sampler: &mut S,
+    ) -> Self {
+        let frame = Frame::from_normal(hit.ns);
+        let wo = frame.to_local(-dir);
+        Self { frame, wo, bsdf: carrier.bsdf(material, hit.front, sampler) }
+    }
+
     /// Shading at `hit` for a path carrying `carrier`, which decides how
     /// glass refracts (and, for a spectral path meeting its first glass,
     /// draws the wavelength from `sampler`).

@@ -92,7 +92,7 @@ fn trace_path<C: Carrier>(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32,
         if !le.is_black() {
             out.direct += beta.rgb() * beta.weight(le);
         }
-        let sh = Shading::with_carrier(scene, &hit, ray.d, &mut beta, &mut rng);
+        let sh = Shading::of_with_carrier(&mat, &hit, ray.d, &mut beta, &mut rng);
         if let Bsdf::Diffuse(d) = sh.bsdf {
             if d.reflectance.is_black() {
                 break;
