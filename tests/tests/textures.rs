@@ -29,6 +29,13 @@ fn render(scene: &Scene, integrator: Integrator, passes: u64) -> Image {
     caustic_render::render(scene, &options, &mut Silent, &AtomicBool::new(false)).expect("render").image
 }
 
+/// Writes `tilt.png` into `dir`: a 1 x 1 normal map tilting every normal by `deg` degrees towards +u.
+fn write_tilt(dir: &Path, deg: f32) {
+    let (s, c) = deg.to_radians().sin_cos();
+    let enc = |v: f32| ((v * 0.5 + 0.5) * 255.0).round() as u8;
+    image::RgbaImage::from_pixel(1, 1, image::Rgba([enc(s), 128, enc(c), 255])).save(dir.join("tilt.png")).unwrap();
+}
+
 /// The sRGB decoding of an 8-bit value.
 fn linear(v: u8) -> f64 {
     let c = v as f64 / 255.0;
@@ -109,9 +116,7 @@ irradiance = 3.14159265
 /// sphere light of radiance 1 in the direction a ray straight down is reflected to when the tilt is 10 degrees:
 /// 20 degrees from the vertical towards +x.
 fn tilted_mirror(dir: &Path, tilt_deg: f32) -> Scene {
-    let (s, c) = tilt_deg.to_radians().sin_cos();
-    let enc = |v: f32| ((v * 0.5 + 0.5) * 255.0).round() as u8;
-    image::RgbaImage::from_pixel(1, 1, image::Rgba([enc(s), 128, enc(c), 255])).save(dir.join("tilt.png")).unwrap();
+    write_tilt(dir, tilt_deg);
     let (ls, lc) = 20f32.to_radians().sin_cos();
     load(
         &format!(
@@ -169,9 +174,9 @@ fn a_normal_mapped_lambertian_plane_reflects_the_irradiance_through_its_mapped_n
     // ratio of the cosines to the mapped and the geometric normal. ppm and sppm: the image's mean within 4.5
     // standard errors of the mean over renders of different seeds.
     let dir = temp_dir("lambert_normal_map");
+    write_tilt(&dir, 30.0);
     let (s, c) = 30f32.to_radians().sin_cos();
     let enc = |v: f32| ((v * 0.5 + 0.5) * 255.0).round() as u8;
-    image::RgbaImage::from_pixel(1, 1, image::Rgba([enc(s), 128, enc(c), 255])).save(dir.join("tilt.png")).unwrap();
     let toml = r#"
 [camera]
 position = [0.0, 0.0, 20.0]

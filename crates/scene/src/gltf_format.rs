@@ -933,23 +933,9 @@ fn convert_material(m: &gltf::Material, name: &str, b: &mut SceneBuilder) -> Res
             }
             absorption.back = caustic_materials::Absorption::from_attenuation(c, d);
         }
-        if roughness == 0.0 {
-            MaterialKind::Dielectric { ior, tint: base, cauchy_b }
-        } else {
-            MaterialKind::RoughDielectric { ior, tint: base, roughness, cauchy_b }
-        }
-    } else if metallic >= 0.5 {
-        if roughness == 0.0 {
-            MaterialKind::Mirror { reflectance: base }
-        } else {
-            // glTF gives a metal's colour at normal incidence; the conductor
-            // Fresnel of the index fitted to it (edge tint = base colour)
-            // reflects exactly that and whitens towards grazing angles.
-            let (eta, k) = caustic_materials::fresnel::conductor_from_tint(base, base);
-            MaterialKind::Conductor { eta, k, roughness }
-        }
+        Pbr { base, metallic, roughness, transmission, ior, cauchy_b }.kind()
     } else {
-        MaterialKind::Diffuse { reflectance: base }
+        Pbr { base, metallic, roughness, transmission, ior: 1.5, cauchy_b: 0.0 }.kind()
     };
     let emission = Rgb::from_array(m.emissive_factor()) * m.emissive_strength().unwrap_or(1.0);
     Ok(Material { kind, emission, two_sided: m.double_sided(), absorption })

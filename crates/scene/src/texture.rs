@@ -252,7 +252,7 @@ impl Pbr {
     /// else Lambertian. A transmission texture decides per texel, glass
     /// where the factor times its red channel is at least 0.5.
     pub fn kind(&self) -> MaterialKind {
-        let (base, roughness) = (self.base, self.roughness.clamp(0.0, 1.0));
+        let (base, roughness) = (self.base, self.roughness);
         if self.transmission > 0.0 {
             if roughness == 0.0 {
                 MaterialKind::Dielectric { ior: self.ior, tint: base, cauchy_b: self.cauchy_b }

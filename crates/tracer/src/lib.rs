@@ -32,10 +32,7 @@ impl Shading {
     /// Shading at `hit` for a ray travelling along `dir`.
     #[inline]
     pub fn at(scene: &Scene, hit: &SurfaceHit, dir: Vec3) -> Self {
-        let frame = Frame::from_normal(hit.ns);
-        let wo = frame.to_local(-dir);
-        let bsdf = scene.material_at(hit).bsdf(hit.front);
-        Self { frame, wo, bsdf }
+        Self::of(&scene.material_at(hit), hit, dir)
     }
 }
 
@@ -74,10 +71,7 @@ impl Shading {
         carrier: &mut C,
         sampler: &mut S,
     ) -> Self {
-        let frame = Frame::from_normal(hit.ns);
-        let wo = frame.to_local(-dir);
-        let bsdf = carrier.bsdf(&scene.material_at(hit), hit.front, sampler);
-        Self { frame, wo, bsdf }
+        Self::of_with_carrier(&scene.material_at(hit), hit, dir, carrier, sampler)
     }
 }
 
