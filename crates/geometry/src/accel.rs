@@ -303,7 +303,7 @@ impl<B: ObvhsTree + Send> ObvhsTriangles<B> {
         self.bvh.ray_traverse(self.traversal_ray(ray), &mut rh, |r, id| {
             let [p0, e1, e2] = tris[id];
             match intersect_triangle_edges(o, d, r.tmax * k, p0, e1, e2) {
-                Some(h) if keep.keep(ids[id], h.b1, h.b2) => {
+                Some(h) if !F::FILTERS || keep.keep(ids[id], h.b1, h.b2) => {
                     bary = (h.b1, h.b2);
                     h.t / k
                 }
@@ -328,7 +328,7 @@ impl<B: ObvhsTree + Send> ObvhsTriangles<B> {
         !self.bvh.ray_traverse_miss(self.traversal_ray(ray), |r, id| {
             let [p0, e1, e2] = tris[id];
             match intersect_triangle_edges(o, d, r.tmax * k, p0, e1, e2) {
-                Some(h) if keep.keep(ids[id], h.b1, h.b2) => h.t / k,
+                Some(h) if !F::FILTERS || keep.keep(ids[id], h.b1, h.b2) => h.t / k,
                 _ => f32::INFINITY,
             }
         })

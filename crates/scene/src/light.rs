@@ -187,9 +187,15 @@ impl LightSet {
         if texture == NO_TEXTURE {
             return (p, e.n, radiance);
         }
-        let uv = e.uv.map(|[t0, t1, t2]| t0 * b.x + t1 * b.y + t2 * b2);
+        (p, e.n, radiance * self.emission_at(texture, e, [b.x, b.y, b2]))
+    }
+
+    /// Emission map `texture` at barycentrics `b` of emitter `e`; out of line, as lights without one never call it.
+    #[inline(never)]
+    fn emission_at(&self, texture: u32, e: &EmitterTriangle, b: [f32; 3]) -> Rgb {
+        let uv = e.uv.map(|[t0, t1, t2]| t0 * b[0] + t1 * b[1] + t2 * b[2]);
         let [r, g, bl, _] = self.textures.lookup(&self.emission_maps[texture as usize].texture, uv, true);
-        (p, e.n, radiance * Rgb::new(r, g, bl))
+        Rgb::new(r, g, bl)
     }
 
     /// Samples incident light at `p` from `light`.

@@ -162,12 +162,20 @@ impl Scene {
     /// The closest surface along `ray`.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<SurfaceHit> {
-        let hit = if self.alpha_tested {
-            self.accel.intersect_filtered(ray, &AlphaFilter { scene: self, ray })?
-        } else {
-            self.accel.intersect(ray)?
-        };
+        let hit = if self.alpha_tested { self.intersect_alpha(ray)? } else { self.accel.intersect(ray)? };
         Some(self.surface_hit(ray, &hit))
+    }
+
+    /// The closest hit through the alpha filter, kept out of line so that the queries of scenes without alpha
+    /// compile as they did before it existed (photon-pass instructions, `cargo xtask bench --ci`).
+    #[inline(never)]
+    fn intersect_alpha(&self, ray: &Ray) -> Option<Hit> {
+        self.accel.intersect_filtered(ray, &AlphaFilter { scene: self, ray })
+    }
+
+    #[inline(never)]
+    fn occluded_alpha(&self, ray: &Ray) -> bool {
+        self.accel.occluded_filtered(ray, &AlphaFilter { scene: self, ray })
     }
 
     /// The Beer-Lambert transmittance of the segment from `origin` that ended at `hit`, when it crossed an
@@ -191,7 +199,7 @@ impl Scene {
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
         if self.alpha_tested {
-            self.accel.occluded_filtered(ray, &AlphaFilter { scene: self, ray })
+            self.occluded_alpha(ray)
         } else {
             self.accel.occluded(ray)
         }
@@ -235,7 +243,10 @@ impl Scene {
     }
 
     /// The shading record of a hit on triangle `prim` at barycentrics `(b1, b2)`.
-    #[inline]
+    // Kept inline by force: with the texture coordinates of set 1 and the normal-map branch, the compiler stopped
+    // inlining it into the tracers, and the photon pass of cornell-area took 3.4% more instructions per photon
+    // (`cargo xtask bench --ci --compare`).
+    #[inline(always)]
     fn triangle_hit(&self, ray: &Ray, prim: u32, b1: f32, b2: f32, t: f32) -> SurfaceHit {
         let i = prim as usize;
         let [p0, p1, p2] = self.triangles.positions[i];
@@ -253,21 +264,15 @@ impl Scene {
             Some(n) => -n,
             None => ng,
         };
-        let interpolate =
-            |sets: &[[Vec2; 3]]| sets.get(i).map_or(Vec2::ZERO, |[t0, t1, t2]| *t0 * b0 + *t1 * b1 + *t2 * b2);
-        let (uv, uv1) = (interpolate(&self.triangles.uvs), interpolate(&self.triangles.uvs1));
+        let [t0, t1, t2] = self.triangles.uvs[i];
+        let uv = t0 * b0 + t1 * b1 + t2 * b2;
+        let uv1 = match self.triangles.uvs1.get(i) {
+            Some([t0, t1, t2]) => *t0 * b0 + *t1 * b1 + *t2 * b2,
+            None => Vec2::ZERO,
+        };
         let material = self.triangles.material[i];
         if self.normal_mapped {
-            if let (Some(t), Some([t0, t1, t2])) = (self.textures.of(material.0), self.triangles.tangents.get(i)) {
-                let tangent = *t0 * b0 + *t1 * b1 + *t2 * b2;
-                // A mapped normal below the geometric surface would turn
-                // reflection into transmission; the interpolated one stays.
-                if let Some(n) = self.textures.mapped_normal(t, [uv, uv1], ns, tangent) {
-                    if n.dot(ng) > 0.0 {
-                        ns = n;
-                    }
-                }
-            }
+            ns = self.mapped_normal(i, material, [b0, b1, b2], [uv, uv1], ns, ng);
         }
         let light = self.triangles.light[i];
         SurfaceHit {
@@ -282,6 +287,22 @@ impl Scene {
             material,
             light: (light != NO_LIGHT).then_some(LightId(light)),
             prim,
+        }
+    }
+
+    /// The shading normal of triangle `i` under its material's normal map (`ns` without one), out of line so that
+    /// scenes without normal maps pay one branch.
+    #[inline(never)]
+    fn mapped_normal(&self, i: usize, material: MaterialId, b: [f32; 3], uv: [Vec2; 2], ns: Vec3, ng: Vec3) -> Vec3 {
+        let (Some(t), Some([t0, t1, t2])) = (self.textures.of(material.0), self.triangles.tangents.get(i)) else {
+            return ns;
+        };
+        let tangent = *t0 * b[0] + *t1 * b[1] + *t2 * b[2];
+        // A mapped normal below the geometric surface would turn reflection
+        // into transmission; the interpolated one stays.
+        match self.textures.mapped_normal(t, uv, ns, tangent) {
+            Some(n) if n.dot(ng) > 0.0 => n,
+            _ => ns,
         }
     }
 

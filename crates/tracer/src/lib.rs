@@ -32,7 +32,11 @@ impl Shading {
     /// Shading at `hit` for a ray travelling along `dir`.
     #[inline]
     pub fn at(scene: &Scene, hit: &SurfaceHit, dir: Vec3) -> Self {
-        Self::of(&scene.material_at(hit), hit, dir)
+        if scene.textured {
+            Self::of(&scene.material_at(hit), hit, dir)
+        } else {
+            Self::of(scene.material(hit.material), hit, dir)
+        }
     }
 }
 
@@ -71,7 +75,11 @@ impl Shading {
         carrier: &mut C,
         sampler: &mut S,
     ) -> Self {
-        Self::of_with_carrier(&scene.material_at(hit), hit, dir, carrier, sampler)
+        if scene.textured {
+            Self::of_with_carrier(&scene.material_at(hit), hit, dir, carrier, sampler)
+        } else {
+            Self::of_with_carrier(scene.material(hit.material), hit, dir, carrier, sampler)
+        }
     }
 }
 

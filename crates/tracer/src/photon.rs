@@ -167,6 +167,7 @@ fn trace_photon<C: Carrier>(
     } else {
         spawn_ray(e.origin, Vec3::splat(e.origin.abs().max_element() * gamma(7)), e.normal, e.direction)
     };
+    let textured = scene.textured || scene.normal_mapped;
     for depth in 0..s.max_depth {
         let Some(hit) = scene.intersect(&ray) else { return };
         if let Some(tr) = scene.absorption(&hit, ray.o) {
@@ -177,7 +178,7 @@ fn trace_photon<C: Carrier>(
         let wi = -ray.d;
         if let Bsdf::Diffuse(d) = sh.bsdf {
             // A textured surface keeps its photons where a texel is black: they light the points around it.
-            let textures = if scene.textured || scene.normal_mapped { scene.textures.of(hit.material.0) } else { None };
+            let textures = if textured { scene.textures.of(hit.material.0) } else { None };
             if !d.reflectance.is_black() || textures.is_some() {
                 let front = wi.dot(hit.ng) >= 0.0;
                 let n = if front { hit.ng } else { -hit.ng };
