@@ -363,3 +363,53 @@ fn textures_beyond_the_memory_budget_are_reduced_with_a_warning() {
     assert!(close(reflectance(&scene, 0.1, 0.2), reflectance(&full, 0.1, 0.2)));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn blend_is_stochastic_coverage_that_every_query_of_a_ray_agrees_on() {
+    let dir = temp_dir("gltf", "alpha_blend");
+    // A quad of alpha 0.25 everywhere: the factor's 0.25 times the opaque texture's 1.
+    let tex = png(1, 1, &[[255, 255, 255, 255]]);
+    let blended = json!({"alphaMode": "BLEND",
+        "pbrMetallicRoughness": {"metallicFactor": 0.0, "baseColorFactor": [1.0, 1.0, 1.0, 0.25], "baseColorTexture": {"index": 0}}});
+    let floor = json!({"pbrMetallicRoughness": {"metallicFactor": 0.0}});
+    let path = quads(
+        &dir,
+        json!([blended, floor]),
+        &[(0.0, 0), (-1.0, 1)],
+        json!([{"uri": data_uri(&tex)}]),
+        json!([{"source": 0}]),
+        json!([]),
+    );
+    let scene = load_safely_with(&path, &LoadOptions::default()).unwrap();
+    assert!(scene.alpha_tested);
+    let (n, mut stopped) = (20_000, 0);
+    for k in 0..n {
+        let (x, y) = ((k % 141) as f32 / 141.0 * 1.8 - 0.9, (k / 141) as f32 / 142.0 * 1.8 - 0.9);
+        let ray = Ray::new(Vec3::new(x, y, 2.0), -Vec3::Z);
+        let hit = scene.intersect(&ray).unwrap();
+        let on_quad = hit.p.z.abs() < 1e-5;
+        stopped += on_quad as u32;
+        // The same ray's shadow query, cut at the floor, agrees with its closest hit.
+        assert_eq!(scene.occluded(&Ray::with_max(ray.o, ray.d, 2.5)), on_quad, "ray {k}");
+    }
+    // Coverage 0.25: binomial standard deviation sqrt(n p (1 - p)) = 61 rays.
+    let expected = 0.25 * n as f64;
+    assert!((stopped as f64 - expected).abs() < 4.5 * (n as f64 * 0.25 * 0.75).sqrt(), "{stopped} of {n}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn jpeg_textures_are_read() {
+    let dir = temp_dir("gltf", "jpeg");
+    let img = image::RgbImage::from_pixel(8, 8, image::Rgb([200, 100, 50]));
+    let mut jpeg = std::io::Cursor::new(Vec::new());
+    image::DynamicImage::ImageRgb8(img).write_to(&mut jpeg, image::ImageFormat::Jpeg).unwrap();
+    let m = json!([{"pbrMetallicRoughness": {"metallicFactor": 0.0, "baseColorTexture": {"index": 0}}}]);
+    let uri = format!("data:image/jpeg;base64,{}", base64(jpeg.get_ref()));
+    let path = quads(&dir, m, &[(0.0, 0)], json!([{"uri": uri}]), json!([{"source": 0}]), json!([]));
+    let scene = load_safely_with(&path, &LoadOptions::default()).unwrap();
+    // JPEG is lossy: within a few 8-bit steps of sRGB (200, 100, 50), linear (0.578, 0.127, 0.032).
+    let r = reflectance(&scene, 0.1, 0.2);
+    assert!((r.r - 0.578).abs() < 0.03 && (r.g - 0.127).abs() < 0.02 && (r.b - 0.032).abs() < 0.01, "{r:?}");
+    let _ = std::fs::remove_dir_all(dir);
+}
