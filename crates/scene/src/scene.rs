@@ -43,8 +43,6 @@ pub struct SurfaceHit {
     /// Unit shading normal, on the same side as `ng`.
     pub ns: Vec3,
     pub uv: Vec2,
-    /// Texture coordinates of set 1 (zero without them).
-    pub uv1: Vec2,
     /// True when the ray arrived at the front face.
     pub front: bool,
     pub material: MaterialId,
@@ -146,6 +144,25 @@ impl Scene {
         Some(EnvironmentLight { id: LightId(id as u32), pmf: self.light_distribution.pmf(id) })
     }
 
+    /// The texture coordinates of set 1 at a hit (zero without them). A `SurfaceHit` does not carry them, which
+    /// kept every hit of scenes without them 8 bytes and an interpolation lighter: they are found again from the
+    /// hit point's barycentrics, for the textures that read set 1.
+    pub fn uv1(&self, hit: &SurfaceHit) -> Vec2 {
+        let n = self.triangles.positions.len() as u32;
+        if self.triangles.uvs1.is_empty() || hit.prim >= n {
+            return Vec2::ZERO;
+        }
+        let i = hit.prim as usize;
+        let [p0, p1, p2] = self.triangles.positions[i];
+        // Barycentrics by areas: b1 and b2 are the sub-triangles' areas over the whole, along the normal.
+        let n = (p1 - p0).cross(p2 - p0);
+        let inv = 1.0 / n.length_squared().max(f32::MIN_POSITIVE);
+        let b1 = (hit.p - p0).cross(p2 - p0).dot(n) * inv;
+        let b2 = (p1 - p0).cross(hit.p - p0).dot(n) * inv;
+        let [u0, u1, u2] = self.triangles.uvs1[i];
+        u0 * (1.0 - b1 - b2) + u1 * b1 + u2 * b2
+    }
+
     /// The material at a hit, with its textures applied.
     #[inline]
     pub fn material_at(&self, hit: &SurfaceHit) -> Material {
@@ -154,7 +171,7 @@ impl Scene {
             return *m;
         }
         match self.textures.of(hit.material.0) {
-            Some(t) => self.textures.apply(m, t, [hit.uv, hit.uv1]),
+            Some(t) => self.textures.apply(m, t, [hit.uv, self.uv1(hit)]),
             None => *m,
         }
     }
@@ -225,7 +242,6 @@ impl Scene {
                 ng,
                 ns: ng,
                 uv: Vec2::ZERO,
-                uv1: Vec2::ZERO,
                 front: ray.d.dot(ng) < 0.0,
                 material: s.material,
                 light,
@@ -266,13 +282,9 @@ impl Scene {
         };
         let [t0, t1, t2] = self.triangles.uvs[i];
         let uv = t0 * b0 + t1 * b1 + t2 * b2;
-        let uv1 = match self.triangles.uvs1.get(i) {
-            Some([t0, t1, t2]) => *t0 * b0 + *t1 * b1 + *t2 * b2,
-            None => Vec2::ZERO,
-        };
         let material = self.triangles.material[i];
         if self.normal_mapped {
-            ns = self.mapped_normal(i, material, [b0, b1, b2], [uv, uv1], ns, ng);
+            ns = self.mapped_normal(i, material, [b0, b1, b2], uv, ns, ng);
         }
         let light = self.triangles.light[i];
         SurfaceHit {
@@ -282,7 +294,6 @@ impl Scene {
             ng,
             ns,
             uv,
-            uv1,
             front: ray.d.dot(ng) < 0.0,
             material,
             light: (light != NO_LIGHT).then_some(LightId(light)),
@@ -293,10 +304,15 @@ impl Scene {
     /// The shading normal of triangle `i` under its material's normal map (`ns` without one), out of line so that
     /// scenes without normal maps pay one branch.
     #[inline(never)]
-    fn mapped_normal(&self, i: usize, material: MaterialId, b: [f32; 3], uv: [Vec2; 2], ns: Vec3, ng: Vec3) -> Vec3 {
+    fn mapped_normal(&self, i: usize, material: MaterialId, b: [f32; 3], uv: Vec2, ns: Vec3, ng: Vec3) -> Vec3 {
         let (Some(t), Some([t0, t1, t2])) = (self.textures.of(material.0), self.triangles.tangents.get(i)) else {
             return ns;
         };
+        let uv1 = match self.triangles.uvs1.get(i) {
+            Some([u0, u1, u2]) => *u0 * b[0] + *u1 * b[1] + *u2 * b[2],
+            None => Vec2::ZERO,
+        };
+        let uv = [uv, uv1];
         let tangent = *t0 * b[0] + *t1 * b[1] + *t2 * b[2];
         // A mapped normal below the geometric surface would turn reflection
         // into transmission; the interpolated one stays.
