@@ -10,9 +10,18 @@ fn caustic() -> Command {
     Command::new(env!("CARGO_BIN_EXE_caustic"))
 }
 
+/// A file in this test process's own directory. The directory is named by the process id and the time it
+/// started, and made empty: an earlier process with the same id (two test runs in one container) left its files
+/// behind, and a checkpoint found at a new render's path is refused.
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("caustic-checkpoint-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    let dir = DIR.get_or_init(|| {
+        let start = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        let dir = std::env::temp_dir().join(format!("caustic-checkpoint-{}-{start}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    });
     dir.join(name)
 }
 
