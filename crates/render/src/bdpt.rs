@@ -570,10 +570,9 @@ impl<'a> PathWork<'a> {
     /// environment, against next-event estimation (solid-angle density) and light paths (direction and disc).
     fn environment_weight(&self, d: Vec3, d_vcm: f32, d_vc: f32) -> f32 {
         let scene = self.scene;
-        let Some(id) = scene.lights.lights.iter().position(|l| matches!(l, Light::Environment)) else { return 1.0 };
-        let pmf = scene.light_distribution.pmf(id);
+        let Some(env) = scene.environment_light() else { return 1.0 };
         let r = scene.lights.scene_radius;
-        let direct = pmf * scene.lights.pdf_environment(d);
+        let direct = env.pmf * scene.lights.pdf_environment(d);
         let emission = direct / (PI * r * r);
         1.0 / (1.0 + mis(direct) * d_vcm + mis(emission) * d_vc)
     }

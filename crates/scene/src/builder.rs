@@ -152,15 +152,10 @@ impl SceneBuilder {
         self.environment = Some(environment);
     }
 
-    /// True when an environment was set.
-    pub fn has_environment(&self) -> bool {
-        self.environment.is_some()
-    }
-
     /// Loads the environment that `source` describes (a file relative to the working directory, or a colour).
     pub fn load_environment(&mut self, source: &EnvironmentSource) -> Result<(), SceneError> {
         let env = source.load().map_err(|e| self.error(format!("environment: {e}")))?;
-        self.environment = Some(env);
+        self.set_environment(env);
         Ok(())
     }
 

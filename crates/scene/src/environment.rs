@@ -127,14 +127,7 @@ fn read_radiance_image(path: &Path) -> Result<(u32, u32, Vec<Rgb>), String> {
             let texels = if ext == "hdr" {
                 img.to_rgb32f().pixels().map(|p| Rgb::new(p.0[0], p.0[1], p.0[2])).collect()
             } else {
-                let decode = |v: u8| {
-                    let c = v as f32 / 255.0;
-                    if c <= 0.04045 {
-                        c / 12.92
-                    } else {
-                        ((c + 0.055) / 1.055).powf(2.4)
-                    }
-                };
+                let decode = |v: u8| crate::texture::srgb_to_linear(v as f32 / 255.0);
                 img.to_rgb8().pixels().map(|p| Rgb::new(decode(p.0[0]), decode(p.0[1]), decode(p.0[2]))).collect()
             };
             Ok((w, h, texels))

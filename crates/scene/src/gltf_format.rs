@@ -435,30 +435,26 @@ fn read_mesh(mesh: &gltf::Mesh, buffers: &[buffer::Data], b: &mut SceneBuilder) 
                 normals.clear();
             }
         }
-        let mut uvs = Vec::new();
-        if let Some(acc) = attr(Semantic::TexCoords(0)) {
-            uvs = read_floats(&acc, buffers, 2)
-                .map_err(|e| format!("{what}: TEXCOORD_0 {e}"))?
+        // Texture coordinates of set `set`, dropped with a warning when there are not one per position.
+        let tex_coords = |set: u32, b: &mut SceneBuilder| -> Result<Vec<Vec2>, String> {
+            let Some(acc) = attr(Semantic::TexCoords(set)) else { return Ok(Vec::new()) };
+            let uvs: Vec<Vec2> = read_floats(&acc, buffers, 2)
+                .map_err(|e| format!("{what}: TEXCOORD_{set} {e}"))?
                 .chunks_exact(2)
                 .map(|c| Vec2::new(c[0], c[1]))
                 .collect();
             if uvs.len() != positions.len() {
-                b.warn(format!("{what}: {} texture coordinates for {} positions; ignored", uvs.len(), positions.len()));
-                uvs.clear();
+                b.warn(format!(
+                    "{what}: {} texture coordinates (TEXCOORD_{set}) for {} positions; ignored",
+                    uvs.len(),
+                    positions.len()
+                ));
+                return Ok(Vec::new());
             }
-        }
-        let mut uvs1 = Vec::new();
-        if let Some(acc) = attr(Semantic::TexCoords(1)) {
-            uvs1 = read_floats(&acc, buffers, 2)
-                .map_err(|e| format!("{what}: TEXCOORD_1 {e}"))?
-                .chunks_exact(2)
-                .map(|c| Vec2::new(c[0], c[1]))
-                .collect();
-            if uvs1.len() != positions.len() {
-                b.warn(format!("{what}: {} TEXCOORD_1 for {} positions; ignored", uvs1.len(), positions.len()));
-                uvs1.clear();
-            }
-        }
+            Ok(uvs)
+        };
+        let uvs = tex_coords(0, b)?;
+        let uvs1 = tex_coords(1, b)?;
         let mut tangents = Vec::new();
         if let Some(acc) = attr(Semantic::Tangents) {
             tangents = read_floats(&acc, buffers, 4)

@@ -128,7 +128,7 @@ pub const MAX_IMAGE_BYTES: u64 = 4 << 30;
 /// Decodes a PNG or JPEG image (the format is read from its first bytes)
 /// to 8-bit RGBA; `name` names it in messages.
 pub fn decode_image(bytes: &[u8], name: &str) -> Result<Image, String> {
-    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| format!("{name}: cannot read the image: {e}"))?;
     let Some(format) = reader.format() else {
@@ -137,7 +137,6 @@ pub fn decode_image(bytes: &[u8], name: &str) -> Result<Image, String> {
     if !matches!(format, image::ImageFormat::Png | image::ImageFormat::Jpeg) {
         return Err(format!("{name}: a {format:?} image; Caustic reads PNG and JPEG textures"));
     }
-    let mut reader = reader;
     let mut limits = image::Limits::default();
     limits.max_alloc = Some(2 * MAX_IMAGE_BYTES);
     reader.limits(limits);
@@ -322,7 +321,7 @@ impl Default for Textures {
 }
 
 /// The sRGB transfer function, decoded.
-fn srgb_to_linear(c: f32) -> f32 {
+pub(crate) fn srgb_to_linear(c: f32) -> f32 {
     if c <= 0.04045 {
         c / 12.92
     } else {
@@ -337,11 +336,6 @@ impl Textures {
             *v = srgb_to_linear(i as f32 / 255.0);
         }
         Textures { images, materials, srgb }
-    }
-
-    /// True when no material has a texture.
-    pub fn is_empty(&self) -> bool {
-        self.materials.iter().all(Option::is_none)
     }
 
     /// Bytes of decoded texels.
