@@ -210,6 +210,11 @@ pub fn figure(v: f64, decimals: usize) -> String {
 /// one firefly) from deciding the figure. `docs/regression.md` defines it
 /// for readers.
 pub fn relmse(image: &Image, reference: &Image) -> Result<f64> {
+    relmse_trimmed(image, reference, OUTLIER_FRACTION)
+}
+
+/// [`relmse`] leaving out the `trim` fraction of pixels with the largest errors (none at 0).
+pub fn relmse_trimmed(image: &Image, reference: &Image, trim: f64) -> Result<f64> {
     if (image.width, image.height) != (reference.width, reference.height) {
         bail!(
             "image is {}x{} but the reference is {}x{}",
@@ -233,7 +238,7 @@ pub fn relmse(image: &Image, reference: &Image) -> Result<f64> {
             e / 3.0
         })
         .collect();
-    let keep = errors.len() - (errors.len() as f64 * OUTLIER_FRACTION).floor() as usize;
+    let keep = errors.len() - (errors.len() as f64 * trim).floor() as usize;
     if keep < errors.len() {
         errors.select_nth_unstable_by(keep, f64::total_cmp);
         errors.truncate(keep);

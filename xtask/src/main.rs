@@ -8,6 +8,7 @@
 //! | `converge SCENE... \| --all` | error against time and photons for every method, plots and tables |
 //! | `converge --radius-sweep SCENE... \| --all` | ppm's error at equal time over initial radii, against the density rule |
 //! | `errors SCENE... \| --all` | the estimated error against the measured one, per pass, and renders stopped at a target error, into `docs/error-estimation.md` |
+//! | `relmse IMAGE.exr REFERENCE.exr` | the relMSE of an image against a reference, as the suite measures it and untrimmed |
 //! | `export [SCENE...]` | writes each reference scene as binary glTF beside it |
 //! | `bench [--quick] [--effects]` | every benchmark, short, in one process, into `docs/performance.md` |
 //! | `bench --ci [--compare REV \| --baseline FILE] [--threshold PCT] [--output PATH]` | instructions per ray, photon, triangle built and pass, counted by callgrind, into `target/bench-ci/bench.json` (BMF) and `bench.md`; fails when a metric grows by more than PCT percent (2) over the baseline |
@@ -39,6 +40,8 @@ tasks:
   errors SCENE... | --all         estimated against measured error, per pass;
           [--methods ppm,sppm,pppm,pt] [--seconds T] [--targets 0.01,0.003]
           [--confidence P] [--report FILE]
+  relmse IMAGE.exr REFERENCE.exr  an image's relMSE against a reference (suite's
+                                  definition, and with no pixel left out)
   export [SCENE...]               write the reference scenes as glTF (scene.glb)
   bench [--quick] [--effects]     every benchmark, short, into docs/performance.md
   bench --ci [--compare REV | --baseline FILE] [--threshold PCT] [--output PATH]
@@ -57,6 +60,7 @@ fn main() {
         Some("converge") => converge::run(&args[1..]),
         Some("errors") => errors::run(&args[1..]),
         Some("export") => export::run(&args[1..]),
+        Some("relmse") => relmse(&args[1..]),
         Some("bench") => bench::bench(&args[1..]),
         Some("-h" | "--help") | None => {
             eprintln!("{USAGE}");
@@ -94,4 +98,19 @@ fn ci() -> Result<()> {
         "warnings",
     ]))?;
     run(Command::new(&cargo).args(["test", "--workspace", "--profile", "tests"]))
+}
+
+/// `cargo xtask relmse IMAGE REFERENCE`: the relMSE of an EXR image against a reference EXR, with the suite's
+/// 0.1% of outlying pixels left out and with none left out.
+fn relmse(args: &[String]) -> Result<()> {
+    let [image, reference] = args else {
+        bail!("usage: cargo xtask relmse IMAGE.exr REFERENCE.exr");
+    };
+    let read =
+        |p: &String| caustic_render::output::read_exr(std::path::Path::new(p)).map_err(|e| anyhow::anyhow!("{p}: {e}"));
+    let (image, reference) = (read(image)?, read(reference)?);
+    let trimmed = common::relmse(&image, &reference)?;
+    let all = common::relmse_trimmed(&image, &reference, 0.0)?;
+    println!("relMSE {trimmed:.4e} (0.1% of pixels left out), {all:.4e} (none left out)");
+    Ok(())
 }
