@@ -10,19 +10,9 @@ fn caustic() -> Command {
     Command::new(env!("CARGO_BIN_EXE_caustic"))
 }
 
-/// A file in this test process's own directory. The directory is named by the process id and the time it
-/// started, and made empty: an earlier process with the same id (two test runs in one container) left its files
-/// behind, and a checkpoint found at a new render's path is refused.
+/// A file of these tests in the process's own directory ([`crate::tmp_file`]).
 fn tmp(name: &str) -> PathBuf {
-    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    let dir = DIR.get_or_init(|| {
-        let start = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!("caustic-checkpoint-{}-{start}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
-    });
-    dir.join(name)
+    crate::tmp_file("checkpoint", name)
 }
 
 fn stderr(o: &Output) -> String {

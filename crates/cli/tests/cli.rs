@@ -8,18 +8,9 @@ fn caustic() -> Command {
     Command::new(env!("CARGO_BIN_EXE_caustic"))
 }
 
-/// A file in this test process's own, fresh directory (named by process id and start time: an earlier process
-/// with the same id may have left files behind, which tests that an output is not written would find).
+/// A file of these tests in the process's own directory ([`crate::tmp_file`]).
 fn tmp(name: &str) -> PathBuf {
-    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    let dir = DIR.get_or_init(|| {
-        let start = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!("caustic-cli-{}-{start}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
-    });
-    dir.join(name)
+    crate::tmp_file("cli", name)
 }
 
 fn stderr(o: &Output) -> String {
