@@ -73,7 +73,10 @@ fn eye(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("128x128_spp4", |b| {
         b.iter(|| {
-            trace_measurement_points(&scene, &EyeSettings { spp: 4, max_depth: 64, seed: 1, keep_sample_direct: false })
+            trace_measurement_points(
+                &scene,
+                &EyeSettings { spp: 4, max_depth: 64, seed: 1, keep_sample_direct: false, merge_samples: false },
+            )
         })
     });
     g.finish();

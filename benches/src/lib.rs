@@ -267,7 +267,7 @@ impl PassBench {
         let mut scene = reference_scene(name, AccelBackend::Obvhs);
         scene.camera.width = side;
         scene.camera.height = side;
-        let eye = EyeSettings { spp: 4, max_depth: 64, seed: 1, keep_sample_direct: false };
+        let eye = EyeSettings { spp: 4, max_depth: 64, seed: 1, keep_sample_direct: false, merge_samples: false };
         let (points, _) = trace_measurement_points(&scene, &eye);
         // The automatic initial radii, squared, as a render's first pass has them.
         let r2 = caustic_render::initial_radii(&scene, &points, None);

@@ -212,6 +212,19 @@ fn ppm_point_light_over_plane_matches_the_formula_with_the_footprint_rule() {
 }
 
 #[test]
+fn ppm_point_light_over_plane_matches_the_formula_with_merged_camera_samples() {
+    // Four camera samples a pixel, merged where they land on one patch of the plane (all of them here): the merged
+    // points' summed weights and weighted BSDF values keep the image's expectation.
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let settings = PhotonMappingSettings { spp: 4, merge_samples: true, ..ppm_settings() };
+    let out = render_with(&s, Integrator::Ppm, 30, settings, 2);
+    assert!(all_valid(&out.image));
+    let points = out.stats.extra["measurement_points"].as_u64().unwrap();
+    assert!(points <= 32 * 32 + 64, "the samples of a pixel were not merged: {points} points");
+    check_ppm_region(&s, &out, 0.0);
+}
+
+#[test]
 fn sppm_point_light_over_plane_matches_the_formula() {
     // Budget: 30 passes of 1e5 photons, one new camera sample per pixel and
     // pass. Each pixel's estimate converges to the mean of the exact

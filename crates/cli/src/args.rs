@@ -205,6 +205,15 @@ pub struct RenderArgs {
     /// of the scene radius; what sppm, pppm and pm always use).
     #[arg(long, default_value = "density")]
     pub radius_rule: String,
+    /// Whether ppm, pppm and pm merge the measurement points of a pixel's
+    /// camera samples that land on one patch of surface (within 1.5 pixel
+    /// footprints, normals within 8 degrees) into one: off (the default) or
+    /// on. Merged, the gather serves a third to a half as many points, at
+    /// some noise per pass where the radius is small (docs/performance.md);
+    /// with --spp 8 it was the most accurate setting at 45 s on
+    /// scenes/cornell-point.
+    #[arg(long, default_value = "off")]
+    pub merge_samples: String,
     /// Factor on the automatic initial radius, for either rule and every
     /// photon-mapping integrator.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]

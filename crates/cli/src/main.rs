@@ -374,7 +374,13 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
         return Err(input_error(format!("--radius-scale {} must be a positive number", a.radius_scale)));
     }
     let radius_rule: caustic_render::RadiusRule = a.radius_rule.parse().map_err(input_error)?;
+    let merge_samples = match a.merge_samples.as_str() {
+        "on" => true,
+        "off" => false,
+        other => return Err(input_error(format!("unknown --merge-samples `{other}` (expected on or off)"))),
+    };
     let mut pm = caustic_render::PhotonMappingSettings {
+        merge_samples,
         spp: a.spp,
         alpha: a.alpha,
         radius: a.radius,

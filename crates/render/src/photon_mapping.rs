@@ -86,6 +86,9 @@ pub struct PhotonMappingSettings {
     pub radius: Option<f64>,
     /// How ppm chooses each point's initial radius when `radius` is `None`.
     pub radius_rule: RadiusRule,
+    /// Merge the points of a pixel's camera samples that lie on one patch of surface
+    /// ([`caustic_tracer::MeasurementPoints::merge_pixel_samples`]).
+    pub merge_samples: bool,
     /// Factor on the automatic initial radius (either rule).
     pub radius_scale: f64,
     pub max_depth: u32,
@@ -103,6 +106,7 @@ impl Default for PhotonMappingSettings {
             alpha: 0.7,
             radius: None,
             radius_rule: RadiusRule::Density,
+            merge_samples: false,
             radius_scale: 1.0,
             max_depth: 64,
             max_photon_memory: 1 << 30,
@@ -181,6 +185,7 @@ impl<'a> Core<'a> {
             max_depth: s.max_depth,
             seed: options.seed,
             keep_sample_direct: options.error_estimate,
+            merge_samples: s.merge_samples,
         };
         let (mut points, eye_stats) = trace_measurement_points(scene, &eye);
         points.sort_spatially();
@@ -436,10 +441,21 @@ impl<'a> Core<'a> {
         let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
         (acc[0], acc[1], acc[2]) = (acc[0] + wl[0], acc[1] + wl[1], acc[2] + wl[2]);
         if spp > 0 {
-            // The index is below spp but for more than 2^16 samples a pixel; the test saves a division.
-            let k = usize::from(p.sample[j]);
-            let s = &mut y[at + if k < spp { k } else { k % spp }];
-            (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
+            let mut add = |k: u16, wl: [f64; 3]| {
+                // The index is below spp but for more than 2^16 samples a pixel; the test saves a division.
+                let k = usize::from(k);
+                let s = &mut y[at + if k < spp { k } else { k % spp }];
+                (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
+            };
+            // A merged point adds each of its camera samples' part, w_k L.
+            match p.member_range.get(j) {
+                Some(&(a, b)) if b > a => {
+                    for &(k, w) in &p.members[a as usize..b as usize] {
+                        add(k, [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]]);
+                    }
+                }
+                _ => add(p.sample[j], wl),
+            }
         }
     }
 

@@ -33,6 +33,9 @@ pub struct EyeSettings {
     pub seed: u64,
     /// Keep the emission each camera sample saw ([`MeasurementPoints::sample_direct`]), for error estimates.
     pub keep_sample_direct: bool,
+    /// Merge the points of a pixel's camera samples that lie on one patch of surface
+    /// ([`MeasurementPoints::merge_pixel_samples`]), keeping their members when `keep_sample_direct` is set.
+    pub merge_samples: bool,
 }
 
 /// Measurement points in structure-of-arrays form, grouped by pixel in
@@ -57,13 +60,124 @@ pub struct MeasurementPoints {
     /// With [`EyeSettings::keep_sample_direct`], per pixel and sample (`pixel * spp + sample`), the emission that
     /// sample saw, divided by the samples per pixel like `direct`; empty otherwise.
     pub sample_direct: Vec<Rgb>,
+    /// After [`MeasurementPoints::merge_pixel_samples`] with members kept: per point, the range of `members` that
+    /// holds the camera samples it stands for (empty for a point that stands for one, its own `sample` and
+    /// `weight`).
+    pub member_range: Vec<(u32, u32)>,
+    /// The (camera sample, weight) of every sample a merged point stands for, in `member_range`'s ranges.
+    pub members: Vec<(u16, Rgb)>,
     /// Camera samples per pixel.
     pub spp: u32,
     pub width: u32,
     pub height: u32,
 }
 
+/// Two points of one pixel's camera samples closer than this many pixel footprints, on surfaces whose normals
+/// agree to [`MERGE_COSINE`], are merged into one ([`MeasurementPoints::merge_pixel_samples`]).
+pub const MERGE_FOOTPRINTS: f32 = 1.5;
+
+/// The smallest cosine between the normals of two points that are merged.
+pub const MERGE_COSINE: f32 = 0.99;
+
 impl MeasurementPoints {
+    /// Merges, pixel by pixel, the points of its camera samples that lie on one patch of surface: a point within
+    /// [`MERGE_FOOTPRINTS`] pixel footprints of the first point of a group, with a normal within [`MERGE_COSINE`] of
+    /// it, joins that group.
+    ///
+    /// A group becomes one point at the mean of its positions, with the normalised sum of their normals, the mean
+    /// footprint, the summed weight W = sum_k w_k and the BSDF value F = sum_k w_k f_k / W per channel, so that its
+    /// contribution W F E (E the irradiance estimate at the point) is the sum of the members' w_k f_k E: the image
+    /// changes only by the difference of E between points less than two pixel footprints apart, far inside the
+    /// gather radius, while the gather serves one point instead of several.
+    /// Where the samples of a pixel part (an edge, a corner, a curved mirror or glass that spreads them) they stay
+    /// apart, and so does their anti-aliasing.
+    /// With `keep_members`, every merged point keeps its members' camera samples and weights
+    /// ([`MeasurementPoints::member_range`]), for the spread of a pixel's samples in the error estimate.
+    ///
+    /// The points must be in pixel order, as the eye pass leaves them; the result depends on nothing else.
+    pub fn merge_pixel_samples(&mut self, keep_members: bool) {
+        let n = self.position.len();
+        let mut out = MeasurementPoints {
+            direct: std::mem::take(&mut self.direct),
+            sample_direct: std::mem::take(&mut self.sample_direct),
+            spp: self.spp,
+            width: self.width,
+            height: self.height,
+            ..Default::default()
+        };
+        let mut group: Vec<Vec<usize>> = Vec::new();
+        let mut spare: Vec<Vec<usize>> = Vec::new();
+        let mut i = 0;
+        while i < n {
+            let px = self.pixel[i];
+            let mut end = i;
+            while end < n && self.pixel[end] == px {
+                end += 1;
+            }
+            spare.extend(group.drain(..).map(|mut g| {
+                g.clear();
+                g
+            }));
+            for k in i..end {
+                let joins = group.iter_mut().find(|g| {
+                    let s = g[0];
+                    let near = MERGE_FOOTPRINTS * self.footprint[s].max(self.footprint[k]);
+                    self.position[k].distance(self.position[s]) < near
+                        && self.normal[k].dot(self.normal[s]) > MERGE_COSINE
+                });
+                match joins {
+                    Some(g) => g.push(k),
+                    None => {
+                        let mut g = spare.pop().unwrap_or_default();
+                        g.push(k);
+                        group.push(g);
+                    }
+                }
+            }
+            for g in &group {
+                self.push_merged(g, keep_members, &mut out);
+            }
+            i = end;
+        }
+        *self = out;
+    }
+
+    /// Appends to `out` the point that stands for the points `g` of one pixel.
+    fn push_merged(&self, g: &[usize], keep_members: bool, out: &mut MeasurementPoints) {
+        let s = g[0];
+        if g.len() == 1 {
+            out.position.push(self.position[s]);
+            out.normal.push(self.normal[s]);
+            out.weight.push(self.weight[s]);
+            out.f.push(self.f[s]);
+            out.footprint.push(self.footprint[s]);
+            if keep_members {
+                out.member_range.push((out.members.len() as u32, out.members.len() as u32));
+            }
+        } else {
+            let k = g.len() as f32;
+            let position = g.iter().fold(Vec3::ZERO, |a, &j| a + self.position[j]) / k;
+            let normal = g.iter().fold(Vec3::ZERO, |a, &j| a + self.normal[j]).normalize_or(self.normal[s]);
+            let weight = g.iter().fold(Rgb::BLACK, |a, &j| a + self.weight[j]);
+            let wf = g.iter().fold(Rgb::BLACK, |a, &j| a + self.weight[j] * self.f[j]);
+            let ratio = |wf: f32, w: f32, fallback: f32| if w > 0.0 { wf / w } else { fallback };
+            let f0 = self.f[s];
+            let f = Rgb::new(ratio(wf.r, weight.r, f0.r), ratio(wf.g, weight.g, f0.g), ratio(wf.b, weight.b, f0.b));
+            out.position.push(position);
+            out.normal.push(normal);
+            out.weight.push(weight);
+            out.f.push(f);
+            out.footprint.push(g.iter().map(|&j| self.footprint[j]).sum::<f32>() / k);
+            if keep_members {
+                let start = out.members.len() as u32;
+                out.members.extend(g.iter().map(|&j| (self.sample[j], self.weight[j])));
+                out.member_range.push((start, out.members.len() as u32));
+            }
+        }
+        out.pixel.push(self.pixel[s]);
+        out.sample.push(self.sample[s]);
+    }
+
     /// Reorders the points along a Morton (Z-order) curve of their positions, on a grid of 2^10 cells per axis over
     /// their bounding box, ties kept in pixel order.
     ///
@@ -112,6 +226,9 @@ impl MeasurementPoints {
         permute(&mut self.pixel, &order);
         permute(&mut self.sample, &order);
         permute(&mut self.footprint, &order);
+        if self.member_range.len() == n {
+            permute(&mut self.member_range, &order);
+        }
     }
 }
 
@@ -299,6 +416,9 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
             let mut out = MeasurementPoints::default();
             let mut stats = EyePassStats::default();
             trace_row(scene, settings, y, &mut out, &mut stats);
+            if settings.merge_samples {
+                out.merge_pixel_samples(settings.keep_sample_direct);
+            }
             (out, stats)
         })
         .collect();
@@ -323,9 +443,74 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
         all.sample_direct.extend(r.sample_direct);
         all.footprint.extend(r.footprint);
         all.direct.extend(r.direct);
+        let offset = all.members.len() as u32;
+        all.member_range.extend(r.member_range.iter().map(|&(a, b)| (a + offset, b + offset)));
+        all.members.extend(r.members);
         stats.camera_paths += s.camera_paths;
         stats.nonfinite += s.nonfinite;
         stats.dropped_branches += s.dropped_branches;
     }
     (all, stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four samples of pixel 0: three on one patch of a plane (one with another BSDF value), one on a wall at right
+    /// angles; one sample of pixel 1, beside them.
+    fn points() -> MeasurementPoints {
+        let up = Vec3::Z;
+        let mut p = MeasurementPoints { spp: 4, width: 2, height: 1, ..Default::default() };
+        let mut add = |pos: Vec3, n: Vec3, w: f32, f: Rgb, pixel: u32, sample: u16| {
+            p.position.push(pos);
+            p.normal.push(n);
+            p.weight.push(Rgb::splat(w));
+            p.f.push(f);
+            p.pixel.push(pixel);
+            p.sample.push(sample);
+            p.footprint.push(0.01);
+        };
+        add(Vec3::new(0.0, 0.0, 0.0), up, 0.25, Rgb::splat(0.2), 0, 0);
+        add(Vec3::new(0.01, 0.0, 0.0), up, 0.25, Rgb::splat(0.6), 0, 1);
+        add(Vec3::new(0.0, 0.005, 0.0), Vec3::X, 0.25, Rgb::splat(0.2), 0, 2);
+        add(Vec3::new(0.0, 0.01, 0.0), up, 0.125, Rgb::splat(0.2), 0, 3);
+        add(Vec3::new(0.001, 0.0, 0.0), up, 0.25, Rgb::splat(0.2), 1, 0);
+        p.direct = vec![Rgb::BLACK; 2];
+        p
+    }
+
+    #[test]
+    fn samples_on_one_patch_merge_and_keep_their_summed_contribution() {
+        let mut p = points();
+        p.merge_pixel_samples(true);
+        // Pixel 0: the three on the plane become one, the one on the wall stays; pixel 1 keeps its own.
+        assert_eq!(p.position.len(), 3);
+        assert_eq!(p.pixel, vec![0, 0, 1]);
+        let w = 0.25 + 0.25 + 0.125;
+        assert!((p.weight[0].r - w).abs() < 1e-6);
+        // W F = sum w_k f_k, so the pixel's value W F E is the members' sum.
+        let wf = 0.25 * 0.2 + 0.25 * 0.6 + 0.125 * 0.2;
+        assert!((p.weight[0].g * p.f[0].g - wf).abs() < 1e-6);
+        assert!(p.position[0].distance(Vec3::new(0.01 / 3.0, 0.01 / 3.0, 0.0)) < 1e-6);
+        assert!((p.normal[0] - Vec3::Z).length() < 1e-6);
+        assert_eq!(p.normal[1], Vec3::X);
+        // The merged point keeps its members' samples and weights, the others none.
+        let (a, b) = p.member_range[0];
+        let members: Vec<u16> = p.members[a as usize..b as usize].iter().map(|m| m.0).collect();
+        assert_eq!(members, vec![0, 1, 3]);
+        assert_eq!(p.member_range[1].0, p.member_range[1].1);
+        assert_eq!(p.member_range[2].0, p.member_range[2].1);
+    }
+
+    #[test]
+    fn samples_apart_stay_apart() {
+        let mut p = points();
+        // Two footprints apart: farther than the merge distance.
+        p.position[1] = Vec3::new(0.02, 0.0, 0.0);
+        p.position[3] = Vec3::new(0.0, -0.02, 0.0);
+        p.merge_pixel_samples(false);
+        assert_eq!(p.position.len(), 5);
+        assert!(p.member_range.is_empty() && p.members.is_empty());
+    }
 }
