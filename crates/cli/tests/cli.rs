@@ -205,6 +205,7 @@ fn absurd_options_and_unwritable_outputs_are_input_errors_and_write_nothing() {
         (&["--aperture", "-1"], "--aperture"),
         (&["--focus", "0"], "--focus"),
         (&["--spp", "0"], "--spp"),
+        (&["--merge-samples", "maybe"], "--merge-samples"),
         (&["--first-pass", "18446744073709551615"], "--first-pass"),
         (&["--max-photon-memory", "0"], "at least 1K"),
         (&["--integrator", "pm", "--photons", "1e12", "--max-photon-memory", "16T"], "GiB"),
