@@ -768,6 +768,8 @@ impl<'a> Ppm<'a> {
             count[px] += f64::from(m[i]);
             area[px] += std::f64::consts::PI * self.stats.r2[i];
         }
+        // Every pixel's 3 x 3 window sums, once per pixel rather than once per point, in parallel; each sum adds in
+        // the same order either way.
         let window = |v: &[f64], px: usize| {
             let (x, y) = (px % w, px / w);
             let mut sum = 0.0;
@@ -778,25 +780,26 @@ impl<'a> Ppm<'a> {
             }
             sum
         };
+        let windows: Vec<(f64, f64)> =
+            (0..w * h).into_par_iter().map(|px| (window(&area, px), window(&count, px))).collect();
         let full = self.full_pass.max(1) as f64;
         let emitted = emitted.max(1) as f64;
         let (shrink2, grow2) = (DENSITY_SHRINK * DENSITY_SHRINK, DENSITY_GROW * DENSITY_GROW);
         let sr = f64::from(c.scene.radius().max(1e-30));
         let lo = (RADIUS_MIN_FRACTION as f64 * sr).powi(2);
         let hi = (RADIUS_MAX_FRACTION as f64 * DENSITY_GROW * sr).powi(2);
-        for i in 0..n {
-            let fp = footprint_r2[i];
-            let px = c.points.pixel[i] as usize;
-            let (a, found) = (window(&area, px), window(&count, px));
-            let r2 = if a > 0.0 && fp > 0.0 && found > 0.0 {
+        let scale2 = self.scale2;
+        let pixel = &c.points.pixel;
+        self.stats.r2.par_iter_mut().zip(footprint_r2.par_iter()).enumerate().for_each(|(i, (r2, &fp))| {
+            let (a, found) = windows[pixel[i] as usize];
+            *r2 = if a > 0.0 && fp > 0.0 && found > 0.0 {
                 let density = found / (a * emitted);
-                let r2 = self.scale2 * DENSITY_TARGET_PHOTONS / (std::f64::consts::PI * density * full);
+                let r2 = scale2 * DENSITY_TARGET_PHOTONS / (std::f64::consts::PI * density * full);
                 r2.clamp(fp / shrink2, fp * grow2).clamp(lo.min(fp), hi.max(fp))
             } else {
                 fp
             };
-            self.stats.r2[i] = r2;
-        }
+        });
     }
 }
 
