@@ -208,10 +208,10 @@ pub struct RenderArgs {
     /// Whether ppm, pppm and pm merge the measurement points of a pixel's
     /// camera samples that land on one patch of surface (within 1.5 pixel
     /// footprints, normals within 8 degrees) into one: off (the default) or
-    /// on. Merged, the gather serves a third to a half as many points, at
+    /// on. Merged, the gather serves a quarter to a half as many points, at
     /// some noise per pass where the radius is small (docs/performance.md);
-    /// with --spp 8 it was the most accurate setting at 45 s on
-    /// scenes/cornell-point.
+    /// with --spp 8 it was the most accurate setting at 30-45 s on three
+    /// reference scenes.
     #[arg(long, default_value = "off")]
     pub merge_samples: String,
     /// Factor on the automatic initial radius, for either rule and every

@@ -105,8 +105,8 @@ impl MeasurementPoints {
             height: self.height,
             ..Default::default()
         };
-        let mut group: Vec<Vec<usize>> = Vec::new();
-        let mut spare: Vec<Vec<usize>> = Vec::new();
+        // Per pixel: the first point of every group, every point's group, and one group's points.
+        let (mut seeds, mut label, mut group) = (Vec::new(), Vec::new(), Vec::new());
         let mut i = 0;
         while i < n {
             let px = self.pixel[i];
@@ -114,28 +114,23 @@ impl MeasurementPoints {
             while end < n && self.pixel[end] == px {
                 end += 1;
             }
-            spare.extend(group.drain(..).map(|mut g| {
-                g.clear();
-                g
-            }));
+            seeds.clear();
+            label.clear();
             for k in i..end {
-                let joins = group.iter_mut().find(|g| {
-                    let s = g[0];
+                let joins = seeds.iter().position(|&s: &usize| {
                     let near = MERGE_FOOTPRINTS * self.footprint[s].max(self.footprint[k]);
                     self.position[k].distance(self.position[s]) < near
                         && self.normal[k].dot(self.normal[s]) > MERGE_COSINE
                 });
-                match joins {
-                    Some(g) => g.push(k),
-                    None => {
-                        let mut g = spare.pop().unwrap_or_default();
-                        g.push(k);
-                        group.push(g);
-                    }
-                }
+                label.push(joins.unwrap_or_else(|| {
+                    seeds.push(k);
+                    seeds.len() - 1
+                }));
             }
-            for g in &group {
-                self.push_merged(g, keep_members, &mut out);
+            for g in 0..seeds.len() {
+                group.clear();
+                group.extend((i..end).filter(|&k| label[k - i] == g));
+                self.push_merged(&group, keep_members, &mut out);
             }
             i = end;
         }
@@ -146,14 +141,12 @@ impl MeasurementPoints {
     fn push_merged(&self, g: &[usize], keep_members: bool, out: &mut MeasurementPoints) {
         let s = g[0];
         if g.len() == 1 {
+            // A point alone is kept as it is, bit for bit.
             out.position.push(self.position[s]);
             out.normal.push(self.normal[s]);
             out.weight.push(self.weight[s]);
             out.f.push(self.f[s]);
             out.footprint.push(self.footprint[s]);
-            if keep_members {
-                out.member_range.push((out.members.len() as u32, out.members.len() as u32));
-            }
         } else {
             let k = g.len() as f32;
             let position = g.iter().fold(Vec3::ZERO, |a, &j| a + self.position[j]) / k;
@@ -168,11 +161,14 @@ impl MeasurementPoints {
             out.weight.push(weight);
             out.f.push(f);
             out.footprint.push(g.iter().map(|&j| self.footprint[j]).sum::<f32>() / k);
-            if keep_members {
-                let start = out.members.len() as u32;
+        }
+        if keep_members {
+            // An empty range for a point alone, which stands for its own sample.
+            let start = out.members.len() as u32;
+            if g.len() > 1 {
                 out.members.extend(g.iter().map(|&j| (self.sample[j], self.weight[j])));
-                out.member_range.push((start, out.members.len() as u32));
             }
+            out.member_range.push((start, out.members.len() as u32));
         }
         out.pixel.push(self.pixel[s]);
         out.sample.push(self.sample[s]);
