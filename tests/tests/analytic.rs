@@ -599,6 +599,20 @@ fn ppm_error_estimate_matches_the_formula() {
 }
 
 #[test]
+fn ppm_error_estimate_matches_the_formula_with_merged_camera_samples() {
+    // A merged point's samples add no spread: its position error comes from the image's gradient.
+    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, merge_samples: true, ..Default::default() };
+    estimate_matches_measured(Integrator::Ppm, 12, pm);
+}
+
+#[test]
+fn ppm_error_estimate_matches_the_formula_with_one_camera_sample_per_pixel() {
+    // One sample per pixel has no spread either; on these 32 x 32 pixels its position error is a third of the total.
+    let pm = PhotonMappingSettings { spp: 1, photons_per_pass: 20_000, ..Default::default() };
+    estimate_matches_measured(Integrator::Ppm, 12, pm);
+}
+
+#[test]
 fn pppm_error_estimate_matches_the_formula() {
     let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, ..Default::default() };
     estimate_matches_measured(Integrator::Pppm, 12, pm);

@@ -327,14 +327,17 @@ impl<'a> Core<'a> {
         let image = radiance.is_some();
         scratch.fresh = image;
         scratch.current = image;
-        let RelmseScratch { sums, samples, .. } = scratch;
-        self.start_pixel_sums(spp, image, sums, samples);
+        let RelmseScratch { sums, samples, position_sums, .. } = scratch;
+        self.start_pixel_sums(spp, image, sums, samples, position_sums);
         let band = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
         let mut sample_bands = Self::sample_bands(samples, band, spp, n);
-        let mut sum_bands: Vec<&mut [[f64; 3]]> =
-            if image { sums.chunks_mut(band).collect() } else { (0..n.div_ceil(band)).map(|_| &mut [][..]).collect() };
-        pass.par_chunks_mut(band).zip(sum_bands.par_iter_mut()).zip(sample_bands.par_iter_mut()).enumerate().for_each(
-            |(b, ((out, acc), y))| {
+        let empty_bands = || (0..n.div_ceil(band)).map(|_| &mut [][..]).collect();
+        let mut sum_bands: Vec<&mut [[f64; 3]]> = if image { sums.chunks_mut(band).collect() } else { empty_bands() };
+        let mut position_bands: Vec<&mut [[f64; 3]]> =
+            if position_sums.is_empty() { empty_bands() } else { position_sums.chunks_mut(band).collect() };
+        let bands = sum_bands.par_iter_mut().zip(position_bands.par_iter_mut());
+        pass.par_chunks_mut(band).zip(bands).zip(sample_bands.par_iter_mut()).enumerate().for_each(
+            |(b, ((out, (acc, pos)), y))| {
                 let (lo, hi) = (b * band, b * band + out.len());
                 for (j, &px) in p.pixel.iter().enumerate() {
                     let px = px as usize;
@@ -355,7 +358,8 @@ impl<'a> Core<'a> {
                     q.r2w += wsum * r2;
                     q.lw += wsum;
                     if let Some(radiance) = radiance {
-                        Self::add_point_sums(p, j, radiance(j), &mut acc[px - lo], y, (px - lo) * spp, spp);
+                        let sums = PointSums { acc: &mut acc[px - lo], position: pos.get_mut(px - lo), y };
+                        Self::add_point_sums(p, j, radiance(j), sums, (px - lo) * spp, spp);
                     }
                 }
             },
@@ -385,17 +389,26 @@ impl<'a> Core<'a> {
         spp: usize,
         sums: &mut Vec<[f64; 3]>,
         samples: &mut Vec<[f64; 3]>,
+        position_sums: &mut Vec<[f64; 3]>,
     ) {
         let p = &self.points;
-        self.start_pixel_sums(spp, true, sums, samples);
-        let band = sums.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
-        let mut sample_bands = Self::sample_bands(samples, band, spp, sums.len());
-        sums.par_chunks_mut(band).zip(sample_bands.par_iter_mut()).enumerate().for_each(|(b, (acc, y))| {
+        self.start_pixel_sums(spp, true, sums, samples, position_sums);
+        let pixels = sums.len();
+        let band = pixels.div_ceil(rayon::current_num_threads().max(1)).max(1);
+        let mut sample_bands = Self::sample_bands(samples, band, spp, pixels);
+        let mut position_bands: Vec<&mut [[f64; 3]]> = if position_sums.is_empty() {
+            (0..pixels.div_ceil(band)).map(|_| &mut [][..]).collect()
+        } else {
+            position_sums.chunks_mut(band).collect()
+        };
+        let bands = sums.par_chunks_mut(band).zip(position_bands.par_iter_mut());
+        bands.zip(sample_bands.par_iter_mut()).enumerate().for_each(|(b, ((acc, pos), y))| {
             let (lo, hi) = (b * band, b * band + acc.len());
             for (j, &px) in p.pixel.iter().enumerate() {
                 let px = px as usize;
                 if (lo..hi).contains(&px) {
-                    Self::add_point_sums(p, j, radiance(j), &mut acc[px - lo], y, (px - lo) * spp, spp);
+                    let sums = PointSums { acc: &mut acc[px - lo], position: pos.get_mut(px - lo), y: &mut y[..] };
+                    Self::add_point_sums(p, j, radiance(j), sums, (px - lo) * spp, spp);
                 }
             }
         });
@@ -403,17 +416,36 @@ impl<'a> Core<'a> {
 
     /// Starts the sums of [`Core::pixel_sums`] at the pixels' and camera samples' direct emission (when `image`;
     /// otherwise empties them).
-    fn start_pixel_sums(&self, spp: usize, image: bool, sums: &mut Vec<[f64; 3]>, samples: &mut Vec<[f64; 3]>) {
+    fn start_pixel_sums(
+        &self,
+        spp: usize,
+        image: bool,
+        sums: &mut Vec<[f64; 3]>,
+        samples: &mut Vec<[f64; 3]>,
+        position_sums: &mut Vec<[f64; 3]>,
+    ) {
         let p = &self.points;
         let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
         sums.clear();
         samples.clear();
+        position_sums.clear();
         if image {
             sums.extend(p.direct.iter().map(f64s));
             if spp > 0 {
                 samples.extend(p.sample_direct.iter().map(f64s));
             }
+            if self.position_spread() {
+                position_sums.resize(p.direct.len(), [0.0; 3]);
+            }
         }
+    }
+
+    /// Whether some point's position in its pixel is not represented by a spread of camera samples, so that the
+    /// position error is taken from the image's gradient ([`Core::position_variance`]): every point with one camera
+    /// sample per pixel, and the merged points of `--merge-samples`.
+    fn position_spread(&self) -> bool {
+        let p = &self.points;
+        p.spp == 1 || !p.members.is_empty()
     }
 
     /// The camera samples' sums of each band of `band` pixels, or an empty slice per band without them.
@@ -427,19 +459,27 @@ impl<'a> Core<'a> {
 
     /// Adds point j's w_j L_j, `l` = L_j, to its pixel's sum `acc` and, with `spp` > 0, to its camera sample's, of
     /// the band's sample sums `y` whose pixel starts at `at`.
+    ///
+    /// With a pixel's `position` sum (see [`Core::position_spread`]), a point with one camera sample per pixel, or a
+    /// merged point of k samples, adds (w_j L_j)^2 / k to it.
     #[inline]
-    fn add_point_sums(
-        p: &MeasurementPoints,
-        j: usize,
-        l: [f64; 3],
-        acc: &mut [f64; 3],
-        y: &mut [[f64; 3]],
-        at: usize,
-        spp: usize,
-    ) {
+    fn add_point_sums(p: &MeasurementPoints, j: usize, l: [f64; 3], sums: PointSums<'_>, at: usize, spp: usize) {
+        let PointSums { acc, position, y } = sums;
         let w = p.weight[j];
         let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
         (acc[0], acc[1], acc[2]) = (acc[0] + wl[0], acc[1] + wl[1], acc[2] + wl[2]);
+        if let Some(q) = position {
+            let samples = match p.member_range.get(j) {
+                Some(&(a, b)) if b > a => Some(f64::from(b - a)),
+                _ if p.spp == 1 => Some(1.0),
+                _ => None,
+            };
+            if let Some(k) = samples {
+                for c in 0..3 {
+                    q[c] += wl[c] * wl[c] / k;
+                }
+            }
+        }
         if spp > 0 {
             let mut add = |k: u16, wl: [f64; 3]| {
                 // The index is below spp but for more than 2^16 samples a pixel; the test saves a division.
@@ -459,9 +499,57 @@ impl<'a> Core<'a> {
         }
     }
 
+    /// The variance of pixel `i`'s value from the positions of its points that no spread of camera samples
+    /// represents ([`Core::position_spread`]), from the image's sums `sums` and the sums of
+    /// [`Core::add_point_sums`]'s `position`.
+    ///
+    /// Such a point, of k camera samples jittered uniformly over the pixel, stands where their mean lands, whose
+    /// offset has a variance of 1 / (12 k) pixels squared per axis; where the radiance has the relative gradient g
+    /// per pixel, the point's w L then varies by a variance of (w L)^2 |g|^2 / (12 k). The gradient is the pixel's
+    /// indirect value's (its value less its direct emission), per axis the smaller of the differences to its two
+    /// neighbours where both have one sign and zero where they differ (minmod), so that an edge beside the pixel
+    /// counts only where the pixel lies on the slope itself; at the image's border the one difference there is.
+    fn position_variance(&self, sums: &[[f64; 3]], position_sums: &[[f64; 3]], i: usize) -> [f64; 3] {
+        if position_sums.is_empty() {
+            return [0.0; 3];
+        }
+        let p = &self.points;
+        let (w, h) = (p.width as usize, p.height as usize);
+        let (x, y) = (i % w, i / w);
+        let indirect = |k: usize| {
+            let d = p.direct[k];
+            [sums[k][0] - d.r as f64, sums[k][1] - d.g as f64, sums[k][2] - d.b as f64]
+        };
+        let here = indirect(i);
+        let slope = |before: Option<usize>, after: Option<usize>, c: usize| {
+            let back = before.map(|k| here[c] - indirect(k)[c]);
+            let ahead = after.map(|k| indirect(k)[c] - here[c]);
+            match (back, ahead) {
+                (Some(a), Some(b)) if a * b > 0.0 => {
+                    a.signum() * (0.5 * (a + b).abs()).min(2.0 * a.abs()).min(2.0 * b.abs())
+                }
+                (Some(_), Some(_)) | (None, None) => 0.0,
+                (Some(a), None) | (None, Some(a)) => a,
+            }
+        };
+        let left = (x > 0).then(|| i - 1);
+        let right = (x + 1 < w).then(|| i + 1);
+        let up = (y > 0).then(|| i - w);
+        let down = (y + 1 < h).then(|| i + w);
+        let q = position_sums[i];
+        [0, 1, 2].map(|c| {
+            let (gx, gy) = (slope(left, right, c), slope(up, down, c));
+            if here[c] > 0.0 {
+                q[c] * (gx * gx + gy * gy) / (12.0 * here[c] * here[c])
+            } else {
+                0.0
+            }
+        })
+    }
+
     /// Pixel `i`'s error, as [`Core::error_and_image`] describes it, from the sums of its camera samples `y` (empty
     /// when their spread is not taken).
-    fn pixel_error(errors: &PointErrors, i: usize, y: &[[f64; 3]]) -> PixelErrorF32 {
+    fn pixel_error(errors: &PointErrors, i: usize, y: &[[f64; 3]], position: [f64; 3]) -> PixelErrorF32 {
         let mut e = PixelErrorF32::default();
         if let Some(pe) = errors.noise.pixel(i) {
             e.bias = pe.bias.map(|x| x as f32);
@@ -478,8 +566,11 @@ impl<'a> Core<'a> {
                 let mean = y.iter().map(|s| s[c]).sum::<f64>() / k;
                 let ss: f64 = y.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
                 e.sampling_variance[c] = (ss / (k * (k - 1.0))) as f32;
-                e.variance[c] += e.sampling_variance[c];
             }
+        }
+        for c in 0..3 {
+            e.sampling_variance[c] += position[c] as f32;
+            e.variance[c] += e.sampling_variance[c];
         }
         e
     }
@@ -510,8 +601,9 @@ impl<'a> Core<'a> {
             return None;
         }
         let spp = self.spread_samples();
-        let (mut sums, mut samples) = (Vec::new(), Vec::new());
-        self.pixel_sums(&radiance, spp, &mut sums, &mut samples);
+        let (mut sums, mut samples, mut position_sums) = (Vec::new(), Vec::new(), Vec::new());
+        self.pixel_sums(&radiance, spp, &mut sums, &mut samples, &mut position_sums);
+        let position = |i: usize| self.position_variance(&sums, &position_sums, i);
         let mut e = ErrorImage::zero(p.width, p.height);
         e.noise_dof = errors.noise.noise_dof();
         if spp > 0 {
@@ -527,7 +619,7 @@ impl<'a> Core<'a> {
             .into_par_iter()
             .enumerate()
             .for_each(|(i, (b, v, bv, sv))| {
-                let pe = Self::pixel_error(errors, i, y(i));
+                let pe = Self::pixel_error(errors, i, y(i), position(i));
                 (*b, *v, *bv, *sv) = (pe.bias, pe.variance, pe.bias_variance, pe.sampling_variance);
             });
         let image = Image { width: p.width, height: p.height, pixels: sums.iter().map(pixel_value).collect() };
@@ -544,16 +636,17 @@ impl<'a> Core<'a> {
         }
         let spp = self.spread_samples();
         let mut guard = errors.relmse_scratch.lock().unwrap_or_else(|e| e.into_inner());
-        let RelmseScratch { sums, samples, share, fresh, current } = &mut *guard;
+        let RelmseScratch { sums, samples, position_sums, share, fresh, current } = &mut *guard;
         // The sums of the pass just added, when it summed them; otherwise they are summed here.
         if !std::mem::take(fresh) {
-            self.pixel_sums(&radiance, spp, sums, samples);
+            self.pixel_sums(&radiance, spp, sums, samples, position_sums);
             *current = true;
         }
         share.resize(p.direct.len(), 0.0);
+        let (sums, position_sums) = (&*sums, &*position_sums);
         (share.par_iter_mut(), sums.par_iter()).into_par_iter().enumerate().for_each(|(i, (e, acc))| {
             let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
-            let pe = Self::pixel_error(errors, i, y);
+            let pe = Self::pixel_error(errors, i, y, self.position_variance(sums, position_sums, i));
             *e = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, pixel_value(acc));
         });
         Some(crate::error::relmse_of_pixels(share))
@@ -590,6 +683,14 @@ impl<'a> Core<'a> {
             stats.extra.insert("error_series_seconds".into(), self.error_series_seconds.into());
         }
     }
+}
+
+/// The sums of one pixel that [`Core::add_point_sums`] adds a point to: its value, the sum of
+/// [`Core::position_variance`] (when taken) and its camera samples' sums (empty when their spread is not taken).
+struct PointSums<'s> {
+    acc: &'s mut [f64; 3],
+    position: Option<&'s mut [f64; 3]>,
+    y: &'s mut [[f64; 3]],
 }
 
 /// One pixel's sums over its points of one pass's estimates, for the error estimate.
@@ -629,6 +730,8 @@ struct PixelErrorF32 {
 struct RelmseScratch {
     sums: Vec<[f64; 3]>,
     samples: Vec<[f64; 3]>,
+    /// Per pixel, the sums of [`Core::add_point_sums`]'s `position` (empty unless [`Core::position_spread`]).
+    position_sums: Vec<[f64; 3]>,
     share: Vec<f64>,
     /// Whether `sums` and `samples` are those of the image after the last pass, summed with its pass samples
     /// ([`Core::add_pass_errors`]) and not yet used by [`Core::relmse`].
