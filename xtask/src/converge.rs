@@ -159,7 +159,7 @@ fn measure_scene(
     let loaded = scene.load()?;
     let mut runs = Vec::new();
     for method in methods {
-        let (integrator, rule) = parse_method(method)?;
+        let (integrator, variant) = parse_method(method)?;
         eprintln!("{}: {method} for {seconds} s ...", scene.name);
         let run = if integrator == Integrator::Pm {
             measure_pm(&loaded, &reference, seconds)?
@@ -175,9 +175,7 @@ fn measure_scene(
                 ..Default::default()
             };
             options.photon_mapping.photons_per_pass = photons;
-            if let Some(rule) = rule {
-                options.photon_mapping.radius_rule = rule;
-            }
+            variant.apply(&mut options.photon_mapping);
             let targets = (0..=DOUBLINGS).rev().map(|k| seconds / 2f64.powi(k)).collect();
             let mut obs = Snapshots {
                 reference: &reference,
@@ -301,6 +299,8 @@ pub(crate) fn colour(method: &str) -> RGBColor {
     match method {
         "ppm" => RGBColor(214, 39, 40),
         "ppm-footprint" => RGBColor(227, 119, 194),
+        "ppm-merged" | "ppm-unmerged" => RGBColor(127, 127, 127),
+        "ppm-merged-spp8" => RGBColor(0, 0, 0),
         "pppm" => RGBColor(255, 127, 14),
         "pm" => RGBColor(44, 160, 44),
         "pt" => RGBColor(31, 119, 180),
@@ -498,13 +498,41 @@ fn relative(path: &Path, dir: &Path) -> String {
     path.strip_prefix(&dir).map_or_else(|_| path.display().to_string(), |p| p.display().to_string())
 }
 
-/// The integrator of a method, and the radius rule when the method names one: `ppm-footprint` is ppm with the
-/// footprint rule for its initial radii, to compare with ppm's default, the density rule.
-fn parse_method(method: &str) -> Result<(Integrator, Option<RadiusRule>)> {
-    match method {
-        "ppm-footprint" => Ok((Integrator::Ppm, Some(RadiusRule::Footprint))),
-        m => Ok((m.parse().map_err(|e: String| anyhow!(e))?, None)),
+/// A method of the report: an integrator, and what it changes of the defaults.
+#[derive(Clone, Copy, Debug, Default)]
+struct Variant {
+    rule: Option<RadiusRule>,
+    merge_samples: Option<bool>,
+    spp: Option<u32>,
+}
+
+impl Variant {
+    fn apply(&self, pm: &mut caustic_render::PhotonMappingSettings) {
+        if let Some(rule) = self.rule {
+            pm.radius_rule = rule;
+        }
+        if let Some(merge) = self.merge_samples {
+            pm.merge_samples = merge;
+        }
+        if let Some(spp) = self.spp {
+            pm.spp = spp;
+        }
     }
+}
+
+/// An integrator's name, or one of ppm's variants: `ppm-footprint` (the footprint rule's radii), `ppm-merged` and
+/// `ppm-unmerged` (camera samples merged or not, `--merge-samples`), `ppm-merged-spp8` (merged, 8 samples per
+/// pixel).
+fn parse_method(method: &str) -> Result<(Integrator, Variant)> {
+    let v = Variant::default();
+    let variant = match method {
+        "ppm-footprint" => Variant { rule: Some(RadiusRule::Footprint), ..v },
+        "ppm-merged" => Variant { merge_samples: Some(true), ..v },
+        "ppm-unmerged" => Variant { merge_samples: Some(false), ..v },
+        "ppm-merged-spp8" => Variant { merge_samples: Some(true), spp: Some(8), ..v },
+        m => return Ok((m.parse().map_err(|e: String| anyhow!(e))?, v)),
+    };
+    Ok((Integrator::Ppm, variant))
 }
 
 /// What the report says of each method.
@@ -517,6 +545,11 @@ fn describe_method(method: &str, photons: u64) -> String {
         "ppm-footprint" => "`ppm-footprint` (ppm with the initial radii of the footprint rule, two pixel footprints, \
                             ppm's default before the density rule)"
             .into(),
+        "ppm-merged" => "`ppm-merged` (ppm with a pixel's camera samples merged where they land on one patch of \
+                         surface, `--merge-samples on`)"
+            .into(),
+        "ppm-unmerged" => "`ppm-unmerged` (ppm with every camera sample its own point, `--merge-samples off`)".into(),
+        "ppm-merged-spp8" => "`ppm-merged-spp8` (ppm at 8 samples per pixel, merged, `--spp 8 --merge-samples on`)".into(),
         "sppm" => format!(
             "`sppm` (stochastic PPM, alpha 0.7, {photons} photons per pass and one new camera path per pixel every pass)"
         ),
