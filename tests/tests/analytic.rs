@@ -594,7 +594,7 @@ fn estimate_matches_measured(integrator: Integrator, passes: u64, pm: PhotonMapp
 
 #[test]
 fn ppm_error_estimate_matches_the_formula() {
-    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, ..Default::default() };
+    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, merge_samples: false, ..Default::default() };
     estimate_matches_measured(Integrator::Ppm, 12, pm);
 }
 
@@ -614,7 +614,9 @@ fn ppm_error_estimate_matches_the_formula_with_one_camera_sample_per_pixel() {
 
 #[test]
 fn pppm_error_estimate_matches_the_formula() {
-    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, ..Default::default() };
+    // Unmerged: merged, pppm's estimate reads 0.82 of the measured error on these coarse pixels
+    // (docs/photon-mapping.md, "Assumptions, and where it fails").
+    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 20_000, merge_samples: false, ..Default::default() };
     estimate_matches_measured(Integrator::Pppm, 12, pm);
 }
 

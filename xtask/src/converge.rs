@@ -299,7 +299,7 @@ pub(crate) fn colour(method: &str) -> RGBColor {
     match method {
         "ppm" => RGBColor(214, 39, 40),
         "ppm-footprint" => RGBColor(227, 119, 194),
-        "ppm-merged" | "ppm-unmerged" => RGBColor(127, 127, 127),
+        "ppm-merged" | "ppm-unmerged" | "ppm-spp4-unmerged" => RGBColor(127, 127, 127),
         "ppm-merged-spp8" => RGBColor(0, 0, 0),
         "pppm" => RGBColor(255, 127, 14),
         "pm" => RGBColor(44, 160, 44),
@@ -522,12 +522,13 @@ impl Variant {
 
 /// An integrator's name, or one of ppm's variants: `ppm-footprint` (the footprint rule's radii), `ppm-merged` and
 /// `ppm-unmerged` (camera samples merged or not, `--merge-samples`), `ppm-merged-spp8` (merged, 8 samples per
-/// pixel).
+/// pixel, the default) and `ppm-spp4-unmerged` (4 samples per pixel unmerged, the default before).
 fn parse_method(method: &str) -> Result<(Integrator, Variant)> {
     let v = Variant::default();
     let variant = match method {
         "ppm-footprint" => Variant { rule: Some(RadiusRule::Footprint), ..v },
         "ppm-merged" => Variant { merge_samples: Some(true), ..v },
+        "ppm-spp4-unmerged" => Variant { merge_samples: Some(false), spp: Some(4), ..v },
         "ppm-unmerged" => Variant { merge_samples: Some(false), ..v },
         "ppm-merged-spp8" => Variant { merge_samples: Some(true), spp: Some(8), ..v },
         m => return Ok((m.parse().map_err(|e: String| anyhow!(e))?, v)),
@@ -539,7 +540,7 @@ fn parse_method(method: &str) -> Result<(Integrator, Variant)> {
 fn describe_method(method: &str, photons: u64) -> String {
     match method {
         "ppm" => format!(
-            "`ppm` (progressive photon mapping, alpha 0.7, {photons} photons per pass at 4 samples per pixel, initial radii \
+            "`ppm` (progressive photon mapping, alpha 0.7, {photons} photons per pass at 8 samples per pixel merged where they land on one patch of surface, initial radii \
              by the density rule)"
         ),
         "ppm-footprint" => "`ppm-footprint` (ppm with the initial radii of the footprint rule, two pixel footprints, \
@@ -549,12 +550,15 @@ fn describe_method(method: &str, photons: u64) -> String {
                          surface, `--merge-samples on`)"
             .into(),
         "ppm-unmerged" => "`ppm-unmerged` (ppm with every camera sample its own point, `--merge-samples off`)".into(),
+        "ppm-spp4-unmerged" => "`ppm-spp4-unmerged` (ppm at 4 samples per pixel, every one its own point, \
+                                `--spp 4 --merge-samples off`: the default before 2026-12-24)"
+            .into(),
         "ppm-merged-spp8" => "`ppm-merged-spp8` (ppm at 8 samples per pixel, merged, `--spp 8 --merge-samples on`)".into(),
         "sppm" => format!(
             "`sppm` (stochastic PPM, alpha 0.7, {photons} photons per pass and one new camera path per pixel every pass)"
         ),
         "pppm" => format!(
-            "`pppm` (probabilistic PPM, one global radius per pass, {photons} photons per pass at 4 samples per pixel)"
+            "`pppm` (probabilistic PPM, one global radius per pass, {photons} photons per pass at 8 samples per pixel, merged)"
         ),
         "pm" => "`pm` (one photon map of doubling size, a separate render each)".into(),
         "pt" => "`pt` (path tracing with next-event estimation and MIS)".into(),

@@ -186,7 +186,7 @@ pub struct RenderArgs {
     pub threads: usize,
     /// Measurement points (camera samples) per pixel for ppm, pppm and pm
     /// (sppm takes one new camera sample per pixel every pass).
-    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1024), allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1024), allow_negative_numbers = true)]
     pub spp: u32,
     /// Photons per pass (ppm, sppm, pppm), or in all (pm). Accepts 1e6, 200k.
     #[arg(long, value_parser = parse_count, allow_negative_numbers = true)]
@@ -207,12 +207,12 @@ pub struct RenderArgs {
     pub radius_rule: String,
     /// Whether ppm, pppm and pm merge the measurement points of a pixel's
     /// camera samples that land on one patch of surface (within 1.5 pixel
-    /// footprints, normals within 8 degrees) into one: off (the default) or
-    /// on. Merged, the gather serves a quarter to a half as many points, at
-    /// some noise per pass where the radius is small (docs/performance.md);
-    /// with --spp 8 it was the most accurate setting at 30-45 s on three
-    /// reference scenes.
-    #[arg(long, default_value = "off")]
+    /// footprints, normals within 8 degrees) into one: on (the default) or
+    /// off. Merged, the gather serves a quarter to a half as many points, at
+    /// some noise per pass where the radius is small; with the default 8
+    /// samples per pixel it reached 0.5 to 0.9 times the error of 4 unmerged
+    /// samples in 60 s on every reference scene (docs/convergence-merge.md).
+    #[arg(long, default_value = "on")]
     pub merge_samples: String,
     /// Factor on the automatic initial radius, for either rule and every
     /// photon-mapping integrator.

@@ -546,6 +546,9 @@ fn check_memory(
     let points_per_pixel = match integrator {
         I::Pt => 0.0,
         I::Sppm => 1.0,
+        // Merged, a pixel whose samples all land on one patch of surface keeps one point; the eye pass merges row
+        // by row, so no more than a row's points are ever held unmerged.
+        _ if pm.merge_samples => 1.0,
         _ => pm.spp as f64,
     };
     let (photons, photon_bytes) = match integrator {

@@ -101,12 +101,12 @@ pub struct PhotonMappingSettings {
 impl Default for PhotonMappingSettings {
     fn default() -> Self {
         Self {
-            spp: 4,
+            spp: 8,
             photons_per_pass: 1_000_000,
             alpha: 0.7,
             radius: None,
             radius_rule: RadiusRule::Density,
-            merge_samples: false,
+            merge_samples: true,
             radius_scale: 1.0,
             max_depth: 64,
             max_photon_memory: 1 << 30,
