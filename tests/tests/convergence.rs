@@ -130,6 +130,28 @@ fn images_with_merged_camera_samples_are_bit_identical_at_one_and_two_threads() 
 }
 
 #[test]
+fn images_with_unmerged_camera_samples_are_bit_identical_at_one_and_two_threads() {
+    // Merging is the default; every camera sample its own point stays deterministic too.
+    let mut small = caustic_scene::load_default(&Default::default()).unwrap();
+    small.camera.width = 24;
+    small.camera.height = 24;
+    let run = |threads| {
+        let mut o = options(Integrator::Ppm, 3, 5, threads);
+        o.photon_mapping.merge_samples = false;
+        o.photon_mapping.spp = 4;
+        o.error_estimate = true;
+        caustic_render::render(&small, &o, &mut Silent, &AtomicBool::new(false)).unwrap()
+    };
+    let (one, two) = (run(1), run(2));
+    let bits = |img: &caustic_render::Image| -> Vec<[u32; 3]> {
+        img.pixels.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
+    };
+    assert_eq!(bits(&one.image), bits(&two.image), "unmerged ppm differs");
+    let points = one.stats.extra["measurement_points"].as_u64().unwrap();
+    assert!(points >= 24 * 24 * 4, "unmerged, every sample that hits a surface is a point: {points} points");
+}
+
+#[test]
 fn pppm_passes_rendered_apart_merge_into_the_same_image() {
     // Probabilistic PPM's passes are independent estimates: rendering
     // passes 0..4 and 4..8 separately and averaging the two images gives
