@@ -108,14 +108,15 @@ fn images_are_bit_identical_at_one_and_two_threads() {
     }
 }
 
-#[test]
-fn images_with_merged_camera_samples_are_bit_identical_at_one_and_two_threads() {
+/// ppm at 4 camera samples per pixel, merged or not, with the error estimate: the images at one and two threads
+/// must agree bit for bit; returns the number of measurement points.
+fn ppm_points_with_identical_images_at_one_and_two_threads(merge_samples: bool) -> u64 {
     let mut small = caustic_scene::load_default(&Default::default()).unwrap();
     small.camera.width = 24;
     small.camera.height = 24;
     let run = |threads| {
         let mut o = options(Integrator::Ppm, 3, 5, threads);
-        o.photon_mapping.merge_samples = true;
+        o.photon_mapping.merge_samples = merge_samples;
         o.photon_mapping.spp = 4;
         o.error_estimate = true;
         caustic_render::render(&small, &o, &mut Silent, &AtomicBool::new(false)).unwrap()
@@ -124,30 +125,20 @@ fn images_with_merged_camera_samples_are_bit_identical_at_one_and_two_threads() 
     let bits = |img: &caustic_render::Image| -> Vec<[u32; 3]> {
         img.pixels.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
     };
-    assert_eq!(bits(&one.image), bits(&two.image), "merged ppm differs");
-    let points = one.stats.extra["measurement_points"].as_u64().unwrap();
+    assert_eq!(bits(&one.image), bits(&two.image), "ppm (merged: {merge_samples}) differs");
+    one.stats.extra["measurement_points"].as_u64().unwrap()
+}
+
+#[test]
+fn images_with_merged_camera_samples_are_bit_identical_at_one_and_two_threads() {
+    let points = ppm_points_with_identical_images_at_one_and_two_threads(true);
     assert!(points < 24 * 24 * 4, "nothing was merged: {points} points");
 }
 
 #[test]
 fn images_with_unmerged_camera_samples_are_bit_identical_at_one_and_two_threads() {
     // Merging is the default; every camera sample its own point stays deterministic too.
-    let mut small = caustic_scene::load_default(&Default::default()).unwrap();
-    small.camera.width = 24;
-    small.camera.height = 24;
-    let run = |threads| {
-        let mut o = options(Integrator::Ppm, 3, 5, threads);
-        o.photon_mapping.merge_samples = false;
-        o.photon_mapping.spp = 4;
-        o.error_estimate = true;
-        caustic_render::render(&small, &o, &mut Silent, &AtomicBool::new(false)).unwrap()
-    };
-    let (one, two) = (run(1), run(2));
-    let bits = |img: &caustic_render::Image| -> Vec<[u32; 3]> {
-        img.pixels.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
-    };
-    assert_eq!(bits(&one.image), bits(&two.image), "unmerged ppm differs");
-    let points = one.stats.extra["measurement_points"].as_u64().unwrap();
+    let points = ppm_points_with_identical_images_at_one_and_two_threads(false);
     assert!(points >= 24 * 24 * 4, "unmerged, every sample that hits a surface is a point: {points} points");
 }
 
