@@ -520,14 +520,14 @@ impl Variant {
     }
 }
 
-/// An integrator's name, or one of ppm's variants: `ppm-footprint` (the footprint rule's radii), `ppm-merged` and
-/// `ppm-unmerged` (camera samples merged or not, `--merge-samples`), `ppm-merged-spp8` (merged, 8 samples per
+/// An integrator's name, or one of ppm's variants: `ppm-footprint` (the footprint rule's radii), `ppm-merged` (4
+/// samples per pixel, merged), `ppm-unmerged` (8, every one its own point), `ppm-merged-spp8` (merged, 8 samples per
 /// pixel, the default) and `ppm-spp4-unmerged` (4 samples per pixel unmerged, the default before).
 fn parse_method(method: &str) -> Result<(Integrator, Variant)> {
     let v = Variant::default();
     let variant = match method {
         "ppm-footprint" => Variant { rule: Some(RadiusRule::Footprint), ..v },
-        "ppm-merged" => Variant { merge_samples: Some(true), ..v },
+        "ppm-merged" => Variant { merge_samples: Some(true), spp: Some(4), ..v },
         "ppm-spp4-unmerged" => Variant { merge_samples: Some(false), spp: Some(4), ..v },
         "ppm-unmerged" => Variant { merge_samples: Some(false), ..v },
         "ppm-merged-spp8" => Variant { merge_samples: Some(true), spp: Some(8), ..v },
@@ -546,8 +546,8 @@ fn describe_method(method: &str, photons: u64) -> String {
         "ppm-footprint" => "`ppm-footprint` (ppm with the initial radii of the footprint rule, two pixel footprints, \
                             ppm's default before the density rule)"
             .into(),
-        "ppm-merged" => "`ppm-merged` (ppm with a pixel's camera samples merged where they land on one patch of \
-                         surface, `--merge-samples on`)"
+        "ppm-merged" => "`ppm-merged` (ppm at 4 samples per pixel merged where they land on one patch of surface, \
+                         `--spp 4 --merge-samples on`)"
             .into(),
         "ppm-unmerged" => "`ppm-unmerged` (ppm with every camera sample its own point, `--merge-samples off`)".into(),
         "ppm-spp4-unmerged" => "`ppm-spp4-unmerged` (ppm at 4 samples per pixel, every one its own point, \

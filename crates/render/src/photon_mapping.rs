@@ -330,11 +330,9 @@ impl<'a> Core<'a> {
         let RelmseScratch { sums, samples, position_sums, .. } = scratch;
         self.start_pixel_sums(spp, image, sums, samples, position_sums);
         let band = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
-        let mut sample_bands = Self::sample_bands(samples, band, spp, n);
-        let empty_bands = || (0..n.div_ceil(band)).map(|_| &mut [][..]).collect();
-        let mut sum_bands: Vec<&mut [[f64; 3]]> = if image { sums.chunks_mut(band).collect() } else { empty_bands() };
-        let mut position_bands: Vec<&mut [[f64; 3]]> =
-            if position_sums.is_empty() { empty_bands() } else { position_sums.chunks_mut(band).collect() };
+        let mut sample_bands = Self::pixel_bands(samples, band, spp, n);
+        let mut sum_bands = Self::pixel_bands(sums, band, 1, n);
+        let mut position_bands = Self::pixel_bands(position_sums, band, 1, n);
         let bands = sum_bands.par_iter_mut().zip(position_bands.par_iter_mut());
         pass.par_chunks_mut(band).zip(bands).zip(sample_bands.par_iter_mut()).enumerate().for_each(
             |(b, ((out, (acc, pos)), y))| {
@@ -395,12 +393,8 @@ impl<'a> Core<'a> {
         self.start_pixel_sums(spp, true, sums, samples, position_sums);
         let pixels = sums.len();
         let band = pixels.div_ceil(rayon::current_num_threads().max(1)).max(1);
-        let mut sample_bands = Self::sample_bands(samples, band, spp, pixels);
-        let mut position_bands: Vec<&mut [[f64; 3]]> = if position_sums.is_empty() {
-            (0..pixels.div_ceil(band)).map(|_| &mut [][..]).collect()
-        } else {
-            position_sums.chunks_mut(band).collect()
-        };
+        let mut sample_bands = Self::pixel_bands(samples, band, spp, pixels);
+        let mut position_bands = Self::pixel_bands(position_sums, band, 1, pixels);
         let bands = sums.par_chunks_mut(band).zip(position_bands.par_iter_mut());
         bands.zip(sample_bands.par_iter_mut()).enumerate().for_each(|(b, ((acc, pos), y))| {
             let (lo, hi) = (b * band, b * band + acc.len());
@@ -448,10 +442,11 @@ impl<'a> Core<'a> {
         p.spp == 1 || !p.members.is_empty()
     }
 
-    /// The camera samples' sums of each band of `band` pixels, or an empty slice per band without them.
-    fn sample_bands(samples: &mut [[f64; 3]], band: usize, spp: usize, pixels: usize) -> Vec<&mut [[f64; 3]]> {
-        if spp > 0 && !samples.is_empty() {
-            samples.chunks_mut(band * spp).collect()
+    /// The sums of each band of `band` pixels, `per_pixel` of them a pixel (a pixel's value and position sums, or
+    /// its camera samples'), or an empty slice per band when there are none.
+    fn pixel_bands(values: &mut [[f64; 3]], band: usize, per_pixel: usize, pixels: usize) -> Vec<&mut [[f64; 3]]> {
+        if per_pixel > 0 && !values.is_empty() {
+            values.chunks_mut(band * per_pixel).collect()
         } else {
             (0..pixels.div_ceil(band)).map(|_| &mut [][..]).collect()
         }
@@ -468,11 +463,16 @@ impl<'a> Core<'a> {
         let w = p.weight[j];
         let wl = [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]];
         (acc[0], acc[1], acc[2]) = (acc[0] + wl[0], acc[1] + wl[1], acc[2] + wl[2]);
+        // The camera samples a merged point stands for; `None` for a point that stands for its own.
+        let members = match p.member_range.get(j) {
+            Some(&(a, b)) if b > a => Some(&p.members[a as usize..b as usize]),
+            _ => None,
+        };
         if let Some(q) = position {
-            let samples = match p.member_range.get(j) {
-                Some(&(a, b)) if b > a => Some(f64::from(b - a)),
-                _ if p.spp == 1 => Some(1.0),
-                _ => None,
+            let samples = match members {
+                Some(m) => Some(m.len() as f64),
+                None if p.spp == 1 => Some(1.0),
+                None => None,
             };
             if let Some(k) = samples {
                 for c in 0..3 {
@@ -488,13 +488,13 @@ impl<'a> Core<'a> {
                 (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
             };
             // A merged point adds each of its camera samples' part, w_k L.
-            match p.member_range.get(j) {
-                Some(&(a, b)) if b > a => {
-                    for &(k, w) in &p.members[a as usize..b as usize] {
+            match members {
+                Some(m) => {
+                    for &(k, w) in m {
                         add(k, [w.r as f64 * l[0], w.g as f64 * l[1], w.b as f64 * l[2]]);
                     }
                 }
-                _ => add(p.sample[j], wl),
+                None => add(p.sample[j], wl),
             }
         }
     }
@@ -506,9 +506,10 @@ impl<'a> Core<'a> {
     /// Such a point, of k camera samples jittered uniformly over the pixel, stands where their mean lands, whose
     /// offset has a variance of 1 / (12 k) pixels squared per axis; where the radiance has the relative gradient g
     /// per pixel, the point's w L then varies by a variance of (w L)^2 |g|^2 / (12 k). The gradient is the pixel's
-    /// indirect value's (its value less its direct emission), per axis the smaller of the differences to its two
-    /// neighbours where both have one sign and zero where they differ (minmod), so that an edge beside the pixel
-    /// counts only where the pixel lies on the slope itself; at the image's border the one difference there is.
+    /// indirect value's (its value less its direct emission), per axis the monotonized central difference of its
+    /// two neighbours: the mean of the two one-sided differences, at most twice the smaller of them, and zero where
+    /// they differ in sign, so that a jump beside the pixel counts little unless the pixel lies on the slope itself;
+    /// at the image's border the one difference there is.
     fn position_variance(&self, sums: &[[f64; 3]], position_sums: &[[f64; 3]], i: usize) -> [f64; 3] {
         if position_sums.is_empty() {
             return [0.0; 3];
