@@ -237,7 +237,7 @@ impl PassSeries {
 }
 
 /// Pixels per chunk of the parallel passes of [`expected_trimmed_mean`].
-const TRIM_CHUNK: usize = 16384;
+const TRIM_CHUNK: usize = 4096;
 
 /// The expected mean of per-pixel squared errors after the `trim` fraction of pixels with the largest errors is left
 /// out, given each pixel's expected squared error `e[i]`: what a relMSE measured against an exact reference with
@@ -280,16 +280,19 @@ pub fn expected_trimmed_mean(e: &[f64], trim: f64) -> f64 {
     }
     const BINS_PER_OCTAVE: f64 = 16.0;
     // A pixel 1e12 times below the largest has no chance of a tail above the threshold; the smaller ones share the
-    // lowest bin, so that the bins, and each bisection step's work, stay under 640.
+    // lowest bin, so that the bins, and each bisection step's work, stay under 700.
     let lo = lo.max(hi * 1e-12);
-    let octaves = (hi / lo).log2();
-    let bins = (octaves * BINS_PER_OCTAVE).floor() as usize + 1;
+    // A positive double's bits, read as an integer and divided by 2^52, are its base-2 logarithm plus 1023 to
+    // within 0.09, exactly at the powers of two and linear between them: bins of that measure are 1/16 of an
+    // octave wide to within 10%, and cost a subtraction instead of a logarithm.
+    let octave_of = |x: f64| (x.to_bits() - lo.to_bits()) as f64 * (1.0 / (1u64 << 52) as f64);
+    let bins = (octave_of(hi) * BINS_PER_OCTAVE).floor() as usize + 1;
     let binned: Vec<(Vec<f64>, Vec<f64>)> = e
         .par_chunks(chunk)
         .map(|c| {
             let (mut count, mut sum) = (vec![0.0f64; bins], vec![0.0f64; bins]);
             for &x in c.iter().filter(|&&x| positive(x)) {
-                let b = (((x / lo).log2() * BINS_PER_OCTAVE).floor().max(0.0) as usize).min(bins - 1);
+                let b = ((octave_of(x.max(lo)) * BINS_PER_OCTAVE).floor() as usize).min(bins - 1);
                 count[b] += 1.0;
                 sum[b] += x;
             }

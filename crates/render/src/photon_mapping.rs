@@ -320,7 +320,7 @@ impl<'a> Core<'a> {
         let m = photons as f64;
         let n = p.direct.len();
         let mut pass = std::mem::take(&mut errors.pass);
-        pass.clear();
+        // Sized once; each band clears its own pixels below, in parallel.
         pass.resize(n, PixelPass::default());
         let scratch = errors.relmse_scratch.get_mut().unwrap_or_else(|e| e.into_inner());
         let spp = self.spread_samples();
@@ -337,6 +337,10 @@ impl<'a> Core<'a> {
         pass.par_chunks_mut(band).zip(bands).zip(sample_bands.par_iter_mut()).enumerate().for_each(
             |(b, ((out, (acc, pos)), y))| {
                 let (lo, hi) = (b * band, b * band + out.len());
+                out.fill(PixelPass::default());
+                if image {
+                    self.start_band(lo, spp, acc, pos, y);
+                }
                 for (j, &px) in p.pixel.iter().enumerate() {
                     let px = px as usize;
                     if !(lo..hi).contains(&px) {
@@ -386,7 +390,7 @@ impl<'a> Core<'a> {
         radiance: &(impl Fn(usize) -> [f64; 3] + Sync),
         spp: usize,
         sums: &mut Vec<[f64; 3]>,
-        samples: &mut Vec<[f64; 3]>,
+        samples: &mut Vec<[f32; 3]>,
         position_sums: &mut Vec<[f64; 3]>,
     ) {
         let p = &self.points;
@@ -398,6 +402,7 @@ impl<'a> Core<'a> {
         let bands = sums.par_chunks_mut(band).zip(position_bands.par_iter_mut());
         bands.zip(sample_bands.par_iter_mut()).enumerate().for_each(|(b, ((acc, pos), y))| {
             let (lo, hi) = (b * band, b * band + acc.len());
+            self.start_band(lo, spp, acc, pos, y);
             for (j, &px) in p.pixel.iter().enumerate() {
                 let px = px as usize;
                 if (lo..hi).contains(&px) {
@@ -408,30 +413,43 @@ impl<'a> Core<'a> {
         });
     }
 
-    /// Starts the sums of [`Core::pixel_sums`] at the pixels' and camera samples' direct emission (when `image`;
-    /// otherwise empties them).
+    /// Sizes the sums of [`Core::pixel_sums`] (when `image`; otherwise empties them), which each band of pixels
+    /// then starts at its pixels' and camera samples' direct emission ([`Core::start_band`]), in parallel. A
+    /// buffer kept from pass to pass is only written there, once a pass.
     fn start_pixel_sums(
         &self,
         spp: usize,
         image: bool,
         sums: &mut Vec<[f64; 3]>,
-        samples: &mut Vec<[f64; 3]>,
+        samples: &mut Vec<[f32; 3]>,
         position_sums: &mut Vec<[f64; 3]>,
     ) {
         let p = &self.points;
+        let n = p.direct.len();
+        let (samples_len, position_len) = if image {
+            (if spp > 0 { p.sample_direct.len() } else { 0 }, if self.position_spread() { n } else { 0 })
+        } else {
+            (0, 0)
+        };
+        sums.resize(if image { n } else { 0 }, [0.0; 3]);
+        samples.resize(samples_len, [0.0f32; 3]);
+        position_sums.resize(position_len, [0.0; 3]);
+    }
+
+    /// Starts the sums of the band of pixels from `lo`: its pixels' values `acc` and camera samples `y` at their
+    /// direct emission, and their position sums `pos` (when taken) at zero.
+    fn start_band(&self, lo: usize, spp: usize, acc: &mut [[f64; 3]], pos: &mut [[f64; 3]], y: &mut [[f32; 3]]) {
+        let p = &self.points;
         let f64s = |d: &Rgb| [d.r as f64, d.g as f64, d.b as f64];
-        sums.clear();
-        samples.clear();
-        position_sums.clear();
-        if image {
-            sums.extend(p.direct.iter().map(f64s));
-            if spp > 0 {
-                samples.extend(p.sample_direct.iter().map(f64s));
-            }
-            if self.position_spread() {
-                position_sums.resize(p.direct.len(), [0.0; 3]);
+        for (a, d) in acc.iter_mut().zip(&p.direct[lo..]) {
+            *a = f64s(d);
+        }
+        if !y.is_empty() {
+            for (a, d) in y.iter_mut().zip(&p.sample_direct[lo * spp..]) {
+                *a = [d.r, d.g, d.b];
             }
         }
+        pos.fill([0.0; 3]);
     }
 
     /// Whether some point's position in its pixel is not represented by a spread of camera samples, so that the
@@ -444,7 +462,7 @@ impl<'a> Core<'a> {
 
     /// The sums of each band of `band` pixels, `per_pixel` of them a pixel (a pixel's value and position sums, or
     /// its camera samples'), or an empty slice per band when there are none.
-    fn pixel_bands(values: &mut [[f64; 3]], band: usize, per_pixel: usize, pixels: usize) -> Vec<&mut [[f64; 3]]> {
+    fn pixel_bands<T>(values: &mut [T], band: usize, per_pixel: usize, pixels: usize) -> Vec<&mut [T]> {
         if per_pixel > 0 && !values.is_empty() {
             values.chunks_mut(band * per_pixel).collect()
         } else {
@@ -485,7 +503,7 @@ impl<'a> Core<'a> {
                 // The index is below spp but for more than 2^16 samples a pixel; the test saves a division.
                 let k = usize::from(k);
                 let s = &mut y[at + if k < spp { k } else { k % spp }];
-                (s[0], s[1], s[2]) = (s[0] + wl[0], s[1] + wl[1], s[2] + wl[2]);
+                (s[0], s[1], s[2]) = (s[0] + wl[0] as f32, s[1] + wl[1] as f32, s[2] + wl[2] as f32);
             };
             // A merged point adds each of its camera samples' part, w_k L.
             match members {
@@ -521,27 +539,30 @@ impl<'a> Core<'a> {
             let d = p.direct[k];
             [sums[k][0] - d.r as f64, sums[k][1] - d.g as f64, sums[k][2] - d.b as f64]
         };
+        let q = position_sums[i];
+        if q == [0.0; 3] {
+            return [0.0; 3];
+        }
         let here = indirect(i);
-        let slope = |before: Option<usize>, after: Option<usize>, c: usize| {
-            let back = before.map(|k| here[c] - indirect(k)[c]);
-            let ahead = after.map(|k| indirect(k)[c] - here[c]);
-            match (back, ahead) {
-                (Some(a), Some(b)) if a * b > 0.0 => {
-                    a.signum() * (0.5 * (a + b).abs()).min(2.0 * a.abs()).min(2.0 * b.abs())
-                }
-                (Some(_), Some(_)) | (None, None) => 0.0,
-                (Some(a), None) | (None, Some(a)) => a,
+        // The monotonized central difference of the differences a (back) and b (ahead).
+        let central = |a: f64, b: f64| {
+            if a * b > 0.0 {
+                a.signum() * (0.5 * (a + b).abs()).min(2.0 * a.abs()).min(2.0 * b.abs())
+            } else {
+                0.0
             }
         };
-        let left = (x > 0).then(|| i - 1);
-        let right = (x + 1 < w).then(|| i + 1);
-        let up = (y > 0).then(|| i - w);
-        let down = (y + 1 < h).then(|| i + w);
-        let q = position_sums[i];
+        let slope = |before: Option<[f64; 3]>, after: Option<[f64; 3]>| match (before, after) {
+            (Some(u), Some(v)) => [0, 1, 2].map(|c| central(here[c] - u[c], v[c] - here[c])),
+            (Some(u), None) => [0, 1, 2].map(|c| here[c] - u[c]),
+            (None, Some(v)) => [0, 1, 2].map(|c| v[c] - here[c]),
+            (None, None) => [0.0; 3],
+        };
+        let gx = slope((x > 0).then(|| indirect(i - 1)), (x + 1 < w).then(|| indirect(i + 1)));
+        let gy = slope((y > 0).then(|| indirect(i - w)), (y + 1 < h).then(|| indirect(i + w)));
         [0, 1, 2].map(|c| {
-            let (gx, gy) = (slope(left, right, c), slope(up, down, c));
             if here[c] > 0.0 {
-                q[c] * (gx * gx + gy * gy) / (12.0 * here[c] * here[c])
+                q[c] * (gx[c] * gx[c] + gy[c] * gy[c]) / (12.0 * here[c] * here[c])
             } else {
                 0.0
             }
@@ -550,7 +571,7 @@ impl<'a> Core<'a> {
 
     /// Pixel `i`'s error, as [`Core::error_and_image`] describes it, from the sums of its camera samples `y` (empty
     /// when their spread is not taken).
-    fn pixel_error(errors: &PointErrors, i: usize, y: &[[f64; 3]], position: [f64; 3]) -> PixelErrorF32 {
+    fn pixel_error(errors: &PointErrors, i: usize, y: &[[f32; 3]], position: [f64; 3]) -> PixelErrorF32 {
         let mut e = PixelErrorF32::default();
         if let Some(pe) = errors.noise.pixel(i) {
             e.bias = pe.bias.map(|x| x as f32);
@@ -562,11 +583,24 @@ impl<'a> Core<'a> {
             e.bias_variance = pe.variance.map(|v| v as f32);
         }
         if !y.is_empty() {
+            // Per channel, the samples' mean and then their squared deviations, each summed in sample order; the
+            // three channels in one loop over the samples.
             let k = y.len() as f64;
+            let mut mean = [0.0f64; 3];
+            for s in y {
+                for c in 0..3 {
+                    mean[c] += f64::from(s[c]);
+                }
+            }
+            mean = mean.map(|m| m / k);
+            let mut ss = [0.0f64; 3];
+            for s in y {
+                for c in 0..3 {
+                    ss[c] += (k * (f64::from(s[c]) - mean[c])).powi(2);
+                }
+            }
             for c in 0..3 {
-                let mean = y.iter().map(|s| s[c]).sum::<f64>() / k;
-                let ss: f64 = y.iter().map(|s| (k * (s[c] - mean)).powi(2)).sum();
-                e.sampling_variance[c] = (ss / (k * (k - 1.0))) as f32;
+                e.sampling_variance[c] = (ss[c] / (k * (k - 1.0))) as f32;
             }
         }
         for c in 0..3 {
@@ -691,7 +725,7 @@ impl<'a> Core<'a> {
 struct PointSums<'s> {
     acc: &'s mut [f64; 3],
     position: Option<&'s mut [f64; 3]>,
-    y: &'s mut [[f64; 3]],
+    y: &'s mut [[f32; 3]],
 }
 
 /// One pixel's sums over its points of one pass's estimates, for the error estimate.
@@ -730,7 +764,7 @@ struct PixelErrorF32 {
 #[derive(Debug, Default)]
 struct RelmseScratch {
     sums: Vec<[f64; 3]>,
-    samples: Vec<[f64; 3]>,
+    samples: Vec<[f32; 3]>,
     /// Per pixel, the sums of [`Core::add_point_sums`]'s `position` (empty unless [`Core::position_spread`]).
     position_sums: Vec<[f64; 3]>,
     share: Vec<f64>,

@@ -224,6 +224,14 @@ impl MeasurementPoints {
         permute(&mut self.footprint, &order);
         if self.member_range.len() == n {
             permute(&mut self.member_range, &order);
+            // The members follow their points, so that a stream through the points reads them in order.
+            let mut members = Vec::with_capacity(self.members.len());
+            for r in &mut self.member_range {
+                let start = members.len() as u32;
+                members.extend_from_slice(&self.members[r.0 as usize..r.1 as usize]);
+                *r = (start, members.len() as u32);
+            }
+            self.members = members;
         }
     }
 }
