@@ -135,38 +135,11 @@ impl PassSeries {
     /// one for a plain average), with `sample(i)` the pass's estimate at pixel i.
     /// Pixels are independent, so the result does not depend on the thread count.
     pub fn add_pass(&mut self, w: f64, sample: impl Fn(usize) -> PassSample + Sync) {
-        let biased = self.biased;
-        self.scalars
-            .par_chunks_mut(ADD_CHUNK)
-            .zip(self.moments.par_chunks_mut(ADD_CHUNK))
-            .zip(self.count.par_chunks_mut(ADD_CHUNK))
-            .enumerate()
-            .for_each(|(chunk, ((scalars, moments), count))| {
-                for k in 0..scalars.len() {
-                    let s = sample(chunk * ADD_CHUNK + k);
-                    let r = if biased { s.r2 } else { 0.0 };
-                    if !(s.u > 0.0 && s.u.is_finite() && r.is_finite() && s.x.iter().all(|v| v.is_finite())) {
-                        continue;
-                    }
-                    let a = &mut scalars[k];
-                    a[0] += s.u;
-                    a[1] += s.u * r;
-                    a[2] += s.u * r * r;
-                    a[3] += w * r;
-                    a[4] += w * w / s.u;
-                    count[k] += 1;
-                    let m = &mut moments[k];
-                    for c in 0..3 {
-                        m[0][c] += s.u * s.x[c];
-                        m[1][c] += s.u * r * s.x[c];
-                        m[2][c] += s.u * s.x[c] * s.x[c];
-                        m[3][c] += w * s.x[c];
-                    }
-                }
-            });
-        self.sum_w += w;
-        self.passes += 1;
-        self.fitted += 1;
+        self.pass_chunks(w, true, ADD_CHUNK).into_par_iter().enumerate().for_each(|(chunk, mut c)| {
+            for k in 0..c.len() {
+                c.add(k, sample(chunk * ADD_CHUNK + k));
+            }
+        });
     }
 
     /// Counts a pass of weight `w` in the estimate without fitting it, for a pass that does not follow the model
@@ -174,25 +147,31 @@ impl PassSeries {
     /// sample still counts in the mean, and its variance, sigma^2 / u by the model, in the variance of the
     /// estimate, but not in the estimate of sigma^2 or of the trend.
     pub fn add_unfitted(&mut self, w: f64, sample: impl Fn(usize) -> PassSample + Sync) {
-        let biased = self.biased;
-        self.scalars.par_chunks_mut(ADD_CHUNK).zip(self.moments.par_chunks_mut(ADD_CHUNK)).enumerate().for_each(
-            |(chunk, (scalars, moments))| {
-                for k in 0..scalars.len() {
-                    let s = sample(chunk * ADD_CHUNK + k);
-                    let r = if biased { s.r2 } else { 0.0 };
-                    if !(s.u > 0.0 && s.u.is_finite() && r.is_finite() && s.x.iter().all(|v| v.is_finite())) {
-                        continue;
-                    }
-                    scalars[k][3] += w * r;
-                    scalars[k][4] += w * w / s.u;
-                    for c in 0..3 {
-                        moments[k][3][c] += w * s.x[c];
-                    }
-                }
-            },
-        );
+        self.pass_chunks(w, false, ADD_CHUNK).into_par_iter().enumerate().for_each(|(chunk, mut c)| {
+            for k in 0..c.len() {
+                c.add(k, sample(chunk * ADD_CHUNK + k));
+            }
+        });
+    }
+
+    /// Starts a pass of weight `w` (fitted, as [`PassSeries::add_pass`], or not, as [`PassSeries::add_unfitted`])
+    /// and hands out the pixels' sums in chunks of `chunk` pixels, to each of which [`SeriesChunk::add`] adds the
+    /// pass's sample of every pixel. A caller that needs each pixel's error after the pass reads it from the chunk
+    /// ([`SeriesChunk::pixel`]) right after adding to it, while its sums are in cache.
+    pub fn pass_chunks(&mut self, w: f64, fitted: bool, chunk: usize) -> Vec<SeriesChunk<'_>> {
         self.sum_w += w;
         self.passes += 1;
+        if fitted {
+            self.fitted += 1;
+        }
+        let (biased, sum_w) = (self.biased, self.sum_w);
+        let chunk = chunk.max(1);
+        self.scalars
+            .chunks_mut(chunk)
+            .zip(self.moments.chunks_mut(chunk))
+            .zip(self.count.chunks_mut(chunk))
+            .map(|((scalars, moments), count)| SeriesChunk { biased, fitted, w, sum_w, scalars, moments, count })
+            .collect()
     }
 
     /// The estimated error of pixel `i`, or `None` while its passes cannot tell the noise from the signal (fewer
@@ -201,39 +180,107 @@ impl PassSeries {
     /// A biased series whose radii did not change (a fixed radius) cannot separate the bias from the mean; its bias
     /// is then reported as zero and only the noise is estimated.
     pub fn pixel(&self, i: usize) -> Option<PixelError> {
-        let [su, sur, surr, swr, sww_u] = self.scalars[i];
-        let n = self.count[i] as f64;
-        let m = &self.moments[i];
-        if su.is_nan() || su <= 0.0 || self.sum_w <= 0.0 {
-            return None;
+        pixel_error(self.biased, self.sum_w, &self.scalars[i], self.count[i], &self.moments[i])
+    }
+}
+
+/// A chunk of the per-pixel sums of a [`PassSeries`] during one pass ([`PassSeries::pass_chunks`]).
+pub struct SeriesChunk<'a> {
+    biased: bool,
+    fitted: bool,
+    /// The pass's weight, and the series' sum of weights with it.
+    w: f64,
+    sum_w: f64,
+    scalars: &'a mut [[f64; 5]],
+    moments: &'a mut [[[f64; 3]; 4]],
+    count: &'a mut [u32],
+}
+
+impl SeriesChunk<'_> {
+    /// Pixels in the chunk.
+    pub fn len(&self) -> usize {
+        self.count.len()
+    }
+
+    /// True when the chunk has no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.count.is_empty()
+    }
+
+    /// Adds the pass's sample `s` of the chunk's pixel `k`; a sample with u <= 0, or not finite, is left out.
+    pub fn add(&mut self, k: usize, s: PassSample) {
+        let (w, r) = (self.w, if self.biased { s.r2 } else { 0.0 });
+        if !(s.u > 0.0 && s.u.is_finite() && r.is_finite() && s.x.iter().all(|v| v.is_finite())) {
+            return;
         }
-        // The radii's weighted spread; a relative spread below 1e-9 is a fixed radius up to rounding.
-        let d = su * surr - sur * sur;
-        let fit_slope = self.biased && n >= 3.0 && d > 1e-9 * su * surr;
-        if n < 2.0 || (self.biased && n < 3.0) {
-            return None;
-        }
-        let r_bar = swr / self.sum_w;
-        let var_factor = sww_u / (self.sum_w * self.sum_w);
-        let mut e = PixelError::default();
-        for c in 0..3 {
-            e.mean[c] = m[3][c] / self.sum_w;
-            let (sx, srx, sxx) = (m[0][c], m[1][c], m[2][c]);
-            if fit_slope {
-                let slope = (su * srx - sur * sx) / d;
-                let intercept = (surr * sx - sur * srx) / d;
-                let rss = (sxx - intercept * sx - slope * srx).max(0.0);
-                let sigma2 = rss / (n - 2.0);
-                e.bias[c] = slope * r_bar;
-                e.bias_variance[c] = sigma2 * su / d * r_bar * r_bar;
-                e.variance[c] = sigma2 * var_factor;
-            } else {
-                let rss = (sxx - sx * sx / su).max(0.0);
-                e.variance[c] = rss / (n - 1.0) * var_factor;
+        let (a, m) = (&mut self.scalars[k], &mut self.moments[k]);
+        if self.fitted {
+            a[0] += s.u;
+            a[1] += s.u * r;
+            a[2] += s.u * r * r;
+            a[3] += w * r;
+            a[4] += w * w / s.u;
+            self.count[k] += 1;
+            for c in 0..3 {
+                m[0][c] += s.u * s.x[c];
+                m[1][c] += s.u * r * s.x[c];
+                m[2][c] += s.u * s.x[c] * s.x[c];
+                m[3][c] += w * s.x[c];
+            }
+        } else {
+            a[3] += w * r;
+            a[4] += w * w / s.u;
+            for c in 0..3 {
+                m[3][c] += w * s.x[c];
             }
         }
-        Some(e)
     }
+
+    /// [`PassSeries::pixel`] of the chunk's pixel `k`, with the passes added so far.
+    pub fn pixel(&self, k: usize) -> Option<PixelError> {
+        pixel_error(self.biased, self.sum_w, &self.scalars[k], self.count[k], &self.moments[k])
+    }
+}
+
+/// [`PassSeries::pixel`] from one pixel's sums.
+fn pixel_error(
+    biased: bool,
+    sum_w: f64,
+    scalars: &[f64; 5],
+    count: u32,
+    m: &[[f64; 3]; 4],
+) -> Option<PixelError> {
+    let [su, sur, surr, swr, sww_u] = *scalars;
+    let n = count as f64;
+    if su.is_nan() || su <= 0.0 || sum_w <= 0.0 {
+        return None;
+    }
+    // The radii's weighted spread; a relative spread below 1e-9 is a fixed radius up to rounding.
+    let d = su * surr - sur * sur;
+    let fit_slope = biased && n >= 3.0 && d > 1e-9 * su * surr;
+    if n < 2.0 || (biased && n < 3.0) {
+        return None;
+    }
+    let r_bar = swr / sum_w;
+    let var_factor = sww_u / (sum_w * sum_w);
+    let mut e = PixelError::default();
+    for c in 0..3 {
+        e.mean[c] = m[3][c] / sum_w;
+        let (sx, srx, sxx) = (m[0][c], m[1][c], m[2][c]);
+        if fit_slope {
+            let slope = (su * srx - sur * sx) / d;
+            let intercept = (surr * sx - sur * srx) / d;
+            let rss = (sxx - intercept * sx - slope * srx).max(0.0);
+            let sigma2 = rss / (n - 2.0);
+            e.bias[c] = slope * r_bar;
+            e.bias_variance[c] = sigma2 * su / d * r_bar * r_bar;
+            e.variance[c] = sigma2 * var_factor;
+        } else {
+            let rss = (sxx - sx * sx / su).max(0.0);
+            e.variance[c] = rss / (n - 1.0) * var_factor;
+        }
+    }
+    Some(e)
 }
 
 /// Pixels per chunk of the parallel passes of [`expected_trimmed_mean`].

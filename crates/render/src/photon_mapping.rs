@@ -10,7 +10,9 @@
 //!   as the memory cap allows, gathered once with a fixed radius.
 
 use crate::{checkpoint, ErrorImage, ExactSum, Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
-use caustic_estimator::{pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, ProgressiveStats};
+use caustic_estimator::{
+    pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, PixelError, ProgressiveStats,
+};
 use caustic_math::Rgb;
 use caustic_scene::Scene;
 use caustic_tracer::{
@@ -327,7 +329,7 @@ impl<'a> Core<'a> {
         let image = radiance.is_some();
         scratch.fresh = image;
         scratch.current = image;
-        let RelmseScratch { sums, samples, position_sums, .. } = scratch;
+        let RelmseScratch { sums, samples, position_sums, share, shares_fresh, .. } = scratch;
         self.start_pixel_sums(spp, image, sums, samples, position_sums);
         let band = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
         let mut sample_bands = Self::pixel_bands(samples, band, spp, n);
@@ -366,13 +368,32 @@ impl<'a> Core<'a> {
                 }
             },
         );
-        let estimate = |i: usize| pass[i].samples(m).0;
-        if fitted {
-            errors.noise.add_pass(w, estimate);
-        } else {
-            errors.noise.add_unfitted(w, estimate);
-        }
-        errors.bias.add_pass(w, |i| pass[i].samples(m).1);
+        // Both series take the pass in one loop over the pixels; with the image's sums, each pixel's share of the
+        // relMSE for the [`Core::relmse`] that follows is found right after its series are, from them in cache.
+        let shares = image && errors.noise.fitted_passes() + u64::from(fitted) >= 3;
+        *shares_fresh = shares;
+        share.resize(if shares { n } else { 0 }, 0.0);
+        let noise = errors.noise.pass_chunks(w, fitted, SERIES_CHUNK);
+        let bias = errors.bias.pass_chunks(w, true, SERIES_CHUNK);
+        let mut share_chunks = Self::pixel_bands(share, SERIES_CHUNK, 1, n);
+        let (sums, samples, position_sums) = (&*sums, &*samples, &*position_sums);
+        (noise, bias, share_chunks.par_iter_mut()).into_par_iter().enumerate().for_each(
+            |(chunk, (mut noise, mut bias, share))| {
+                let lo = chunk * SERIES_CHUNK;
+                for k in 0..noise.len() {
+                    let i = lo + k;
+                    let (x, b) = pass[i].samples(m);
+                    noise.add(k, x);
+                    bias.add(k, b);
+                    if shares {
+                        let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
+                        let position = self.position_variance(sums, position_sums, i);
+                        let pe = Self::pixel_error_of(noise.pixel(k), bias.pixel(k), y, position);
+                        share[k] = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, pixel_value(&sums[i]));
+                    }
+                }
+            },
+        );
         errors.pass = pass;
     }
 
@@ -572,13 +593,23 @@ impl<'a> Core<'a> {
     /// Pixel `i`'s error, as [`Core::error_and_image`] describes it, from the sums of its camera samples `y` (empty
     /// when their spread is not taken).
     fn pixel_error(errors: &PointErrors, i: usize, y: &[[f32; 3]], position: [f64; 3]) -> PixelErrorF32 {
+        Self::pixel_error_of(errors.noise.pixel(i), errors.bias.pixel(i), y, position)
+    }
+
+    /// [`Core::pixel_error`] from the pixel's errors of the noise series and of the bias series.
+    fn pixel_error_of(
+        noise: Option<PixelError>,
+        bias: Option<PixelError>,
+        y: &[[f32; 3]],
+        position: [f64; 3],
+    ) -> PixelErrorF32 {
         let mut e = PixelErrorF32::default();
-        if let Some(pe) = errors.noise.pixel(i) {
+        if let Some(pe) = noise {
             e.bias = pe.bias.map(|x| x as f32);
             e.variance = pe.variance.map(|x| x as f32);
             e.bias_variance = pe.bias_variance.map(|x| x as f32);
         }
-        if let Some(pe) = errors.bias.pixel(i) {
+        if let Some(pe) = bias {
             e.bias = pe.mean.map(|v| v as f32);
             e.bias_variance = pe.variance.map(|v| v as f32);
         }
@@ -671,11 +702,16 @@ impl<'a> Core<'a> {
         }
         let spp = self.spread_samples();
         let mut guard = errors.relmse_scratch.lock().unwrap_or_else(|e| e.into_inner());
-        let RelmseScratch { sums, samples, position_sums, share, fresh, current } = &mut *guard;
+        let RelmseScratch { sums, samples, position_sums, share, fresh, current, shares_fresh } = &mut *guard;
         // The sums of the pass just added, when it summed them; otherwise they are summed here.
         if !std::mem::take(fresh) {
             self.pixel_sums(&radiance, spp, sums, samples, position_sums);
             *current = true;
+            *shares_fresh = false;
+        }
+        // The pixels' shares, when the pass just added found them.
+        if std::mem::take(shares_fresh) && share.len() == p.direct.len() {
+            return Some(crate::error::relmse_of_pixels(share));
         }
         share.resize(p.direct.len(), 0.0);
         let (sums, position_sums) = (&*sums, &*position_sums);
@@ -773,7 +809,13 @@ struct RelmseScratch {
     fresh: bool,
     /// Whether `sums` are those of the image now, for [`Core::cached_image`].
     current: bool,
+    /// Whether `share` holds the pixels' shares of the relMSE after the last pass, found with its series
+    /// ([`Core::add_pass_errors`]) and not yet used by [`Core::relmse`].
+    shares_fresh: bool,
 }
+
+/// Pixels per parallel work item of the series' update in [`Core::add_pass_errors`].
+const SERIES_CHUNK: usize = 4096;
 
 /// A pixel's value from its f64 sum.
 fn pixel_value(a: &[f64; 3]) -> Rgb {
