@@ -243,13 +243,7 @@ impl SeriesChunk<'_> {
 }
 
 /// [`PassSeries::pixel`] from one pixel's sums.
-fn pixel_error(
-    biased: bool,
-    sum_w: f64,
-    scalars: &[f64; 5],
-    count: u32,
-    m: &[[f64; 3]; 4],
-) -> Option<PixelError> {
+fn pixel_error(biased: bool, sum_w: f64, scalars: &[f64; 5], count: u32, m: &[[f64; 3]; 4]) -> Option<PixelError> {
     let [su, sur, surr, swr, sww_u] = *scalars;
     let n = count as f64;
     if su.is_nan() || su <= 0.0 || sum_w <= 0.0 {

@@ -27,7 +27,8 @@ mod pppm;
 mod stats;
 
 pub use error::{
-    expected_trimmed_mean, normal_quantile, student_t_quantile, PassSample, PassSeries, PixelError, SeriesChunk, T_EXPANSION_DOF,
+    expected_trimmed_mean, normal_quantile, student_t_quantile, PassSample, PassSeries, PixelError, SeriesChunk,
+    T_EXPANSION_DOF,
 };
 pub use gather::{accepts, Gatherer, Photon, MIN_NORMAL_COSINE, PHOTON_CHUNK};
 pub use grid::PointGrid;

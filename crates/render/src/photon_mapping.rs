@@ -16,7 +16,8 @@ use caustic_estimator::{
 use caustic_math::Rgb;
 use caustic_scene::Scene;
 use caustic_tracer::{
-    trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer, Spectral,
+    band_pixels, trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer,
+    Spectral, PIXEL_BANDS,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -331,24 +332,20 @@ impl<'a> Core<'a> {
         scratch.current = image;
         let RelmseScratch { sums, samples, position_sums, share, shares_fresh, .. } = scratch;
         self.start_pixel_sums(spp, image, sums, samples, position_sums);
-        let band = n.div_ceil(rayon::current_num_threads().max(1)).max(1);
-        let mut sample_bands = Self::pixel_bands(samples, band, spp, n);
-        let mut sum_bands = Self::pixel_bands(sums, band, 1, n);
-        let mut position_bands = Self::pixel_bands(position_sums, band, 1, n);
-        let bands = sum_bands.par_iter_mut().zip(position_bands.par_iter_mut());
-        pass.par_chunks_mut(band).zip(bands).zip(sample_bands.par_iter_mut()).enumerate().for_each(
-            |(b, ((out, (acc, pos)), y))| {
-                let (lo, hi) = (b * band, b * band + out.len());
+        let sample_bands = Self::split_bands(samples, spp, n);
+        let sum_bands = Self::split_bands(sums, 1, n);
+        let position_bands = Self::split_bands(position_sums, 1, n);
+        let pass_bands = Self::split_bands(&mut pass, 1, n);
+        (pass_bands, sum_bands, position_bands, sample_bands).into_par_iter().enumerate().for_each(
+            |(b, (out, acc, pos, y))| {
+                let lo = band_pixels(b, n).start;
                 out.fill(PixelPass::default());
                 if image {
                     self.start_band(lo, spp, acc, pos, y);
                 }
-                for (j, &px) in p.pixel.iter().enumerate() {
-                    let px = px as usize;
-                    if !(lo..hi).contains(&px) {
-                        continue;
-                    }
-                    let q = &mut out[px - lo];
+                for j in p.band_points(b) {
+                    let px = p.pixel[j] as usize - lo;
+                    let q = &mut out[px];
                     let v = p.weight[j];
                     let w = [v.r as f64, v.g as f64, v.b as f64];
                     let r2 = r2(j);
@@ -362,8 +359,8 @@ impl<'a> Core<'a> {
                     q.r2w += wsum * r2;
                     q.lw += wsum;
                     if let Some(radiance) = radiance {
-                        let sums = PointSums { acc: &mut acc[px - lo], position: pos.get_mut(px - lo), y };
-                        Self::add_point_sums(p, j, radiance(j), sums, (px - lo) * spp, spp);
+                        let sums = PointSums { acc: &mut acc[px], position: pos.get_mut(px), y: &mut y[..] };
+                        Self::add_point_sums(p, j, radiance(j), sums, px * spp, spp);
                     }
                 }
             },
@@ -389,7 +386,8 @@ impl<'a> Core<'a> {
                         let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
                         let position = self.position_variance(sums, position_sums, i);
                         let pe = Self::pixel_error_of(noise.pixel(k), bias.pixel(k), y, position);
-                        share[k] = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, pixel_value(&sums[i]));
+                        share[k] =
+                            crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, pixel_value(&sums[i]));
                     }
                 }
             },
@@ -417,19 +415,16 @@ impl<'a> Core<'a> {
         let p = &self.points;
         self.start_pixel_sums(spp, true, sums, samples, position_sums);
         let pixels = sums.len();
-        let band = pixels.div_ceil(rayon::current_num_threads().max(1)).max(1);
-        let mut sample_bands = Self::pixel_bands(samples, band, spp, pixels);
-        let mut position_bands = Self::pixel_bands(position_sums, band, 1, pixels);
-        let bands = sums.par_chunks_mut(band).zip(position_bands.par_iter_mut());
-        bands.zip(sample_bands.par_iter_mut()).enumerate().for_each(|(b, ((acc, pos), y))| {
-            let (lo, hi) = (b * band, b * band + acc.len());
+        let sample_bands = Self::split_bands(samples, spp, pixels);
+        let position_bands = Self::split_bands(position_sums, 1, pixels);
+        let sum_bands = Self::split_bands(sums, 1, pixels);
+        (sum_bands, position_bands, sample_bands).into_par_iter().enumerate().for_each(|(b, (acc, pos, y))| {
+            let lo = band_pixels(b, pixels).start;
             self.start_band(lo, spp, acc, pos, y);
-            for (j, &px) in p.pixel.iter().enumerate() {
-                let px = px as usize;
-                if (lo..hi).contains(&px) {
-                    let sums = PointSums { acc: &mut acc[px - lo], position: pos.get_mut(px - lo), y: &mut y[..] };
-                    Self::add_point_sums(p, j, radiance(j), sums, (px - lo) * spp, spp);
-                }
+            for j in p.band_points(b) {
+                let px = p.pixel[j] as usize - lo;
+                let sums = PointSums { acc: &mut acc[px], position: pos.get_mut(px), y: &mut y[..] };
+                Self::add_point_sums(p, j, radiance(j), sums, px * spp, spp);
             }
         });
     }
@@ -479,6 +474,20 @@ impl<'a> Core<'a> {
     fn position_spread(&self) -> bool {
         let p = &self.points;
         p.spp == 1 || !p.members.is_empty()
+    }
+
+    /// The sums of each of the [`PIXEL_BANDS`] bands of pixels ([`band_pixels`]), `per_pixel` of them a pixel (a
+    /// pixel's value and position sums, or its camera samples'), or an empty slice per band when there are none.
+    fn split_bands<T>(values: &mut [T], per_pixel: usize, pixels: usize) -> Vec<&mut [T]> {
+        let mut rest = values;
+        (0..PIXEL_BANDS)
+            .map(|b| {
+                let len = if rest.is_empty() { 0 } else { band_pixels(b, pixels).len() * per_pixel };
+                let (band, tail) = std::mem::take(&mut rest).split_at_mut(len);
+                rest = tail;
+                band
+            })
+            .collect()
     }
 
     /// The sums of each band of `band` pixels, `per_pixel` of them a pixel (a pixel's value and position sums, or

@@ -80,6 +80,19 @@ pub const MERGE_FOOTPRINTS: f32 = 1.5;
 pub const MERGE_COSINE: f32 = 0.99;
 
 impl MeasurementPoints {
+    /// Pixels of the image.
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    /// The points of band `b` ([`pixel_band`]), consecutive once [`MeasurementPoints::sort_spatially`] has ordered
+    /// them.
+    pub fn band_points(&self, b: usize) -> std::ops::Range<usize> {
+        let pixels = self.pixels();
+        let start = |b: usize| self.pixel.partition_point(|&px| pixel_band(px, pixels) < b);
+        start(b)..start(b + 1)
+    }
+
     /// Merges, pixel by pixel, the points of its camera samples that lie on one patch of surface: a point within
     /// [`MERGE_FOOTPRINTS`] pixel footprints of the first point of a group, with a normal within [`MERGE_COSINE`] of
     /// it, joins that group.
@@ -174,12 +187,14 @@ impl MeasurementPoints {
         out.sample.push(self.sample[s]);
     }
 
-    /// Reorders the points along a Morton (Z-order) curve of their positions, on a grid of 2^10 cells per axis over
-    /// their bounding box, ties kept in pixel order.
+    /// Reorders the points by their pixel's band ([`pixel_band`]) and within a band along a Morton (Z-order) curve of
+    /// their positions, on a grid of 2^10 cells per axis over their bounding box, ties kept in pixel order.
     ///
-    /// Nothing depends on the order of the points but the memory access pattern of the gather: consecutive points
-    /// then lie close together in the scene (not only on screen, which points seen in a mirror or through glass do
-    /// not), so a chunk of them scans the same few grid cells of photons from cache.
+    /// The order within a band serves the memory access pattern of the gather: consecutive points then lie close
+    /// together in the scene (not only on screen, which points seen in a mirror or through glass do not), so a
+    /// chunk of them scans the same few grid cells of photons from cache. The bands let a per-pixel sum over the
+    /// points run in parallel, one band at a time, each band reading only its own points
+    /// ([`MeasurementPoints::band_points`]), in an order that does not depend on the number of threads.
     pub fn sort_spatially(&mut self) {
         let n = self.position.len();
         if n < 2 {
@@ -202,17 +217,20 @@ impl MeasurementPoints {
             x = (x | x << 4) & 0x030c_30c3;
             (x | x << 2) & 0x0924_9249
         };
-        let mut order: Vec<(u32, u32)> = self
+        let pixels = self.pixels();
+        let pixel = &self.pixel;
+        let mut order: Vec<(u64, u32)> = self
             .position
             .par_iter()
             .enumerate()
             .map(|(i, p)| {
                 let q = (*p - lo) * scale;
-                (spread(q.x) | spread(q.y) << 1 | spread(q.z) << 2, i as u32)
+                let morton = spread(q.x) | spread(q.y) << 1 | spread(q.z) << 2;
+                ((pixel_band(pixel[i], pixels) as u64) << 32 | u64::from(morton), i as u32)
             })
             .collect();
         order.par_sort_unstable();
-        fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[(u32, u32)]) {
+        fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[(u64, u32)]) {
             *v = order.par_iter().map(|&(_, i)| v[i as usize]).collect();
         }
         permute(&mut self.position, &order);
@@ -234,6 +252,21 @@ impl MeasurementPoints {
             self.members = members;
         }
     }
+}
+
+/// Bands of pixels that [`MeasurementPoints::sort_spatially`] keeps the points of together: enough for the threads
+/// of a large machine to share them, few enough that each band's points stay a long run for the gather.
+pub const PIXEL_BANDS: usize = 16;
+
+/// The band of pixel `pixel` of an image of `pixels` pixels: band b holds the pixels [`band_pixels`]`(b, pixels)`.
+pub fn pixel_band(pixel: u32, pixels: usize) -> usize {
+    (u64::from(pixel) * PIXEL_BANDS as u64 / pixels.max(1) as u64) as usize
+}
+
+/// The pixels of band `b` of an image of `pixels` pixels, b < [`PIXEL_BANDS`]: consecutive ranges of nearly equal
+/// length that cover the image.
+pub fn band_pixels(b: usize, pixels: usize) -> std::ops::Range<usize> {
+    (b * pixels).div_ceil(PIXEL_BANDS)..((b + 1) * pixels).div_ceil(PIXEL_BANDS)
 }
 
 /// Counts from the eye pass.
