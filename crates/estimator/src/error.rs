@@ -135,11 +135,7 @@ impl PassSeries {
     /// one for a plain average), with `sample(i)` the pass's estimate at pixel i.
     /// Pixels are independent, so the result does not depend on the thread count.
     pub fn add_pass(&mut self, w: f64, sample: impl Fn(usize) -> PassSample + Sync) {
-        self.pass_chunks(w, true, ADD_CHUNK).into_par_iter().enumerate().for_each(|(chunk, mut c)| {
-            for k in 0..c.len() {
-                c.add(k, sample(chunk * ADD_CHUNK + k));
-            }
-        });
+        self.add_samples(w, true, sample);
     }
 
     /// Counts a pass of weight `w` in the estimate without fitting it, for a pass that does not follow the model
@@ -147,7 +143,12 @@ impl PassSeries {
     /// sample still counts in the mean, and its variance, sigma^2 / u by the model, in the variance of the
     /// estimate, but not in the estimate of sigma^2 or of the trend.
     pub fn add_unfitted(&mut self, w: f64, sample: impl Fn(usize) -> PassSample + Sync) {
-        self.pass_chunks(w, false, ADD_CHUNK).into_par_iter().enumerate().for_each(|(chunk, mut c)| {
+        self.add_samples(w, false, sample);
+    }
+
+    /// Adds one pass, fitted or not, in parallel chunks of pixels.
+    fn add_samples(&mut self, w: f64, fitted: bool, sample: impl Fn(usize) -> PassSample + Sync) {
+        self.pass_chunks(w, fitted, ADD_CHUNK).into_par_iter().enumerate().for_each(|(chunk, mut c)| {
             for k in 0..c.len() {
                 c.add(k, sample(chunk * ADD_CHUNK + k));
             }

@@ -373,7 +373,7 @@ impl<'a> Core<'a> {
         let noise = errors.noise.pass_chunks(w, fitted, SERIES_CHUNK);
         let bias = errors.bias.pass_chunks(w, true, SERIES_CHUNK);
         let mut share_chunks = Self::pixel_bands(share, SERIES_CHUNK, 1, n);
-        let (sums, samples, position_sums) = (&*sums, &*samples, &*position_sums);
+        let (sums, samples, position_sums) = (&sums[..], &samples[..], &position_sums[..]);
         (noise, bias, share_chunks.par_iter_mut()).into_par_iter().enumerate().for_each(
             |(chunk, (mut noise, mut bias, share))| {
                 let lo = chunk * SERIES_CHUNK;
@@ -383,11 +383,8 @@ impl<'a> Core<'a> {
                     noise.add(k, x);
                     bias.add(k, b);
                     if shares {
-                        let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
-                        let position = self.position_variance(sums, position_sums, i);
-                        let pe = Self::pixel_error_of(noise.pixel(k), bias.pixel(k), y, position);
-                        share[k] =
-                            crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, pixel_value(&sums[i]));
+                        let sums = (sums, samples, position_sums);
+                        share[k] = self.pixel_share(i, noise.pixel(k), bias.pixel(k), spp, sums);
                     }
                 }
             },
@@ -399,11 +396,11 @@ impl<'a> Core<'a> {
     /// `sums[i]`, and with `spp` > 0 the same per camera sample in `samples[i * spp..(i + 1) * spp]`.
     ///
     /// Every pixel's sums add its points in point order, as one serial loop over the points would, whatever the
-    /// number of threads: the pixels are split into as many bands as there are threads, and each band streams
-    /// through all the points and takes those of its pixels. The points are ordered in space
-    /// ([`MeasurementPoints::sort_spatially`]), not by pixel, and reading every pixel's points out of order through
-    /// a list per pixel took 1.5 times as long as streaming for the pass samples ([`Core::add_pass_errors`], which
-    /// streams the same way) on torus-glass-cube, 4 points a pixel.
+    /// number of threads: the pixels are split into the fixed bands of [`caustic_tracer::pixel_band`], whose points
+    /// [`MeasurementPoints::sort_spatially`] keeps together, and each band streams through its own points. Within a
+    /// band the points are ordered in space, not by pixel: reading every pixel's points out of order through a list
+    /// per pixel took 1.5 times as long as streaming for the pass samples ([`Core::add_pass_errors`], which streams
+    /// the same way) on torus-glass-cube, 4 points a pixel.
     fn pixel_sums(
         &self,
         radiance: &(impl Fn(usize) -> [f64; 3] + Sync),
@@ -490,8 +487,8 @@ impl<'a> Core<'a> {
             .collect()
     }
 
-    /// The sums of each band of `band` pixels, `per_pixel` of them a pixel (a pixel's value and position sums, or
-    /// its camera samples'), or an empty slice per band when there are none.
+    /// The values of each chunk of `band` pixels, `per_pixel` of them a pixel, or an empty slice per chunk when
+    /// there are none.
     fn pixel_bands<T>(values: &mut [T], band: usize, per_pixel: usize, pixels: usize) -> Vec<&mut [T]> {
         if per_pixel > 0 && !values.is_empty() {
             values.chunks_mut(band * per_pixel).collect()
@@ -723,13 +720,26 @@ impl<'a> Core<'a> {
             return Some(crate::error::relmse_of_pixels(share));
         }
         share.resize(p.direct.len(), 0.0);
-        let (sums, position_sums) = (&*sums, &*position_sums);
-        (share.par_iter_mut(), sums.par_iter()).into_par_iter().enumerate().for_each(|(i, (e, acc))| {
-            let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
-            let pe = Self::pixel_error(errors, i, y, self.position_variance(sums, position_sums, i));
-            *e = crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, pixel_value(acc));
+        let sums = (&sums[..], &samples[..], &position_sums[..]);
+        share.par_iter_mut().enumerate().for_each(|(i, e)| {
+            *e = self.pixel_share(i, errors.noise.pixel(i), errors.bias.pixel(i), spp, sums);
         });
         Some(crate::error::relmse_of_pixels(share))
+    }
+
+    /// Pixel `i`'s share of the relMSE ([`crate::error::pixel_relmse`]) from its errors of the noise and bias
+    /// series and the image's sums, camera-sample sums and position sums of [`Core::pixel_sums`].
+    fn pixel_share(
+        &self,
+        i: usize,
+        noise: Option<PixelError>,
+        bias: Option<PixelError>,
+        spp: usize,
+        (sums, samples, position_sums): PixelSumsRef<'_>,
+    ) -> f64 {
+        let y = if spp > 0 { &samples[i * spp..(i + 1) * spp] } else { &[][..] };
+        let pe = Self::pixel_error_of(noise, bias, y, self.position_variance(sums, position_sums, i));
+        crate::error::pixel_relmse(pe.bias, pe.bias_variance, pe.variance, pixel_value(&sums[i]))
     }
 
     /// The image from the sums [`Core::add_pass_errors`] or [`Core::relmse`] kept, when they are those of the image
@@ -822,6 +832,9 @@ struct RelmseScratch {
     /// ([`Core::add_pass_errors`]) and not yet used by [`Core::relmse`].
     shares_fresh: bool,
 }
+
+/// The image's sums, the camera samples' sums and the position sums of [`Core::pixel_sums`], read together.
+type PixelSumsRef<'a> = (&'a [[f64; 3]], &'a [[f32; 3]], &'a [[f64; 3]]);
 
 /// Pixels per parallel work item of the series' update in [`Core::add_pass_errors`].
 const SERIES_CHUNK: usize = 4096;
