@@ -43,24 +43,54 @@ impl Camera {
     /// the top-left corner, y down), with `u_lens` choosing a point on the lens.
     #[inline]
     pub fn generate_ray(&self, film: Vec2, u_lens: Vec2) -> Ray {
-        let tan_half = (0.5 * self.fov_y).tan();
-        let sx = (2.0 * film.x / self.width as f32 - 1.0) * tan_half * self.aspect();
-        let sy = (1.0 - 2.0 * film.y / self.height as f32) * tan_half;
-        let dir = (self.forward + sx * self.right + sy * self.up).normalize();
-        if self.aperture_radius <= 0.0 {
-            return Ray::new(self.position, dir);
-        }
-        let focus = self.position + dir * (self.focus_distance / dir.dot(self.forward));
-        let lens = warp::concentric_disk(u_lens) * self.aperture_radius;
-        let origin = self.position + lens.x * self.right + lens.y * self.up;
-        Ray::new(origin, (focus - origin).normalize())
+        self.projection().generate_ray(film, u_lens)
     }
 
     /// Side length of one pixel's footprint at distance `distance` along the
     /// view axis.
     #[inline]
     pub fn pixel_footprint(&self, distance: f32) -> f32 {
-        2.0 * (0.5 * self.fov_y).tan() * distance / self.height as f32
+        self.projection().pixel_footprint(distance)
+    }
+
+    /// The camera with the tangent of its half field of view worked out once,
+    /// for loops that generate many rays or footprints (the results are the
+    /// same bits as [`Camera::generate_ray`]'s and [`Camera::pixel_footprint`]'s).
+    #[inline]
+    pub fn projection(&self) -> Projection<'_> {
+        Projection { camera: self, tan_half: (0.5 * self.fov_y).tan() }
+    }
+}
+
+/// A [`Camera`] with `tan(fov_y / 2)` computed, from [`Camera::projection`].
+#[derive(Clone, Copy, Debug)]
+pub struct Projection<'a> {
+    camera: &'a Camera,
+    tan_half: f32,
+}
+
+impl Projection<'_> {
+    /// [`Camera::generate_ray`].
+    #[inline]
+    pub fn generate_ray(&self, film: Vec2, u_lens: Vec2) -> Ray {
+        let c = self.camera;
+        let tan_half = self.tan_half;
+        let sx = (2.0 * film.x / c.width as f32 - 1.0) * tan_half * c.aspect();
+        let sy = (1.0 - 2.0 * film.y / c.height as f32) * tan_half;
+        let dir = (c.forward + sx * c.right + sy * c.up).normalize();
+        if c.aperture_radius <= 0.0 {
+            return Ray::new(c.position, dir);
+        }
+        let focus = c.position + dir * (c.focus_distance / dir.dot(c.forward));
+        let lens = warp::concentric_disk(u_lens) * c.aperture_radius;
+        let origin = c.position + lens.x * c.right + lens.y * c.up;
+        Ray::new(origin, (focus - origin).normalize())
+    }
+
+    /// [`Camera::pixel_footprint`].
+    #[inline]
+    pub fn pixel_footprint(&self, distance: f32) -> f32 {
+        2.0 * self.tan_half * distance / self.camera.height as f32
     }
 }
 

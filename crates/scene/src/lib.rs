@@ -21,7 +21,7 @@ mod texture;
 mod toml_format;
 
 pub use builder::{SceneBuilder, DEFAULT_RESOLUTION, DEFAULT_TEXTURE_BUDGET};
-pub use camera::Camera;
+pub use camera::{Camera, Projection};
 pub use coincident::Coincident;
 pub use environment::{Environment, EnvironmentKind, EnvironmentSource};
 pub use error::SceneError;

@@ -12,7 +12,7 @@
 use caustic_materials::{fresnel, Bsdf, TransportMode};
 use caustic_math::{reflect, spawn_ray, Frame, Ray, Rgb, Vec2, Vec3};
 use caustic_sampling::{PathRng, Sampler};
-use caustic_scene::Scene;
+use caustic_scene::{Projection, Scene};
 use rayon::prelude::*;
 
 /// Throughput (relative to the camera sample's own weight) below which a
@@ -292,18 +292,19 @@ fn trace_row(scene: &Scene, s: &EyeSettings, y: u32, out: &mut MeasurementPoints
     let width = scene.camera.width;
     let inv_spp = 1.0 / s.spp as f32;
     let mut stack: Vec<Branch> = Vec::with_capacity(MAX_BRANCHES);
+    let camera = scene.camera.projection();
     for x in 0..width {
         let pixel = y * width + x;
         let mut direct = Rgb::BLACK;
         for k in 0..s.spp {
             let mut rng = PathRng::new(s.seed ^ EYE_STREAM, 0, pixel as u64 * s.spp as u64 + k as u64);
             let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
-            let ray = scene.camera.generate_ray(film, rng.next_2d());
+            let ray = camera.generate_ray(film, rng.next_2d());
             stack.push(Branch { ray, beta: Rgb::splat(inv_spp), depth: 0, distance: 0.0 });
             stats.camera_paths += 1;
             let mut seen = Rgb::BLACK;
             while let Some(b) = stack.pop() {
-                trace_branch(scene, s, b, (pixel, k as u16), &mut rng, &mut stack, out, &mut seen, stats);
+                trace_branch(scene, &camera, s, b, (pixel, k as u16), &mut rng, &mut stack, out, &mut seen, stats);
             }
             if s.keep_sample_direct {
                 out.sample_direct.push(if seen.is_valid() { seen } else { Rgb::BLACK });
@@ -324,6 +325,7 @@ fn trace_row(scene: &Scene, s: &EyeSettings, y: u32, out: &mut MeasurementPoints
 #[inline]
 fn trace_branch(
     scene: &Scene,
+    camera: &Projection<'_>,
     s: &EyeSettings,
     mut b: Branch,
     (pixel, sample): (u32, u16),
@@ -388,7 +390,7 @@ fn trace_branch(
             out.f.push(f);
             out.pixel.push(pixel);
             out.sample.push(sample);
-            out.footprint.push(scene.camera.pixel_footprint(distance));
+            out.footprint.push(camera.pixel_footprint(distance));
         }
         Bsdf::Mirror(m) => {
             // Mirrors reflect about the shading normal; a reflection that

@@ -72,7 +72,8 @@ fn trace_path<C: Carrier>(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32,
     let pixel = y as u64 * scene.camera.width as u64 + x as u64;
     let mut rng = PathRng::new(s.seed ^ VISIBLE_STREAM, pass, pixel);
     let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
-    let mut ray = scene.camera.generate_ray(film, rng.next_2d());
+    let camera = scene.camera.projection();
+    let mut ray = camera.generate_ray(film, rng.next_2d());
     let mut beta = C::start(Rgb::WHITE);
     let mut distance = 0.0f32;
     let mut out = PathResult::default();
@@ -106,7 +107,7 @@ fn trace_path<C: Carrier>(scene: &Scene, s: &VisibleSettings, pass: u64, x: u32,
             out.position = hit.p;
             out.normal = if wo.dot(hit.ng) >= 0.0 { hit.ng } else { -hit.ng };
             out.weight_f = weight_f;
-            out.footprint = scene.camera.pixel_footprint(distance);
+            out.footprint = camera.pixel_footprint(distance);
             out.has_point = true;
             break;
         }
