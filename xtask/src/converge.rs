@@ -298,7 +298,7 @@ pub(crate) fn register_font() -> Result<()> {
 pub(crate) fn colour(method: &str) -> RGBColor {
     match method {
         "ppm" => RGBColor(214, 39, 40),
-        "ppm-footprint" => RGBColor(227, 119, 194),
+        "ppm-footprint" | "ppm-footprint-spp4" => RGBColor(227, 119, 194),
         "ppm-merged" | "ppm-unmerged" | "ppm-spp4-unmerged" => RGBColor(127, 127, 127),
         "ppm-merged-spp8" => RGBColor(0, 0, 0),
         "pppm" => RGBColor(255, 127, 14),
@@ -522,13 +522,15 @@ impl Variant {
 
 /// An integrator's name, or one of ppm's variants: `ppm-footprint` (the footprint rule's radii), `ppm-merged` (4
 /// samples per pixel, merged), `ppm-unmerged` (8, every one its own point), `ppm-merged-spp8` (merged, 8 samples per
-/// pixel, the default) and `ppm-spp4-unmerged` (4 samples per pixel unmerged, the default before).
+/// pixel, the default), `ppm-spp4-unmerged` (4 samples per pixel unmerged, the default before) and
+/// `ppm-footprint-spp4` (the footprint rule's radii at 4 samples per pixel unmerged, the defaults before both).
 fn parse_method(method: &str) -> Result<(Integrator, Variant)> {
     let v = Variant::default();
     let variant = match method {
         "ppm-footprint" => Variant { rule: Some(RadiusRule::Footprint), ..v },
         "ppm-merged" => Variant { merge_samples: Some(true), spp: Some(4), ..v },
         "ppm-spp4-unmerged" => Variant { merge_samples: Some(false), spp: Some(4), ..v },
+        "ppm-footprint-spp4" => Variant { rule: Some(RadiusRule::Footprint), merge_samples: Some(false), spp: Some(4) },
         "ppm-unmerged" => Variant { merge_samples: Some(false), ..v },
         "ppm-merged-spp8" => Variant { merge_samples: Some(true), spp: Some(8), ..v },
         m => return Ok((m.parse().map_err(|e: String| anyhow!(e))?, v)),
@@ -554,6 +556,10 @@ fn describe_method(method: &str, photons: u64) -> String {
                                 `--spp 4 --merge-samples off`: the default before 2026-12-24)"
             .into(),
         "ppm-merged-spp8" => "`ppm-merged-spp8` (ppm at 8 samples per pixel, merged, `--spp 8 --merge-samples on`)".into(),
+        "ppm-footprint-spp4" => "`ppm-footprint-spp4` (ppm with the footprint rule's radii at 4 samples per pixel, every \
+                                 one its own point, `--radius-rule footprint --spp 4 --merge-samples off`: the defaults \
+                                 before the density rule and the merged samples)"
+            .into(),
         "sppm" => format!(
             "`sppm` (stochastic PPM, alpha 0.7, {photons} photons per pass and one new camera path per pixel every pass)"
         ),

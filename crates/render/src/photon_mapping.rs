@@ -13,7 +13,7 @@ use crate::{checkpoint, ErrorImage, ExactSum, Image, PassWork, Progressive, Rend
 use caustic_estimator::{
     pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, PixelError, ProgressiveStats,
 };
-use caustic_math::Rgb;
+use caustic_math::{Rgb, Vec3};
 use caustic_scene::Scene;
 use caustic_tracer::{
     band_pixels, trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer,
@@ -960,15 +960,26 @@ impl<'a> Ppm<'a> {
     fn choose_radii(&mut self, footprint_r2: &[f64], emitted: u64) {
         let c = &mut self.core;
         let n = c.points.position.len();
-        let mut m = vec![0u32; n];
-        c.gatherer.gather_counts(&c.points.position, &c.points.normal, &self.stats.r2, c.tracer.chunks(), &mut m);
         let (w, h) = (c.points.width as usize, c.points.height as usize);
+        // One point per pixel counts: the first of the pixel's points in their order. The window of 9 pixels still
+        // holds hundreds of a pass's photons where a pass finds a few per point, and the pilot costs a gather of one
+        // point per pixel instead of one of every point.
+        let mut first = vec![u32::MAX; w * h];
+        for i in (0..n).rev() {
+            first[c.points.pixel[i] as usize] = i as u32;
+        }
+        let pilots: Vec<usize> = (0..n).filter(|&i| first[c.points.pixel[i] as usize] == i as u32).collect();
+        let centres: Vec<Vec3> = pilots.iter().map(|&i| c.points.position[i]).collect();
+        let normals: Vec<Vec3> = pilots.iter().map(|&i| c.points.normal[i]).collect();
+        let radii: Vec<f64> = pilots.iter().map(|&i| self.stats.r2[i]).collect();
+        let mut m = vec![0u32; pilots.len()];
+        c.gatherer.gather_counts(&centres, &normals, &radii, c.tracer.chunks(), &mut m);
         let mut count = vec![0.0f64; w * h];
         let mut area = vec![0.0f64; w * h];
-        for i in 0..n {
+        for (k, &i) in pilots.iter().enumerate() {
             let px = c.points.pixel[i] as usize;
-            count[px] += f64::from(m[i]);
-            area[px] += std::f64::consts::PI * self.stats.r2[i];
+            count[px] = f64::from(m[k]);
+            area[px] = std::f64::consts::PI * radii[k];
         }
         // Every pixel's 3 x 3 window sums, once per pixel rather than once per point, in parallel; each sum adds in
         // the same order either way.
