@@ -59,6 +59,8 @@ struct SceneResult {
 pub fn run(args: &[String]) -> Result<()> {
     // The report names the command that made it, as it was typed.
     let command = format!("cargo xtask converge {}", args.join(" "));
+    // Taken before the run, whose CSVs and plots change the work tree.
+    let commit = common::commit();
     let mut args = args.to_vec();
     let all = take_flag(&mut args, "--all");
     let methods: Vec<String> = take_value(&mut args, "--methods")?
@@ -94,7 +96,7 @@ pub fn run(args: &[String]) -> Result<()> {
     }
     let report_file = report_file.or_else(|| all.then(|| common::root().join("docs").join("convergence.md")));
     if let Some(path) = report_file {
-        let text = report(&results, &methods, &command, seconds, photons, &path)?;
+        let text = report(&results, &methods, &command, &commit, seconds, photons, &path)?;
         std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
         eprintln!("report written to {}", path.display());
     }
@@ -585,6 +587,7 @@ fn report(
     results: &[SceneResult],
     methods: &[String],
     command: &str,
+    commit: &str,
     seconds: f64,
     photons: u64,
     path: &Path,
@@ -597,7 +600,7 @@ fn report(
         "Made by `{}` at commit {}, {}, on this project's 2-core build machine (2 threads). \
 Each method renders each scene for {seconds} s; the error is measured at doubling times.\n",
         command.trim_end(),
-        common::commit(),
+        commit,
         common::now()
     )?;
     let described: Vec<String> = methods.iter().map(|m| describe_method(m, photons)).collect();
