@@ -964,11 +964,9 @@ impl<'a> Ppm<'a> {
         // One point per pixel counts: the first of the pixel's points in their order. The window of 9 pixels still
         // holds hundreds of a pass's photons where a pass finds a few per point, and the pilot costs a gather of one
         // point per pixel instead of one of every point.
-        let mut first = vec![u32::MAX; w * h];
-        for i in (0..n).rev() {
-            first[c.points.pixel[i] as usize] = i as u32;
-        }
-        let pilots: Vec<usize> = (0..n).filter(|&i| first[c.points.pixel[i] as usize] == i as u32).collect();
+        let mut taken = vec![false; w * h];
+        let pilots: Vec<usize> =
+            (0..n).filter(|&i| !std::mem::replace(&mut taken[c.points.pixel[i] as usize], true)).collect();
         let centres: Vec<Vec3> = pilots.iter().map(|&i| c.points.position[i]).collect();
         let normals: Vec<Vec3> = pilots.iter().map(|&i| c.points.normal[i]).collect();
         let radii: Vec<f64> = pilots.iter().map(|&i| self.stats.r2[i]).collect();
