@@ -2,9 +2,10 @@
 //!
 //! The photons of a pass are sorted once along a Morton (Z-order) curve of a uniform grid over the measurement
 //! points' gather boxes, 2^21 cells a side, and copied in that order into packed arrays of what the gather reads.
-//! Any cube of 2^k x 2^k x 2^k cells aligned to its size then holds a contiguous run of the sorted photons, found by
-//! two binary searches, so every level of a hierarchy of grids with cells of 2^k base cells is available at once,
-//! from one sorted copy.
+//! Any cube of 2^k x 2^k x 2^k cells aligned to its size then holds a contiguous run of the sorted photons, whose ends
+//! a table of first sorted positions by key prefix gives (two loads where keys have at most 21 bits, with a short
+//! binary search where they have more), so every level of a hierarchy of grids with cells of 2^k base cells is
+//! available at once, from one sorted copy.
 //! Every point, in parallel over fixed point chunks, picks the level whose cells are just large enough for its box
 //! c +- R to overlap at most two of them per axis, and scans the photons of those at most eight cells, or of the at
 //! most four per axis of the next finer level when they cover less (they do unless the box spans four on every
@@ -50,13 +51,38 @@ const GRID_BITS: u32 = 21;
 const GRID_CELLS: u64 = 1 << GRID_BITS;
 
 /// Bits of the key that index [`Gatherer::top`], the table that narrows every binary search.
-const TOP_BITS: u32 = 18;
+///
+/// Keys of at most this many bits (those of a 512 x 512 render of `scenes/cornell-point` have 21) find their first
+/// sorted position in the table alone, with no search; the table then holds 2^21 + 1 entries (8 MiB). With 18 bits,
+/// the per-point phase of a pass took 1.08 to 1.17 times as long from its third pass on, timed on the same photons in
+/// one process.
+const TOP_BITS: u32 = 21;
 
 /// One point in this many may scan cells larger than its own level's, so that the sort's keys stay short.
 const FINE_POINTS: usize = 1000;
 
-/// Bits of the first radix digit of the sort.
+/// Most bits of the first radix digit of the sort.
 const RADIX_BITS: u32 = 12;
+
+/// Fewest bits of the first radix digit of the sort, where the keys have that many bits.
+const RADIX_MIN_BITS: u32 = 8;
+
+/// Key bits below the first radix digit that the sort aims to leave to the counting sort of each bucket: the first
+/// digit takes the rest, from [`RADIX_MIN_BITS`] to [`RADIX_BITS`].
+///
+/// On a 512 x 512 render of `scenes/cornell-point` (21-bit keys, 1.9 million photons a pass), the sort took 0.069 s
+/// with a first digit of 8 bits (256 buckets of about 7,400 photons, each then counted by 13 bits) against 0.087 s
+/// with 12 bits (4,096 buckets), one after the other on the same photons: the distribution writes ten arrays at
+/// every bucket's next slot, and with fewer buckets those writes stay on fewer pages.
+const BUCKET_BITS: u32 = 13;
+
+/// Most key bits below the first digit for which a bucket takes the counting sort, 32,768 counters.
+const COUNTING_BITS: u32 = 15;
+
+/// Bits of the first radix digit of a sort of keys of `key_bits` bits.
+fn radix_bits(key_bits: u32) -> u32 {
+    key_bits.saturating_sub(BUCKET_BITS).clamp(RADIX_MIN_BITS, RADIX_BITS)
+}
 
 /// The first radix digit of a photon outside the domain, which the sort leaves out; digits are below 2^[`RADIX_BITS`].
 const OUTSIDE: u16 = u16::MAX;
@@ -819,7 +845,8 @@ impl Gatherer {
             .collect();
         let index_bits = self.index_bits;
         let bits = domain.key_bits() + index_bits;
-        let shift = bits.saturating_sub(RADIX_BITS);
+        let radix = radix_bits(domain.key_bits());
+        let shift = bits.saturating_sub(radix);
         let total = start as usize;
         // Every photon's first radix digit, in photon order; [`distribute`] computes the keys of the photons again
         // as it writes them, so that the pass's keys are not held twice (8 bytes a photon).
@@ -844,7 +871,17 @@ impl Gatherer {
             }
         });
         let mut order = std::mem::take(&mut self.order);
-        distribute(&digits, bits, &slices, &key, &mut self.bucket_starts, &mut order, &mut self.sorted);
+        distribute(
+            &digits,
+            bits,
+            radix,
+            index_bits,
+            &slices,
+            &key,
+            &mut self.bucket_starts,
+            &mut order,
+            &mut self.sorted,
+        );
         self.digits = digits;
         self.order = order;
         let n = self.order.len();
@@ -1188,25 +1225,29 @@ impl<'a> SortedSlices<'a> {
 
 /// Sorts the photons of `slices` (photon j of their concatenation, each slice with the index of its first photon)
 /// whose first radix digit `digits[j]` is not [`OUTSIDE`] by their distinct packed keys `key(p, j)` (below
-/// 2^`bits`, whose top [`RADIX_BITS`] bits are the digit): the keys into `order`, resized to their number, and each
-/// photon into the same slot of `sorted`'s arrays, resized to it and [`LANES`] slots more: a distribution by the
-/// digit, then each bucket sorted on its own, in parallel.
+/// 2^`bits`, whose top `radix` bits are the digit, and whose `index_bits` low bits are the photon's index): the keys
+/// into `order`, resized to their number, and each photon into the same slot of `sorted`'s arrays, resized to it and
+/// [`LANES`] slots more: a distribution by the digit, then each bucket sorted on its own, in parallel
+/// ([`BucketScratch::sort`]).
 ///
 /// The distribution reads the digits and their photons in photon order and writes each photon, with its key
 /// computed again, into the next slot of its bucket, so that the photons, which a random read by sorted position
 /// took 10% of a torus-glass-cube render's CPU time to copy, are read in order and only the writes are spread,
 /// over the buckets of one thread's range. The keys are distinct, so the sorted order is unique and independent of
 /// the number of threads; `starts` is scratch.
+#[allow(clippy::too_many_arguments)]
 fn distribute(
     digits: &[u16],
     bits: u32,
+    radix: u32,
+    index_bits: u32,
     slices: &[(u32, &[Photon])],
     key: &(impl Fn(Vec3, u32) -> u64 + Sync),
     starts: &mut Vec<usize>,
     order: &mut Vec<u64>,
     sorted: &mut SortedPhotons,
 ) {
-    let buckets = 1usize << (bits - bits.saturating_sub(RADIX_BITS));
+    let buckets = 1usize << (bits - bits.saturating_sub(radix));
     let counts = digits
         .par_chunks(SORT_CHUNK)
         .map(|c| {
@@ -1270,23 +1311,145 @@ fn distribute(
                 }
             }
         }
-        // Each bucket of the range sorted on its own, with its photons.
+        // Each bucket of the range sorted on its own, with its photons. Its photons are in photon order, so by the
+        // index part of their keys, and they share the first digit: only the key's bits below the digit remain
+        // to order them by, stably.
+        let rest = (bits - radix.min(bits)).saturating_sub(index_bits);
         let lengths = (b0..b1).map(|b| starts[b + 1] - starts[b]);
-        part.split_lengths(lengths).into_par_iter().filter(|b| b.order.len() > 1).for_each_init(
-            || (Vec::new(), Vec::new()),
-            |(perm, tmp): &mut (Vec<(u64, u32)>, Vec<f32>), bucket| {
-                perm.clear();
-                perm.extend(bucket.order.iter().enumerate().map(|(i, &p)| (p, i as u32)));
-                perm.sort_unstable_by_key(|e| e.0);
-                for (o, &(p, _)) in bucket.order.iter_mut().zip(perm.iter()) {
-                    *o = p;
-                }
-                for a in bucket.arrays {
-                    tmp.clear();
-                    tmp.extend(perm.iter().map(|&(_, from)| a[from as usize]));
-                    a.copy_from_slice(tmp);
-                }
-            },
-        );
+        part.split_lengths(lengths)
+            .into_par_iter()
+            .filter(|b| b.order.len() > 1)
+            .for_each_init(BucketScratch::default, |scratch, bucket| scratch.sort(bucket, rest, index_bits));
     });
+}
+
+/// Scratch of the sort of one bucket ([`distribute`]), reused across the buckets of a thread.
+#[derive(Default)]
+struct BucketScratch {
+    /// Each photon's slot in the sorted bucket.
+    dest: Vec<u32>,
+    /// Counts, then first slots, of the values of the key bits being sorted by.
+    counts: Vec<u32>,
+    /// (packed key, slot in the bucket) pairs of the comparison sort.
+    perm: Vec<(u64, u32)>,
+    keys: Vec<u64>,
+    values: Vec<f32>,
+}
+
+impl BucketScratch {
+    /// Sorts `bucket`, whose packed keys are in ascending order of their `index_bits` low bits and share every bit
+    /// above the `rest` key bits just above those, by its packed keys, with its photons.
+    ///
+    /// The keys are distinct, so the order is unique: a stable counting sort by the `rest` bits where they are few,
+    /// a comparison sort of the whole keys otherwise, give the same.
+    fn sort(&mut self, bucket: SortedSlices<'_>, rest: u32, index_bits: u32) {
+        if rest == 0 {
+            return;
+        }
+        let len = bucket.order.len();
+        self.dest.clear();
+        if rest <= COUNTING_BITS && (1usize << rest) <= 4 * len {
+            let mask = (1u64 << rest) - 1;
+            let sub = |p: u64| ((p >> index_bits) & mask) as usize;
+            self.counts.clear();
+            self.counts.resize(1 << rest, 0);
+            for &p in bucket.order.iter() {
+                self.counts[sub(p)] += 1;
+            }
+            let mut next = 0u32;
+            for c in &mut self.counts {
+                next += std::mem::replace(c, next);
+            }
+            for &p in bucket.order.iter() {
+                let slot = &mut self.counts[sub(p)];
+                self.dest.push(*slot);
+                *slot += 1;
+            }
+        } else {
+            self.perm.clear();
+            self.perm.extend(bucket.order.iter().enumerate().map(|(i, &p)| (p, i as u32)));
+            self.perm.sort_unstable_by_key(|e| e.0);
+            self.dest.resize(len, 0);
+            for (slot, &(_, from)) in self.perm.iter().enumerate() {
+                self.dest[from as usize] = slot as u32;
+            }
+        }
+        self.keys.clear();
+        self.keys.resize(len, 0);
+        for (&p, &d) in bucket.order.iter().zip(&self.dest) {
+            self.keys[d as usize] = p;
+        }
+        bucket.order.copy_from_slice(&self.keys);
+        for a in bucket.arrays {
+            self.values.clear();
+            self.values.resize(len, 0.0);
+            for (&v, &d) in a.iter().zip(&self.dest) {
+                self.values[d as usize] = v;
+            }
+            a.copy_from_slice(&self.values);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sorts `keys` (packed keys with `index_bits` low bits of index, in index order) with their photons by
+    /// [`BucketScratch::sort`] and checks them against a plain sort of the keys, each photon still beside its key.
+    fn check_bucket_sort(keys: Vec<u64>, rest: u32, index_bits: u32) {
+        let len = keys.len();
+        let mut order = keys.clone();
+        // Every array holds a function of the photon's index, so that a photon parted from its key shows.
+        let mut arrays: Vec<Vec<f32>> = (0..9)
+            .map(|a| keys.iter().map(|&p| (p & ((1 << index_bits) - 1)) as f32 + a as f32 * 0.25).collect())
+            .collect();
+        {
+            let [x, y, z, nx, ny, nz, fr, fg, fb] = &mut arrays[..] else { unreachable!() };
+            let bucket =
+                SortedSlices { order: &mut order, arrays: [x, y, z, nx, ny, nz, fr, fg, fb].map(|v| &mut v[..]) };
+            BucketScratch::default().sort(bucket, rest, index_bits);
+        }
+        let mut expected = keys;
+        expected.sort_unstable();
+        assert_eq!(order, expected);
+        for (a, values) in arrays.iter().enumerate() {
+            for k in 0..len {
+                let index = (order[k] & ((1 << index_bits) - 1)) as f32;
+                assert_eq!(values[k], index + a as f32 * 0.25, "array {a}, slot {k}");
+            }
+        }
+    }
+
+    /// Keys of one bucket: a shared digit above `rest` random key bits, above the photon's index.
+    fn bucket_keys(len: usize, rest: u32, index_bits: u32, seed: u64) -> Vec<u64> {
+        let mut state = seed;
+        (0..len as u64)
+            .map(|j| {
+                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                let sub = (state >> 33) & ((1 << rest) - 1);
+                (5 << (rest + index_bits)) | sub << index_bits | (j * 3)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn buckets_sort_alike_by_counting_and_by_comparison() {
+        // Counting sort: few key bits below the digit against many photons.
+        check_bucket_sort(bucket_keys(5000, 9, 16, 1), 9, 16);
+        check_bucket_sort(bucket_keys(9000, COUNTING_BITS, 15, 2), COUNTING_BITS, 15);
+        // Comparison sort: too many key bits for the bucket's size, or for the counters.
+        check_bucket_sort(bucket_keys(40, 12, 8, 3), 12, 8);
+        check_bucket_sort(bucket_keys(3000, COUNTING_BITS + 5, 12, 4), COUNTING_BITS + 5, 12);
+        // No key bits below the digit: already in order.
+        check_bucket_sort((0..100).map(|j| 7 << 20 | j).collect(), 0, 20);
+    }
+
+    #[test]
+    fn the_radix_digit_leaves_the_counting_sort_its_bits() {
+        assert_eq!(radix_bits(21), 8);
+        assert_eq!(radix_bits(24), 11);
+        assert_eq!(radix_bits(63), RADIX_BITS);
+        assert_eq!(radix_bits(3), RADIX_MIN_BITS);
+    }
 }
