@@ -8,8 +8,8 @@
 //! available at once, from one sorted copy.
 //! Every point, in parallel over fixed point chunks, picks the level whose cells are just large enough for its box
 //! c +- R to overlap at most two of them per axis, and scans the photons of those at most eight cells, or of the at
-//! most four per axis of the next finer level when they cover less (they do unless the box spans four on every
-//! axis), and sums the flux of those that pass the acceptance rule in sorted order.
+//! most four per axis of the next finer level when the photons they leave out are worth the runs they add
+//! ([`finer_pays`]), and sums the flux of those that pass the acceptance rule in sorted order.
 //! The order is a function of the photons alone (ties in the Morton key are broken by photon index), and each
 //! point's sum depends only on its own inputs, so the sums are bit-identical for any number of threads.
 //!
@@ -970,14 +970,26 @@ impl Gatherer {
         if let Some(radius) = padded_radius(c, r2) {
             let test = PointTest::new(c, n, r2);
             let (level, lo, hi) = domain.cell_box(c, radius, domain.coarse);
-            let at = if level > domain.coarse && finer_pays(level, lo, hi) { level - 1 } else { level };
-            // Consecutive points are neighbours and often scan the same cells: their runs are found once.
-            let key = (at, lo.map(|v| v >> at), hi.map(|v| v >> at));
+            // Consecutive points are neighbours and often scan the same cells: their runs are found once, those of
+            // the box's own level first, since their photon count decides whether the finer level pays.
+            let key = (level, lo.map(|v| v >> level), hi.map(|v| v >> level));
             if cache.key != Some(key) {
-                cache.len = self.runs_at_level(domain, at, lo, hi, &mut cache.runs);
+                cache.len = self.runs_at_level(domain, level, lo, hi, &mut cache.runs);
+                cache.photons = cache.runs[..cache.len].iter().map(|&(s, e)| e - s).sum();
                 cache.key = Some(key);
             }
-            for &(start, end) in &cache.runs[..cache.len] {
+            let runs = if level > domain.coarse && finer_pays(level, lo, hi, cache.photons) {
+                let at = level - 1;
+                let key = (at, lo.map(|v| v >> at), hi.map(|v| v >> at));
+                if cache.fine_key != Some(key) {
+                    cache.fine_len = self.runs_at_level(domain, at, lo, hi, &mut cache.fine_runs);
+                    cache.fine_key = Some(key);
+                }
+                &cache.fine_runs[..cache.fine_len]
+            } else {
+                &cache.runs[..cache.len]
+            };
+            for &(start, end) in runs {
                 let (k, s, q) = test.sum_run::<MOMENT>(self.sorted.run(start, end));
                 count += k;
                 for a in 0..3 {
@@ -1061,28 +1073,46 @@ impl Gatherer {
     }
 }
 
-/// The runs of the last cell box scanned in a chunk of points ([`Gatherer::point_sums`]): its level and its cells'
-/// range per axis at that level, and the runs of sorted photons they hold.
+/// The runs of the last cell boxes found in a chunk of points ([`Gatherer::point_sums`]): for the last box at its own
+/// level and for the last at the next finer level, the level and the cells' range per axis at it, and the runs of
+/// sorted photons they hold.
 struct RunCache {
     key: Option<(u32, [u64; 3], [u64; 3])>,
     runs: [(usize, usize); 64],
     len: usize,
+    /// The photons of `runs`.
+    photons: usize,
+    fine_key: Option<(u32, [u64; 3], [u64; 3])>,
+    fine_runs: [(usize, usize); 64],
+    fine_len: usize,
 }
 
 impl Default for RunCache {
     fn default() -> Self {
-        Self { key: None, runs: [(0, 0); 64], len: 0 }
+        let runs = [(0, 0); 64];
+        Self { key: None, runs, len: 0, photons: 0, fine_key: None, fine_runs: runs, fine_len: 0 }
     }
 }
 
-/// Whether the cells of `level - 1` that a box with base cells `lo` to `hi` per axis overlaps cover less than its
-/// cells of `level` do: then they hold fewer photons to test, at the cost of more runs to find.
+/// The cost of finding one more run of sorted photons (two loads from the table of first positions, at scattered
+/// places, and a partly empty last block of [`LANES`] photons), in photons scanned.
+///
+/// Measured on `scenes/cornell-point` at 512 x 512, the per-point phase timed on the same photons in one process
+/// with the finer cells taken whenever they cover less (the rule before this cost), and with this cost at 24, 48
+/// and 96: the ramp's small passes of a time budget took 0.11-0.13 s instead of 0.17-0.19 s, and full passes about
+/// the same or up to 10% less.
+const RUN_COST: f64 = 32.0;
+
+/// Whether the cells of `level - 1` that a box with base cells `lo` to `hi` per axis overlaps are worth scanning
+/// instead of its cells of `level`, which hold `photons`: they cover less, so hold fewer photons to test (about in
+/// proportion to their volume), but each may be a run to find.
 #[inline]
-fn finer_pays(level: u32, lo: [u64; 3], hi: [u64; 3]) -> bool {
+fn finer_pays(level: u32, lo: [u64; 3], hi: [u64; 3], photons: usize) -> bool {
     let cells = |a: usize, l: u32| (hi[a] >> l) - (lo[a] >> l) + 1;
     let fine: u64 = (0..3).map(|a| cells(a, level - 1)).product();
-    let coarse: u64 = (0..3).map(|a| 2 * cells(a, level)).product();
-    fine < coarse
+    let coarse: u64 = (0..3).map(|a| cells(a, level)).product();
+    let saved = photons as f64 * (1.0 - fine as f64 / (8 * coarse) as f64);
+    saved > RUN_COST * (fine - coarse) as f64
 }
 
 /// What the per-point loops of a chunk read besides their outputs: point `first + k` is the chunk's k-th.
