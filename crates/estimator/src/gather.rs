@@ -1098,9 +1098,9 @@ impl Default for RunCache {
 /// places, and a partly empty last block of [`LANES`] photons), in photons scanned.
 ///
 /// Measured on `scenes/cornell-point` at 512 x 512, the per-point phase timed on the same photons in one process
-/// with the finer cells taken whenever they cover less (the rule before this cost), and with this cost at 24, 48
-/// and 96: the ramp's small passes of a time budget took 0.11-0.13 s instead of 0.17-0.19 s, and full passes about
-/// the same or up to 10% less.
+/// with the finer cells taken whenever they cover less (the rule before this cost), and with this cost at 8 to 96:
+/// the ramp's small passes of a time budget took 0.11-0.13 s instead of 0.17-0.19 s at 32, and full passes about the
+/// same or up to 10% less at 24 to 48.
 const RUN_COST: f64 = 32.0;
 
 /// Whether the cells of `level - 1` that a box with base cells `lo` to `hi` per axis overlaps are worth scanning
