@@ -1404,14 +1404,14 @@ impl BucketScratch {
                 self.dest[from as usize] = slot as u32;
             }
         }
-        self.keys.clear();
+        // `dest` is a permutation of the bucket's slots, so the scatters below write every slot: the scratch only
+        // needs the bucket's length, not zeroing.
         self.keys.resize(len, 0);
         for (&p, &d) in bucket.order.iter().zip(&self.dest) {
             self.keys[d as usize] = p;
         }
         bucket.order.copy_from_slice(&self.keys);
         for a in bucket.arrays {
-            self.values.clear();
             self.values.resize(len, 0.0);
             for (&v, &d) in a.iter().zip(&self.dest) {
                 self.values[d as usize] = v;
