@@ -125,9 +125,7 @@ impl Render {
     /// Writes every output, timing the writes.
     pub fn write(&mut self, image: &Image) -> Result<(), String> {
         let t0 = Instant::now();
-        for o in &self.outputs {
-            output::write_image(o, image, self.scale)?;
-        }
+        output::write_images(&self.outputs, image, self.scale)?;
         self.write_seconds = t0.elapsed().as_secs_f64();
         self.last_write = Some(Instant::now());
         self.first_image_seconds.get_or_insert(self.started.elapsed().as_secs_f64());

@@ -1,5 +1,5 @@
 use crate::{intersect_triangle_edges, Sphere};
-use caustic_math::{Ray, Vec3, Vec3A};
+use caustic_math::{Ray, UVec2, Vec3, Vec3A};
 use obvhs::bvh2::Bvh2;
 use obvhs::cwbvh::CwBvh;
 use obvhs::triangle::Triangle;
@@ -173,8 +173,8 @@ impl Accel {
     pub fn intersect_filtered<F: HitFilter>(&self, ray: &Ray, keep: &F) -> Option<Hit> {
         let mut best = match &self.triangles {
             Triangles::None => None,
-            Triangles::Cwbvh(t) => t.intersect(ray, keep),
-            Triangles::Bvh2(t) => t.intersect(ray, keep),
+            Triangles::Cwbvh(t) => intersect_in(t, ray, keep),
+            Triangles::Bvh2(t) => intersect_in(t, ray, keep),
             #[cfg(feature = "embree")]
             Triangles::Embree(e) => {
                 let f = |p, b1, b2| keep.keep(p, b1, b2);
@@ -207,8 +207,8 @@ impl Accel {
         }
         match &self.triangles {
             Triangles::None => false,
-            Triangles::Cwbvh(t) => t.occluded(ray, keep),
-            Triangles::Bvh2(t) => t.occluded(ray, keep),
+            Triangles::Cwbvh(t) => occluded_in(t, ray, keep),
+            Triangles::Bvh2(t) => occluded_in(t, ray, keep),
             #[cfg(feature = "embree")]
             Triangles::Embree(e) => {
                 let f = |p, b1, b2| keep.keep(p, b1, b2);
@@ -216,6 +216,20 @@ impl Accel {
             }
         }
     }
+}
+
+/// The closest hit in an obvhs tree, compiled a second time for CPUs with AVX2, BMI and POPCNT and chosen at run
+/// time: the traversal, inlined into it, counts and finds bits of the child masks at every node, which baseline
+/// x86-64 does with sequences of shifts. The same operations in the same order either way, so the same hits.
+#[multiversion::multiversion(targets("x86_64+avx2+fma+bmi1+bmi2+lzcnt+popcnt"))]
+fn intersect_in<B: ObvhsTree + Send, F: HitFilter>(t: &ObvhsTriangles<B>, ray: &Ray, keep: &F) -> Option<Hit> {
+    t.intersect(ray, keep)
+}
+
+/// Whether anything in an obvhs tree blocks the ray, compiled twice like [`intersect_in`].
+#[multiversion::multiversion(targets("x86_64+avx2+fma+bmi1+bmi2+lzcnt+popcnt"))]
+fn occluded_in<B: ObvhsTree + Send, F: HitFilter>(t: &ObvhsTriangles<B>, ray: &Ray, keep: &F) -> bool {
+    t.occluded(ray, keep)
 }
 
 /// The two traversals obvhs' trees share, which differ only in the tree.
@@ -230,19 +244,43 @@ trait ObvhsTree {
     fn primitive_indices(&self) -> &[u32];
 }
 
+/// The traversals are obvhs' own loop (its `traverse!` macro, as in `CwBvh::ray_traverse`), written out here so
+/// that they inline into [`intersect_in`] and [`occluded_in`] and take their CPU features.
 impl ObvhsTree for CwBvh {
     #[inline(always)]
     fn ray_traverse<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(
         &self,
         ray: obvhs::ray::Ray,
         hit: &mut obvhs::ray::RayHit,
-        f: F,
+        mut f: F,
     ) -> bool {
-        CwBvh::ray_traverse(self, ray, hit, f)
+        let mut traverse_ray = ray;
+        let mut state = self.new_traversal(ray.direction);
+        let mut node;
+        obvhs::traverse!(self, node, state, node.intersect_ray(&traverse_ray, state.oct_inv4), {
+            let t = f(&traverse_ray, state.primitive_id as usize);
+            if t < traverse_ray.tmax {
+                hit.primitive_id = state.primitive_id;
+                hit.t = t;
+                traverse_ray.tmax = t;
+            }
+        });
+        hit.t < ray.tmax
     }
     #[inline(always)]
-    fn ray_traverse_miss<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(&self, ray: obvhs::ray::Ray, f: F) -> bool {
-        CwBvh::ray_traverse_miss(self, ray, f)
+    fn ray_traverse_miss<F: FnMut(&obvhs::ray::Ray, usize) -> f32>(&self, ray: obvhs::ray::Ray, mut f: F) -> bool {
+        let mut state = self.new_traversal(ray.direction);
+        let mut node;
+        let mut miss = true;
+        'outer: {
+            obvhs::traverse!(self, node, state, node.intersect_ray(&ray, state.oct_inv4), {
+                if f(&ray, state.primitive_id as usize) < ray.tmax {
+                    miss = false;
+                    break 'outer;
+                }
+            });
+        }
+        miss
     }
     fn primitive_indices(&self) -> &[u32] {
         &self.primitive_indices
@@ -289,7 +327,7 @@ impl<B: ObvhsTree + Send> ObvhsTriangles<B> {
         Self { bvh, dir_scale, leaf_tris, leaf_to_prim }
     }
 
-    #[inline]
+    #[inline(always)]
     fn intersect<F: HitFilter>(&self, ray: &Ray, keep: &F) -> Option<Hit> {
         let k = self.dir_scale;
         let mut rh = obvhs::ray::RayHit::none();
@@ -319,7 +357,7 @@ impl<B: ObvhsTree + Send> ObvhsTriangles<B> {
         })
     }
 
-    #[inline]
+    #[inline(always)]
     fn occluded<F: HitFilter>(&self, ray: &Ray, keep: &F) -> bool {
         let k = self.dir_scale;
         let tris = &self.leaf_tris;

@@ -198,6 +198,14 @@ pub fn write_png(path: &Path, image: &Image, exposure: f32) -> Result<(), String
     write_file_atomically(path, png.get_ref())
 }
 
+/// Writes the image to every path, each in the format its extension names, the files encoded and flushed at the
+/// same time; the error is that of the first path in order that failed.
+pub fn write_images(paths: &[std::path::PathBuf], image: &Image, exposure: f32) -> Result<(), String> {
+    use rayon::prelude::*;
+    let results: Vec<Result<(), String>> = paths.par_iter().map(|p| write_image(p, image, exposure)).collect();
+    results.into_iter().collect()
+}
+
 /// Writes the image in the format its extension names (`.exr` or `.png`).
 pub fn write_image(path: &Path, image: &Image, exposure: f32) -> Result<(), String> {
     match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {

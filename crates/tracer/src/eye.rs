@@ -461,30 +461,56 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
             (out, stats)
         })
         .collect();
-    let total: usize = rows.iter().map(|r| r.0.position.len()).sum();
+    // Joined in row order, every array by its own task: the copies (and the page faults of the new arrays) are
+    // most of the time after the rows are traced.
+    fn cat<T: Copy + Send>(
+        rows: &[(MeasurementPoints, EyePassStats)],
+        field: fn(&MeasurementPoints) -> &[T],
+    ) -> Vec<T> {
+        let mut v = Vec::with_capacity(rows.iter().map(|r| field(&r.0).len()).sum());
+        for r in rows {
+            v.extend_from_slice(field(&r.0));
+        }
+        v
+    }
     let mut all = MeasurementPoints { width: w, height: h, spp: settings.spp, ..Default::default() };
-    all.position.reserve_exact(total);
-    all.normal.reserve_exact(total);
-    all.weight.reserve_exact(total);
-    all.f.reserve_exact(total);
-    all.pixel.reserve_exact(total);
-    all.sample.reserve_exact(total);
-    all.footprint.reserve_exact(total);
-    all.direct.reserve_exact((w * h) as usize);
+    let MeasurementPoints {
+        position,
+        normal,
+        weight,
+        f,
+        pixel,
+        sample,
+        footprint,
+        direct,
+        sample_direct,
+        member_range,
+        members,
+        ..
+    } = &mut all;
+    let rows = &rows;
+    rayon::scope(|s| {
+        s.spawn(|_| *position = cat(rows, |p| &p.position));
+        s.spawn(|_| *normal = cat(rows, |p| &p.normal));
+        s.spawn(|_| *weight = cat(rows, |p| &p.weight));
+        s.spawn(|_| *f = cat(rows, |p| &p.f));
+        s.spawn(|_| *pixel = cat(rows, |p| &p.pixel));
+        s.spawn(|_| *sample = cat(rows, |p| &p.sample));
+        s.spawn(|_| *footprint = cat(rows, |p| &p.footprint));
+        s.spawn(|_| *direct = cat(rows, |p| &p.direct));
+        s.spawn(|_| *sample_direct = cat(rows, |p| &p.sample_direct));
+        s.spawn(|_| {
+            *members = cat(rows, |p| &p.members);
+            member_range.reserve_exact(rows.iter().map(|r| r.0.member_range.len()).sum());
+            let mut offset = 0;
+            for (r, _) in rows {
+                member_range.extend(r.member_range.iter().map(|&(a, b)| (a + offset, b + offset)));
+                offset += r.members.len() as u32;
+            }
+        });
+    });
     let mut stats = EyePassStats::default();
-    for (r, s) in rows {
-        all.position.extend(r.position);
-        all.normal.extend(r.normal);
-        all.weight.extend(r.weight);
-        all.f.extend(r.f);
-        all.pixel.extend(r.pixel);
-        all.sample.extend(r.sample);
-        all.sample_direct.extend(r.sample_direct);
-        all.footprint.extend(r.footprint);
-        all.direct.extend(r.direct);
-        let offset = all.members.len() as u32;
-        all.member_range.extend(r.member_range.iter().map(|&(a, b)| (a + offset, b + offset)));
-        all.members.extend(r.members);
+    for (_, s) in rows {
         stats.camera_paths += s.camera_paths;
         stats.nonfinite += s.nonfinite;
         stats.dropped_branches += s.dropped_branches;
