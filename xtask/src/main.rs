@@ -34,9 +34,11 @@ tasks:
   regress [--quick] [SCENE...]    compare small renders with the references
           [--calibrate] [--seeds N] [--markdown FILE]
   converge SCENE... | --all       error against time for each method
-  converge --radius-sweep ...     ppm at equal time over initial radii
           [--methods ppm,sppm,pppm,pm,pt,bdpt,vcm,mlt] [--seconds T] [--photons N]
           [--out DIR] [--report FILE]
+  converge --radius-sweep SCENE... | --all
+                                  ppm at equal time over initial radii
+          [--seconds T] [--seeds N] [--density-scales K,...] [--report FILE]
   errors SCENE... | --all         estimated against measured error, per pass;
           [--methods ppm,sppm,pppm,pt] [--seconds T] [--targets 0.01,0.003]
           [--confidence P] [--report FILE]

@@ -1,9 +1,11 @@
-//! `cargo xtask converge --radius-sweep SCENE... | --all [--seconds T] [--report FILE]`: whether the automatic
-//! initial radius of ppm needs tuning.
+//! `cargo xtask converge --radius-sweep SCENE... | --all [--seconds T] [--seeds N] [--density-scales K,...]
+//! [--report FILE]`: whether the automatic initial radius of ppm needs tuning.
 //!
 //! For every reference scene that ppm renders (the scenes whose automatic integrator is ppm), it renders ppm for `T`
 //! seconds (20 by default) with the footprint rule's radius scaled by 0.25, 0.5, 1, 2 and 4, and with the density
-//! rule, the default, and tabulates the relMSE of each final image against the scene's reference.
+//! rule, the default, and tabulates the relMSE of each final image against the scene's reference; with `--seeds N`,
+//! the mean relMSE of the renders of seeds 1 to N, since one seed's figure moves by several percent with the passes
+//! the machine completes.
 //! The density rule should be the best of them, or within 10% of the best, on every scene.
 //! `--all` writes `docs/convergence-radius.md`.
 
@@ -26,6 +28,10 @@ pub fn run(args: &[String]) -> Result<()> {
         bail!("--seconds must be positive");
     }
     let report_file = take_value(&mut args, "--report")?.map(std::path::PathBuf::from);
+    let seeds: u64 = take_value(&mut args, "--seeds")?.map(|s| s.parse()).transpose().context("--seeds")?.unwrap_or(1);
+    if seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
     // Extra factors on the density rule's radius, to see whether its target photon count is right.
     let density_scales: Vec<f64> = match take_value(&mut args, "--density-scales")? {
         Some(v) => v.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>().context("--density-scales")?,
@@ -52,22 +58,26 @@ pub fn run(args: &[String]) -> Result<()> {
             settings.push((label, RadiusRule::Density, k));
         }
         for (label, rule, scale) in settings {
-            let mut options =
-                RenderOptions { integrator: Integrator::Ppm, time: Some(seconds), seed: 1, ..Default::default() };
-            options.photon_mapping.radius_rule = rule;
-            options.photon_mapping.radius_scale = scale;
-            let out = caustic_render::render(&loaded, &options, &mut Silent, &AtomicBool::new(false))
-                .map_err(|e| anyhow!(e))?;
-            let e = common::relmse(&out.image, &reference)?;
-            eprintln!(
-                "{}: {label}: relMSE {e:.5} ({} passes, {:.1} s)",
-                scene.name, out.stats.passes, out.stats.seconds
-            );
-            errors.push(e);
+            let mut sum = 0.0;
+            for seed in 1..=seeds {
+                let mut options =
+                    RenderOptions { integrator: Integrator::Ppm, time: Some(seconds), seed, ..Default::default() };
+                options.photon_mapping.radius_rule = rule;
+                options.photon_mapping.radius_scale = scale;
+                let out = caustic_render::render(&loaded, &options, &mut Silent, &AtomicBool::new(false))
+                    .map_err(|e| anyhow!(e))?;
+                let e = common::relmse(&out.image, &reference)?;
+                eprintln!(
+                    "{}: {label}: seed {seed}: relMSE {e:.5} ({} passes, {:.1} s)",
+                    scene.name, out.stats.passes, out.stats.seconds
+                );
+                sum += e;
+            }
+            errors.push(sum / seeds as f64);
         }
         rows.push((scene.name.clone(), errors));
     }
-    let text = report(&rows, &skipped, &command, seconds, &density_scales)?;
+    let text = report(&rows, &skipped, &command, seconds, seeds, &density_scales)?;
     print!("{text}");
     let report_file = report_file.or_else(|| all.then(|| common::root().join("docs").join("convergence-radius.md")));
     if let Some(path) = report_file {
@@ -82,8 +92,14 @@ fn report(
     skipped: &[String],
     command: &str,
     seconds: f64,
+    seeds: u64,
     density_scales: &[f64],
 ) -> Result<String> {
+    let seeds = if seeds == 1 {
+        "seed 1".to_string()
+    } else {
+        format!("seeds 1 to {seeds}, each figure the mean of their relMSE")
+    };
     let mut s = String::new();
     writeln!(s, "# The initial radius of ppm")?;
     writeln!(s)?;
@@ -91,7 +107,7 @@ fn report(
     writeln!(s)?;
     writeln!(
         s,
-        "Every reference scene that ppm renders, rendered with ppm for {seconds} s (seed 1, a million photons per full pass, \
+        "Every reference scene that ppm renders, rendered with ppm for {seconds} s ({seeds}, a million photons per full pass, \
          `--time` as `caustic` runs it, so the passes grow over the first four and the last is trimmed), with the footprint \
          rule's initial radius (two pixel footprints at each point) scaled from 0.25 to 4, and with the density rule, the \
          default; relMSE of each final image against the scene's reference (`docs/regression.md` defines it)."

@@ -214,3 +214,27 @@ pub fn write_image(path: &Path, image: &Image, exposure: f32) -> Result<(), Stri
         _ => Err(format!("{}: unknown image format (use .exr or .png)", path.display())),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_output_is_written_and_the_first_failure_in_order_is_reported() {
+        let dir = std::env::temp_dir().join(format!("caustic-output-tests-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let image = Image { width: 3, height: 2, pixels: vec![Rgb::new(0.5, 0.25, 1.0); 6] };
+        let good = [dir.join("a.exr"), dir.join("a.png")];
+        write_images(&good, &image, 1.0).unwrap();
+        for p in &good {
+            assert!(std::fs::metadata(p).unwrap().len() > 0, "{}", p.display());
+        }
+        // The unknown format fails at once, the missing folder only when its file is created; the error is still
+        // the one of the earlier path.
+        let bad = [dir.join("b.exr"), dir.join("missing").join("b.png"), dir.join("b.tiff")];
+        let e = write_images(&bad, &image, 1.0).unwrap_err();
+        assert!(e.contains("missing") && e.contains("b.png"), "{e}");
+        assert!(dir.join("b.exr").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
