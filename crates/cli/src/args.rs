@@ -181,7 +181,7 @@ pub struct RenderArgs {
     /// Random seed; the same seed and options give the same image at any thread count.
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub seed: u64,
-    /// Worker threads (0: every core).
+    /// Worker threads, for the BVH build and the writes of the outputs as for the passes (0: every core).
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub threads: usize,
     /// Measurement points (camera samples) per pixel for ppm, pppm and pm

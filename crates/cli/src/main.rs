@@ -293,6 +293,10 @@ fn run_render(mut a: Box<RenderArgs>, started: std::time::Instant, resume: Optio
             a.environment_strength,
         ),
     };
+    // A count beyond the limit is refused below, once the scene has been read; the loader keeps rayon's default.
+    if a.threads <= MAX_THREADS {
+        caustic_render::init_global_threads(a.threads);
+    }
     let mut scene = load_scene(a.scene.as_deref(), &load)?;
     if let Some((w, h)) = a.resolution {
         scene.camera.width = w;

@@ -474,6 +474,14 @@ pub fn check_resume(scene: &Scene, options: &RenderOptions) -> Result<(), String
     Ok(())
 }
 
+/// Sizes rayon's global pool to `threads` (0: every core), so that `--threads` also bounds the work done outside a
+/// render's own pool: the scene loader's BVH build and the writes of the final outputs. Only the first call in a
+/// process takes effect; a render's passes always run in a pool of their own ([`render`]).
+pub fn init_global_threads(threads: usize) {
+    // An error means the pool exists already (a second call, or a library user's own pool), which stays as it is.
+    let _ = rayon::ThreadPoolBuilder::new().num_threads(threads).build_global();
+}
+
 /// Renders `scene`. Checks `cancel` between passes; on cancellation the
 /// image of every completed pass is returned.
 pub fn render(
