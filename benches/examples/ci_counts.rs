@@ -4,7 +4,7 @@
 //! The instructions of one unit are the difference of the counts at the two sizes divided by the difference
 //! of the units, which leaves out loading the scene and every other fixed cost.
 //!
-//! The workloads, each on one thread:
+//! The workloads, each on one thread (in a rayon pool of one, loading included):
 //!
 //! | workload | size 1 | unit |
 //! |---|---|---|
@@ -71,7 +71,10 @@ fn main() {
         }
     };
     let extra = extra_work();
-    let Some(units) = run(name, size, extra) else {
+    // The whole workload, loading and BVH builds included, runs in a pool of one thread: the BVH build is
+    // parallel in rayon's global pool otherwise, and callgrind's count of its idle workers' spinning differs
+    // from run to run.
+    let Some(units) = with_threads(1, || run(name, size, extra)) else {
         eprintln!("ci_counts: unknown workload `{name}` (see `ci_counts --list`)");
         std::process::exit(2);
     };
