@@ -9,8 +9,8 @@
 //! | workload | size 1 | unit |
 //! |---|---|---|
 //! | `bvh/build/BACKEND/GEOMETRY` | one build of the BVH (two at size 2) | triangle built |
-//! | `bvh/closest-hit/BACKEND/GEOMETRY` | 10,000 closest-hit queries on incoherent rays | ray |
-//! | `bvh/occluded/BACKEND/GEOMETRY` | 10,000 occlusion queries on the same rays cut short | ray |
+//! | `bvh/closest-hit/BACKEND/GEOMETRY` | 40,000 closest-hit queries on incoherent rays | ray |
+//! | `bvh/occluded/BACKEND/GEOMETRY` | 40,000 occlusion queries on the same rays cut short | ray |
 //! | `photon-pass/SCENE` | 10,000 photons traced and deposited | photon |
 //! | `ppm-pass/SCENE` | a ppm render of one pass of 10,000 photons at 32 x 32 (three passes at size 2) | pass |
 //!
@@ -43,8 +43,9 @@ const BVH_SCENES: [&str; 2] = ["bathroom", "cornell-area"];
 const TORUS_SEGMENTS: u32 = 256;
 /// Scenes of the photon and ppm passes.
 const PASS_SCENES: [&str; 2] = ["cornell-area", "torus-glass-cube"];
-/// Queries at size 1.
-const RAYS: usize = 10_000;
+/// Queries at size 1. Loading a scene costs a few tens of thousands of instructions more or less from run
+/// to run (its keys are hashed with random seeds), and 40,000 rays keep that below 0.03% of their count.
+const RAYS: usize = 40_000;
 /// Photons at size 1 of the photon pass.
 const PHOTONS: u64 = 10_000;
 /// Photons of each ppm pass, and the side of its square image.

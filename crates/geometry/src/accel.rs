@@ -421,22 +421,40 @@ fn traversal_scale(triangles: &[[Vec3; 3]]) -> f32 {
 /// the recursion goes.
 const BUILD_STACK: usize = 1 << 30;
 
-/// Runs `f` on a thread with a [`BUILD_STACK`] stack. obvhs converts its
-/// binary tree into the wide one recursively, a frame per level, and a scene
-/// whose coordinates span dozens of orders of magnitude (a glTF whose
-/// positions were misread from a shifted buffer view, spanning -2e38 to 2.5)
-/// gives a tree thousands of levels deep, which overflowed the 2 MiB stack of
-/// a test thread. Where no thread can be started, `f` runs here.
+/// Runs `f` in a rayon pool of as many threads as the caller's pool, each
+/// with a [`BUILD_STACK`] stack. obvhs converts its binary tree into the wide
+/// one recursively, a frame per level, and a scene whose coordinates span
+/// dozens of orders of magnitude (a glTF whose positions were misread from a
+/// shifted buffer view, spanning -2e38 to 2.5) gives a tree thousands of
+/// levels deep, which overflowed the 2 MiB stack of a test thread.
+///
+/// The pool has the caller's thread count so that a render of `--threads 1`
+/// builds on one thread too: obvhs' build is parallel in whatever pool it
+/// runs in, and on a plain thread it would run in rayon's global pool, on
+/// every core. The pool is entered from a plain thread that blocks until the
+/// build is done: a worker of the caller's pool entering another pool would
+/// spin looking for work of its own pool all the while. Where no thread or
+/// pool can be started, `f` runs here.
 fn on_a_deep_stack<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    let threads = rayon::current_num_threads();
     let mut f = Some(f);
     let result = std::thread::scope(|s| {
-        let spawned = std::thread::Builder::new().stack_size(BUILD_STACK).spawn_scoped(s, || (f.take().unwrap())());
+        let spawned = std::thread::Builder::new().spawn_scoped(s, || {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .stack_size(BUILD_STACK)
+                .thread_name(|i| format!("bvh-build-{i}"))
+                .build()
+                .ok()?;
+            let f = f.take().expect("the build runs once");
+            Some(pool.install(f))
+        });
         spawned.ok().map(|h| h.join())
     });
     match result {
-        Some(Ok(r)) => r,
+        Some(Ok(Some(r))) => r,
         Some(Err(panic)) => std::panic::resume_unwind(panic),
-        None => (f.take().expect("the build did not start"))(),
+        _ => (f.take().expect("the build did not start"))(),
     }
 }
 
@@ -473,6 +491,26 @@ mod tests {
                 Ray::new(o, d)
             })
             .collect()
+    }
+
+    /// The build runs with as many threads as its caller's pool has, on a
+    /// stack deep enough for a recursion far past a test thread's 2 MiB.
+    #[test]
+    fn the_build_keeps_its_callers_thread_count_on_a_deep_stack() {
+        fn depth(n: u32) -> u32 {
+            let pad = std::hint::black_box([n; 64]);
+            if n == 0 {
+                0
+            } else {
+                1 + depth(pad[(n % 64) as usize] - 1)
+            }
+        }
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let (inside, deep) = pool.install(|| on_a_deep_stack(|| (rayon::current_num_threads(), depth(100_000))));
+            assert_eq!(inside, threads);
+            assert_eq!(deep, 100_000);
+        }
     }
 
     #[test]

@@ -454,9 +454,9 @@ fn self_test(program: &Path, threshold: f64, dir: &Path) -> Result<()> {
         Err(e) => failures.push(format!("a second plain run fails the gate: {e}")),
         Ok(()) => {
             let p = rerun.changes.first().and_then(Change::percent).unwrap_or(f64::NAN);
-            // Callgrind's counts of this workload differ by tens of instructions from run to run (keys hashed
-            // with random seeds while the scene loads), a few millionths of them; a tenth of a percent would be
-            // noise that a gate of a few percent could trip on.
+            // Callgrind's counts of this workload differ by a few tens of thousands of instructions from run to
+            // run (keys hashed with random seeds while the scene loads), under 0.03% of the 40,000 rays' count; a
+            // tenth of a percent would be noise that a gate of a few percent could trip on.
             if p.abs() >= 0.1 {
                 failures.push(format!("two plain runs differ by {p:+.4}%, not a repeatable count"));
             }
