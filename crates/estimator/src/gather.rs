@@ -10,6 +10,8 @@
 //! c +- R to overlap at most two of them per axis, and scans the photons of those at most eight cells, or of the at
 //! most four per axis of the next finer level when the photons they leave out are worth the runs they add
 //! ([`finer_pays`]), and sums the flux of those that pass the acceptance rule in sorted order.
+//! A run whose photons all have one normal (the usual case on flat walls) takes the normal test once and scans only
+//! the distances.
 //! The order is a function of the photons alone (ties in the Morton key are broken by photon index), and each
 //! point's sum depends only on its own inputs, so the sums are bit-identical for any number of threads.
 //!
@@ -157,6 +159,11 @@ struct SortedPhotons {
     fr: Vec<f32>,
     fg: Vec<f32>,
     fb: Vec<f32>,
+    /// Per sorted photon, how many photons before it have a normal other than the photon just before them (the
+    /// bits of the three coordinates compared): the photons `start..end` share one normal exactly when
+    /// `normal_group[start] == normal_group[end - 1]`, which [`PointTest::sum_run`] reads to test a run's normal
+    /// once instead of once per photon.
+    normal_group: Vec<u32>,
 }
 
 impl SortedPhotons {
@@ -174,14 +181,54 @@ impl SortedPhotons {
         ]
     }
 
+    /// Numbers [`SortedPhotons::normal_group`] from the normals, in parallel over fixed chunks (the numbers do not
+    /// depend on the chunking).
+    fn number_normal_groups(&mut self, n: usize) {
+        const CHUNK: usize = 65_536;
+        let (nx, ny, nz) = (&self.nx[..n], &self.ny[..n], &self.nz[..n]);
+        let differs = |k: usize| {
+            k > 0
+                && (nx[k].to_bits() != nx[k - 1].to_bits()
+                    || ny[k].to_bits() != ny[k - 1].to_bits()
+                    || nz[k].to_bits() != nz[k - 1].to_bits())
+        };
+        let mut group = std::mem::take(&mut self.normal_group);
+        group.clear();
+        group.resize(n, 0);
+        // Each chunk numbers its photons from zero, then adds the changes of the chunks before it.
+        let changes: Vec<u32> = group
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, g)| {
+                let mut changes = 0u32;
+                for (k, g) in g.iter_mut().enumerate() {
+                    changes += u32::from(differs(c * CHUNK + k));
+                    *g = changes;
+                }
+                changes
+            })
+            .collect();
+        let offsets: Vec<u32> = changes
+            .iter()
+            .scan(0u32, |sum, &c| {
+                let before = *sum;
+                *sum += c;
+                Some(before)
+            })
+            .collect();
+        group.par_chunks_mut(CHUNK).zip(offsets).for_each(|(g, offset)| g.iter_mut().for_each(|g| *g += offset));
+        self.normal_group = group;
+    }
+
     /// The photons in `start..end`, in slices that extend to the next multiple of [`LANES`] photons (into the
     /// photons after the run, or the [`LANES`] padding slots after the last photon).
-    #[inline]
+    #[inline(always)]
     fn run(&self, start: usize, end: usize) -> Run<'_> {
         let len = end - start;
         let padded = start + len.next_multiple_of(LANES);
         Run {
             len,
+            one_normal: len > 0 && self.normal_group[start] == self.normal_group[end - 1],
             x: &self.x[start..padded],
             y: &self.y[start..padded],
             z: &self.z[start..padded],
@@ -200,6 +247,8 @@ impl SortedPhotons {
 #[derive(Clone, Copy, Debug)]
 struct Run<'a> {
     len: usize,
+    /// Whether every photon of the run has the same normal, bit for bit.
+    one_normal: bool,
     x: &'a [f32],
     y: &'a [f32],
     z: &'a [f32],
@@ -441,6 +490,9 @@ impl PointTest {
     /// Where the f32 prefilter decides every photon of the run, the run is summed in [`LANES`] interleaved f32
     /// partial sums (photon k into lane k mod 8) added in lane order in f64; otherwise in f64 in run order.
     /// Which of the two applies depends only on the point and the run, so either way the result is deterministic.
+    /// Where every photon of the run has the same normal ([`Run::one_normal`]), the normal test is evaluated once:
+    /// a run that faces away adds nothing, and the scan of one that faces the point tests only the distances, so the
+    /// decisions, and the sums, are those of the test photon by photon, bit for bit.
     ///
     /// With `MOMENT`, the third sum is that of flux times squared distance, for the bias estimate
     /// ([`Gatherer::gather_moments`]); without, it is zero and costs nothing. The squared distances are summed
@@ -451,8 +503,19 @@ impl PointTest {
     // Always inlined, so that the AVX2 clones of the per-point loops compile it with AVX2 (see `gather_chunk`).
     #[inline(always)]
     fn sum_run<const MOMENT: bool>(&self, run: Run<'_>) -> (u32, [f64; 3], [f64; 3]) {
-        if self.prefilter {
-            if let Some(sums) = self.sum_run_prefiltered::<MOMENT>(run) {
+        if run.one_normal {
+            // Every photon's normal test is this one, so the scan need only test the distances.
+            let facing = self.n.dot(run.n(0)) > MIN_NORMAL_COSINE;
+            if !facing {
+                return (0, [0.0; 3], [0.0; 3]);
+            }
+            if self.prefilter {
+                if let Some(sums) = self.sum_run_prefiltered::<MOMENT, false>(run) {
+                    return sums;
+                }
+            }
+        } else if self.prefilter {
+            if let Some(sums) = self.sum_run_prefiltered::<MOMENT, true>(run) {
                 return sums;
             }
         }
@@ -477,21 +540,25 @@ impl PointTest {
     }
 
     /// The sums of [`PointTest::sum_run`] by the f32 prefilter alone, or `None` when some photon of the run lies in
-    /// the band where only the exact test can decide.
+    /// the band where only the exact test can decide; with `NORMALS` false, every photon is taken to pass the normal
+    /// test (a run of one normal that faces the point).
     ///
     /// The loop has no branches, reads only contiguous f32 arrays and keeps its sums in lanes, so the compiler
     /// evaluates several photons at a time; an accepted photon adds its flux, a rejected one adds zero.
     // Always inlined, so that the AVX2 clones of the per-point loops compile it with AVX2 (see `gather_chunk`).
     #[inline(always)]
-    fn sum_run_prefiltered<const MOMENT: bool>(&self, run: Run<'_>) -> Option<(u32, [f64; 3], [f64; 3])> {
+    fn sum_run_prefiltered<const MOMENT: bool, const NORMALS: bool>(
+        &self,
+        run: Run<'_>,
+    ) -> Option<(u32, [f64; 3], [f64; 3])> {
         let mut lanes = Lanes::default();
         // Photon k of the run adds into lane k mod LANES; the last block, past the run's end, masks those lanes.
         let full = run.len / LANES;
         for b in 0..full {
-            self.scan_block::<MOMENT>(&run, b * LANES, LANES, &mut lanes);
+            self.scan_block::<MOMENT, NORMALS>(&run, b * LANES, LANES, &mut lanes);
         }
         if run.len > full * LANES {
-            self.scan_block::<MOMENT>(&run, full * LANES, run.len - full * LANES, &mut lanes);
+            self.scan_block::<MOMENT, NORMALS>(&run, full * LANES, run.len - full * LANES, &mut lanes);
         }
         let Lanes { count, sum, moment, borderline } = lanes;
         if borderline.iter().any(|&b| b != 0) {
@@ -505,11 +572,17 @@ impl PointTest {
 
     /// Adds the photons `at..at + LANES` of `run`, of which the first `valid` are the run's, into `lanes`: an
     /// accepted photon adds its flux (and with `MOMENT` its squared distance) into its lane, a rejected one or one
-    /// past the run adds zero.
+    /// past the run adds zero. Without `NORMALS` the normals are not read and only the distance decides.
     // Always inlined, so that the lanes stay in registers and the AVX2 clones compile it with AVX2: the same block
     // as a closure called twice, not inlined, made a torus-glass-cube pass 1.54 times as long.
     #[inline(always)]
-    fn scan_block<const MOMENT: bool>(&self, run: &Run<'_>, at: usize, valid: usize, lanes: &mut Lanes) {
+    fn scan_block<const MOMENT: bool, const NORMALS: bool>(
+        &self,
+        run: &Run<'_>,
+        at: usize,
+        valid: usize,
+        lanes: &mut Lanes,
+    ) {
         let (c, n) = (self.c, self.n);
         let (inside, outside) = (self.inside, self.outside);
         let (x, y, z) = (&run.x[at..at + LANES], &run.y[at..at + LANES], &run.z[at..at + LANES]);
@@ -518,9 +591,9 @@ impl PointTest {
         for lane in 0..LANES {
             let (dx, dy, dz) = (x[lane] - c.x, y[lane] - c.y, z[lane] - c.z);
             let d2 = dx * dx + dy * dy + dz * dz;
-            let cosine = n.x * nx[lane] + n.y * ny[lane] + n.z * nz[lane];
             let ours = lane < valid;
-            let hit = (d2 < inside) & (cosine > MIN_NORMAL_COSINE) & ours;
+            let facing = !NORMALS || n.x * nx[lane] + n.y * ny[lane] + n.z * nz[lane] > MIN_NORMAL_COSINE;
+            let hit = (d2 < inside) & facing & ours;
             let pick = |v: f32| if hit { v } else { 0.0 };
             lanes.count[lane] += u32::from(hit);
             lanes.sum[0][lane] += pick(fr[lane]);
@@ -823,6 +896,7 @@ impl Gatherer {
         for v in self.sorted.arrays_mut() {
             v.clear();
         }
+        self.sorted.normal_group.clear();
     }
 
     /// Sorts the photons inside the domain by (Morton key of their base cell, index) and copies them in that order.
@@ -885,6 +959,7 @@ impl Gatherer {
         self.digits = digits;
         self.order = order;
         let n = self.order.len();
+        self.sorted.number_normal_groups(n);
         let bits = domain.key_bits();
         let shift = bits.saturating_sub(TOP_BITS);
         let tops = 1usize << (bits - shift);

@@ -120,6 +120,55 @@ fn gather_is_bit_identical_across_thread_counts_and_agrees_with_brute_force() {
     assert!(m1.iter().sum::<u32>() > 10 * points.centres.len() as u32, "too few photons were gathered");
 }
 
+/// Photons on the floor z = 0 of a corner arriving from above, all with one normal, and on the wall x = 0.5 beside
+/// it from the side x < 0.5, with a few on the floor arriving from below.
+fn corner_photons(rng: &mut SplitMix64, count: usize) -> Vec<Photon> {
+    (0..count)
+        .map(|j| {
+            let flux = [rng.next_f32(), rng.next_f32(), 10.0 * rng.next_f32()];
+            let (a, b) = (0.5 * rng.next_f32(), rng.next_f32());
+            match j % 11 {
+                0..=2 => Photon { p: Vec3::new(0.5, b, a), n: -Vec3::X, flux },
+                3 if j % 3 == 0 => Photon { p: Vec3::new(a, b, 0.0), n: -Vec3::Z, flux },
+                _ => Photon { p: Vec3::new(a, b, 0.0), n: Vec3::Z, flux },
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn runs_of_one_normal_are_tested_once_and_agree_with_brute_force() {
+    // Most sorted runs hold floor photons of one normal, which the scan tests once for the run; runs across the
+    // corner mix the two normals and test each photon. Points on the floor seen from above and from below, and on
+    // the wall, near enough to the corner that many of their boxes reach both surfaces.
+    let mut rng = SplitMix64::new(0x636f_726e);
+    let photons = corner_photons(&mut rng, 3 * PHOTON_CHUNK + 321);
+    let count = 1200;
+    let mut centres = Vec::with_capacity(count);
+    let mut normals = Vec::with_capacity(count);
+    for i in 0..count {
+        let (a, b) = (0.5 - 0.1 * rng.next_f32(), rng.next_f32());
+        match i % 4 {
+            0 => (centres.push(Vec3::new(0.5, b, 0.5 - a)), normals.push(-Vec3::X)),
+            1 => (centres.push(Vec3::new(a, b, 0.0)), normals.push(-Vec3::Z)),
+            _ => (centres.push(Vec3::new(a, b, 0.0)), normals.push(Vec3::Z)),
+        };
+    }
+    let r2 = (0..count).map(|_| rng.range(0.005, 0.08).powi(2)).collect();
+    let points = Points { centres, normals, factors: factors(count), stats: ProgressiveStats::from_radii(r2) };
+    let (m1, phi1) = gather_with_threads(1, &points, &photons);
+    let (m3, phi3) = gather_with_threads(3, &points, &photons);
+    assert_eq!(m1, m3);
+    assert_eq!(bits(&phi1), bits(&phi3));
+    let (m_ref, phi_ref) = brute_force(&points, &photons);
+    assert_matches(&m1, &phi1, &m_ref, &phi_ref);
+    // Every kind of point found photons: the floor's from above and from below, and the wall's.
+    for kind in 0..3 {
+        let found = (0..count).filter(|i| i % 4 == kind && m1[*i] > 0).count();
+        assert!(found > count / 8, "points of kind {kind}: only {found} found photons");
+    }
+}
+
 #[test]
 fn buffers_are_reused_across_passes_of_different_sizes() {
     let mut rng = SplitMix64::new(11);
