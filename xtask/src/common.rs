@@ -246,6 +246,47 @@ pub fn relmse_trimmed(image: &Image, reference: &Image, trim: f64) -> Result<f64
     Ok(errors.iter().sum::<f64>() / keep.max(1) as f64)
 }
 
+/// A pixel at least this many times as bright as the reference's median pixel, in the image or in the reference, is
+/// taken to see a light ([`relmse_unlit`]).
+pub const SEEN_LIGHT_FACTOR: f32 = 30.0;
+
+/// [`relmse`] with no pixel left out but those that see a light: pixels whose mean over channels is at least
+/// [`SEEN_LIGHT_FACTOR`] times the reference's median, in the image or in the reference.
+/// Such a pixel's value is the fraction of its camera samples that fell on the light times the light's radiance,
+/// which no estimator of the reflected light changes; with nothing left out, a single one of them on a light's edge
+/// (120 in the image against 0.6 in the reference) can outweigh the rest of the image a hundredfold.
+pub fn relmse_unlit(image: &Image, reference: &Image) -> Result<f64> {
+    if (image.width, image.height) != (reference.width, reference.height) {
+        bail!(
+            "image is {}x{} but the reference is {}x{}",
+            image.width,
+            image.height,
+            reference.width,
+            reference.height
+        );
+    }
+    let mut levels: Vec<f32> = reference.pixels.iter().map(|p| p.average()).collect();
+    let mid = levels.len() / 2;
+    let median = if levels.is_empty() { 0.0 } else { *levels.select_nth_unstable_by(mid, f32::total_cmp).1 };
+    let bright = SEEN_LIGHT_FACTOR * median;
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (a, b) in image.pixels.iter().zip(&reference.pixels) {
+        // A non-finite image pixel is never left out, so that it cannot hide.
+        if a.average().is_finite() && (a.average() >= bright || b.average() >= bright) && bright > 0.0 {
+            continue;
+        }
+        let mut e = 0.0;
+        for (x, y) in [(a.r, b.r), (a.g, b.g), (a.b, b.b)] {
+            let (x, y) = (x as f64, y as f64);
+            let d = if x.is_finite() { x - y } else { 1e3 };
+            e += d * d / (y * y + 0.01);
+        }
+        sum += e / 3.0;
+        n += 1;
+    }
+    Ok(sum / n.max(1) as f64)
+}
+
 /// The image averaged over `k` x `k` blocks (partial blocks at the edges
 /// are dropped), for comparing two noisy images where noise would hide a
 /// difference in the mean.

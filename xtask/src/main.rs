@@ -103,7 +103,7 @@ fn ci() -> Result<()> {
 }
 
 /// `cargo xtask relmse IMAGE REFERENCE`: the relMSE of an EXR image against a reference EXR, with the suite's
-/// 0.1% of outlying pixels left out and with none left out.
+/// 0.1% of outlying pixels left out, with none left out, and with only the pixels that see a light left out.
 fn relmse(args: &[String]) -> Result<()> {
     let [image, reference] = args else {
         bail!("usage: cargo xtask relmse IMAGE.exr REFERENCE.exr");
@@ -113,6 +113,10 @@ fn relmse(args: &[String]) -> Result<()> {
     let (image, reference) = (read(image)?, read(reference)?);
     let trimmed = common::relmse(&image, &reference)?;
     let all = common::relmse_trimmed(&image, &reference, 0.0)?;
-    println!("relMSE {trimmed:.4e} (0.1% of pixels left out), {all:.4e} (none left out)");
+    let unlit = common::relmse_unlit(&image, &reference)?;
+    println!(
+        "relMSE {trimmed:.4e} (0.1% of pixels left out), {all:.4e} (none left out), {unlit:.4e} (pixels that see a \
+         light left out)"
+    );
     Ok(())
 }

@@ -3,7 +3,9 @@
 //!
 //! For every reference scene that ppm renders (the scenes whose automatic integrator is ppm), it renders ppm for `T`
 //! seconds (20 by default) with the footprint rule's radius scaled by 0.25, 0.5, 1, 2 and 4, and with the density
-//! rule, the default, and tabulates the relMSE of each final image against the scene's reference; with `--seeds N`,
+//! rule, the default, and tabulates the relMSE of each final image against the scene's reference, with only the pixels
+//! that see a light left out (the figure the rule is held to), with none left out, and with the regression suite's
+//! 0.1% left out; with `--seeds N`,
 //! the mean relMSE of the renders of seeds 1 to N, since one seed's figure moves by several percent with the passes
 //! the machine completes.
 //! The density rule should be the best of them, or within 10% of the best, on every scene.
@@ -58,7 +60,7 @@ pub fn run(args: &[String]) -> Result<()> {
             settings.push((label, RadiusRule::Density, k));
         }
         for (label, rule, scale) in settings {
-            let mut sum = 0.0;
+            let mut sum = [0.0; 3];
             for seed in 1..=seeds {
                 let mut options =
                     RenderOptions { integrator: Integrator::Ppm, time: Some(seconds), seed, ..Default::default() };
@@ -66,14 +68,19 @@ pub fn run(args: &[String]) -> Result<()> {
                 options.photon_mapping.radius_scale = scale;
                 let out = caustic_render::render(&loaded, &options, &mut Silent, &AtomicBool::new(false))
                     .map_err(|e| anyhow!(e))?;
-                let e = common::relmse(&out.image, &reference)?;
+                let unlit = common::relmse_unlit(&out.image, &reference)?;
+                let all = common::relmse_trimmed(&out.image, &reference, 0.0)?;
+                let trimmed = common::relmse(&out.image, &reference)?;
                 eprintln!(
-                    "{}: {label}: seed {seed}: relMSE {e:.5} ({} passes, {:.1} s)",
+                    "{}: {label}: seed {seed}: relMSE {unlit:.5} with seen lights left out, {all:.5} with none, \
+                     {trimmed:.5} with 0.1% ({} passes, {:.1} s)",
                     scene.name, out.stats.passes, out.stats.seconds
                 );
-                sum += e;
+                for (s, e) in sum.iter_mut().zip([unlit, all, trimmed]) {
+                    *s += e;
+                }
             }
-            errors.push(sum / seeds as f64);
+            errors.push(sum.map(|e| e / seeds as f64));
         }
         rows.push((scene.name.clone(), errors));
     }
@@ -87,8 +94,12 @@ pub fn run(args: &[String]) -> Result<()> {
     Ok(())
 }
 
+/// Per scene, per setting, the relMSE with the pixels that see a light left out, with none left out and with 0.1% left
+/// out.
+type Rows = [(String, Vec<[f64; 3]>)];
+
 fn report(
-    rows: &[(String, Vec<f64>)],
+    rows: &Rows,
     skipped: &[String],
     command: &str,
     seconds: f64,
@@ -110,13 +121,46 @@ fn report(
         "Every reference scene that ppm renders, rendered with ppm for {seconds} s ({seeds}, a million photons per full pass, \
          `--time` as `caustic` runs it, so the passes grow over the first four and the last is trimmed), with the footprint \
          rule's initial radius (two pixel footprints at each point) scaled from 0.25 to 4, and with the density rule, the \
-         default; relMSE of each final image against the scene's reference (`docs/regression.md` defines it)."
+         default; relMSE of each final image against the scene's reference, the mean over pixels and channels of \
+         (a - b)^2 / (b^2 + 0.01)."
+    )?;
+    writeln!(
+        s,
+        "The first table leaves out only the pixels that see a light, those at least {} times as bright as the \
+         reference's median pixel in the image or in the reference (`relmse_unlit` in `xtask/src/common.rs`): their \
+         value is the share of their camera samples that fell on the light, which no radius changes, and one of them \
+         on a light's edge can outweigh the rest of the image. It is the table the rule is held to.",
+        common::SEEN_LIGHT_FACTOR
+    )?;
+    writeln!(
+        s,
+        "The second leaves no pixel out; the third leaves out the 0.1% of pixels with the largest errors, as the \
+         regression suite does (`docs/regression.md`), which hides the pixels where a radius's bias shows most (the edge \
+         of a caustic) and so favours larger radii."
     )?;
     writeln!(
         s,
         "The last columns give the best fixed scale's error, that scale, and the density rule's error relative to it."
     )?;
-    writeln!(s)?;
+    for (which, title) in [(0, "Seen lights left out"), (1, "No pixel left out"), (2, "0.1% of pixels left out")] {
+        writeln!(s)?;
+        writeln!(s, "### {title}")?;
+        writeln!(s)?;
+        table(&mut s, rows, which, density_scales)?;
+    }
+    if !skipped.is_empty() {
+        writeln!(s)?;
+        writeln!(
+            s,
+            "Not swept, since their automatic integrator is sppm, whose radius is the footprint rule's: {}.",
+            skipped.join(", ")
+        )?;
+    }
+    Ok(s)
+}
+
+/// The sweep's table of the relMSE `which` (0 with seen lights left out, 1 with no pixel left out, 2 with 0.1%).
+fn table(s: &mut String, rows: &Rows, which: usize, density_scales: &[f64]) -> Result<()> {
     write!(s, "| scene |")?;
     for k in SCALES {
         write!(s, " footprint x {k} |")?;
@@ -131,27 +175,20 @@ fn report(
     writeln!(s, " best fixed | best scale | density / best |")?;
     writeln!(s, "|---|{}---:|---|---:|", "---:|".repeat(SCALES.len() + density_scales.len()))?;
     for (name, errors) in rows {
+        let errors: Vec<f64> = errors.iter().map(|e| e[which]).collect();
         let (best_k, best) = SCALES
             .iter()
-            .zip(errors)
+            .zip(&errors)
             .min_by(|a, b| a.1.total_cmp(b.1))
             .map(|(k, e)| (*k, *e))
             .unwrap_or((1.0, f64::NAN));
         write!(s, "| {name} |")?;
-        for e in errors {
+        for e in &errors {
             write!(s, " {} |", common::figure(*e, 5))?;
         }
         let at_one = density_scales.iter().position(|&k| k == 1.0).map(|p| SCALES.len() + p);
         let density = at_one.and_then(|p| errors.get(p)).copied().unwrap_or(f64::NAN);
         writeln!(s, " {} | x {best_k} | {:.2} |", common::figure(best, 5), density / best)?;
     }
-    if !skipped.is_empty() {
-        writeln!(s)?;
-        writeln!(
-            s,
-            "Not swept, since their automatic integrator is sppm, whose radius is the footprint rule's: {}.",
-            skipped.join(", ")
-        )?;
-    }
-    Ok(s)
+    Ok(())
 }
