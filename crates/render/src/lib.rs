@@ -20,8 +20,9 @@ pub use error::{forecast_seconds, ErrorImage, MIN_ESTIMATE_PASSES};
 pub use film::{ExactSum, Film, Image};
 use photon_mapping::initial_radius2;
 pub use photon_mapping::{
-    initial_radii, PhotonMappingSettings, RadiusRule, DENSITY_GROW, DENSITY_SHRINK, DENSITY_TARGET_PHOTONS,
-    PILOT_SCALE, RADIUS_FOOTPRINTS, RADIUS_MAX_FRACTION, RADIUS_MIN_FRACTION,
+    initial_radii, smooth_pixels, PhotonMappingSettings, RadiusRule, DENSITY_GROW, DENSITY_GROW_SMOOTH, DENSITY_SHRINK,
+    DENSITY_TARGET_PHOTONS, PILOT_SCALE, RADIUS_FOOTPRINTS, RADIUS_MAX_FRACTION, RADIUS_MIN_FRACTION, SMOOTH_REACH,
+    SMOOTH_SIGMAS, SMOOTH_STEP, SMOOTH_TOLERANCE,
 };
 pub use pt::PtSettings;
 pub use stats::{peak_rss_bytes, RenderStats};

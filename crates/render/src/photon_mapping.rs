@@ -79,6 +79,26 @@ pub const DENSITY_SHRINK: f64 = 4.0;
 /// than it shrinks.
 pub const DENSITY_GROW: f64 = 2.0;
 
+/// ... or this, where the pilot's density around the point's pixel is smooth ([`smooth_pixels`]): there no edge of
+/// light is near for a larger radius to blur, and the noise it saves is all gain.
+pub const DENSITY_GROW_SMOOTH: f64 = 3.0;
+
+/// A pixel's pilot density is smooth when the density of every 3 x 3 window whose centre is within
+/// [`SMOOTH_REACH`] pixels of it (every [`SMOOTH_STEP`]-th pixel across and down) differs from its own window's by at
+/// most this fraction of it...
+pub const SMOOTH_TOLERANCE: f64 = 0.2;
+
+/// ... plus this many standard deviations of the difference, from the photon counts of the two windows (Poisson),
+/// so that a first pass of a few photons a point is not taken for an edge by its noise alone.
+pub const SMOOTH_SIGMAS: f64 = 2.0;
+
+/// How far, in pixels, [`smooth_pixels`] looks for a change of density around a pixel.
+pub const SMOOTH_REACH: usize = 4;
+
+/// The spacing of the windows [`smooth_pixels`] compares: every other pixel, so that the 3 x 3 windows overlap and
+/// leave no pixel within the reach unseen.
+pub const SMOOTH_STEP: usize = 2;
+
 /// Settings shared by the photon-mapping integrators.
 #[derive(Clone, Copy, Debug)]
 pub struct PhotonMappingSettings {
@@ -952,7 +972,8 @@ impl<'a> Ppm<'a> {
     /// the photons of its pixel and the 8 around it, rho = M / (A P_pass),
     /// and sets R^2 = K / (pi rho P_full), K =
     /// [`DENSITY_TARGET_PHOTONS`], clamped to [1/4, 2] times the footprint
-    /// rule's radius and to [1e-5, 0.04] of the scene radius. A point whose
+    /// rule's radius ([1/4, 3] where the density around the point's pixel is
+    /// smooth, [`smooth_pixels`]) and to [1e-5, 0.06] of the scene radius. A point whose
     /// window holds no photon keeps the footprint rule's radius: nothing
     /// says its density is low rather than zero beside something bright.
     /// Counting a pixel's neighbours makes the estimate hold about 36
@@ -993,12 +1014,13 @@ impl<'a> Ppm<'a> {
         };
         let windows: Vec<(f64, f64)> =
             (0..w * h).into_par_iter().map(|px| (window(&area, px), window(&count, px))).collect();
+        let smooth = smooth_pixels(&windows, w, h);
         let full = self.full_pass.max(1) as f64;
         let emitted = emitted.max(1) as f64;
-        let (shrink2, grow2) = (DENSITY_SHRINK * DENSITY_SHRINK, DENSITY_GROW * DENSITY_GROW);
+        let shrink2 = DENSITY_SHRINK * DENSITY_SHRINK;
         let sr = f64::from(c.scene.radius().max(1e-30));
         let lo = (RADIUS_MIN_FRACTION as f64 * sr).powi(2);
-        let hi = (RADIUS_MAX_FRACTION as f64 * DENSITY_GROW * sr).powi(2);
+        let hi = (RADIUS_MAX_FRACTION as f64 * DENSITY_GROW_SMOOTH.max(DENSITY_GROW) * sr).powi(2);
         let scale2 = self.scale2;
         let pixel = &c.points.pixel;
         self.stats.r2.par_iter_mut().zip(footprint_r2.par_iter()).enumerate().for_each(|(i, (r2, &fp))| {
@@ -1006,12 +1028,48 @@ impl<'a> Ppm<'a> {
             *r2 = if a > 0.0 && fp > 0.0 && found > 0.0 {
                 let density = found / (a * emitted);
                 let r2 = scale2 * DENSITY_TARGET_PHOTONS / (std::f64::consts::PI * density * full);
-                r2.clamp(fp / shrink2, fp * grow2).clamp(lo.min(fp), hi.max(fp))
+                let grow = if smooth[pixel[i] as usize] { DENSITY_GROW_SMOOTH } else { DENSITY_GROW };
+                r2.clamp(fp / shrink2, fp * grow * grow).clamp(lo.min(fp), hi.max(fp))
             } else {
                 fp
             };
         });
     }
+}
+
+/// Per pixel of a `w` x `h` image, whether the pilot's density around it is smooth, from every pixel's 3 x 3 window
+/// sums `(area, photons)`: a pixel is smooth when its window found photons and the density of every window centred
+/// [`SMOOTH_STEP`] pixels apart within [`SMOOTH_REACH`] of it is within [`SMOOTH_TOLERANCE`] of its own, plus
+/// [`SMOOTH_SIGMAS`] standard deviations of the difference (Poisson, from the two windows' counts; a window of no
+/// photon counts as one, over at least the pixel's own area, so that it is not taken for exactly dark).
+/// A window that holds no point (all sky) differs by the whole density, so a pixel that compares one is not smooth.
+pub fn smooth_pixels(windows: &[(f64, f64)], w: usize, h: usize) -> Vec<bool> {
+    let reach = SMOOTH_REACH as isize;
+    let step = SMOOTH_STEP as isize;
+    (0..w * h)
+        .into_par_iter()
+        .map(|px| {
+            let (a, m) = windows[px];
+            if a <= 0.0 || m <= 0.0 {
+                return false;
+            }
+            let d = m / a;
+            let (x, y) = ((px % w) as isize, (px / w) as isize);
+            let offsets = (-reach..=reach).step_by(step as usize);
+            offsets.clone().all(|dy| {
+                offsets.clone().all(|dx| {
+                    let (xx, yy) = (x + dx, y + dy);
+                    if xx < 0 || yy < 0 || xx as usize >= w || yy as usize >= h {
+                        return true;
+                    }
+                    let (aq, mq) = windows[yy as usize * w + xx as usize];
+                    let dq = if aq > 0.0 { mq / aq } else { 0.0 };
+                    let sd = (m / (a * a) + mq.max(1.0) / (aq.max(a) * aq.max(a))).sqrt();
+                    (dq - d).abs() <= SMOOTH_TOLERANCE * d + SMOOTH_SIGMAS * sd
+                })
+            })
+        })
+        .collect()
 }
 
 impl Progressive for Ppm<'_> {
@@ -1566,4 +1624,63 @@ struct PmState<'a> {
     truncated: bool,
     gathered: bool,
     errors: SeriesState<'a>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The smooth pixels of a `w` x `h` image whose every window has area 1 and the photons `count(x, y)`.
+    fn smooth_of(w: usize, h: usize, count: impl Fn(usize, usize) -> f64) -> Vec<bool> {
+        let windows: Vec<(f64, f64)> = (0..w * h).map(|px| (1.0, count(px % w, px / w))).collect();
+        smooth_pixels(&windows, w, h)
+    }
+
+    #[test]
+    fn a_uniform_density_is_smooth_everywhere() {
+        assert!(smooth_of(32, 24, |_, _| 1000.0).iter().all(|&s| s));
+    }
+
+    #[test]
+    fn only_pixels_farther_than_the_reach_from_an_edge_of_light_are_smooth() {
+        // Densities 1000 and 2000 either side of x = 16: the difference, 1000, is far above 20% of 1000 plus two
+        // standard deviations (2 sqrt(3000), about 110), so a pixel is smooth exactly when every window it compares
+        // is on its own side: x + 4 < 16 or x - 4 >= 16.
+        let (w, h) = (32, 16);
+        let smooth = smooth_of(w, h, |x, _| if x < 16 { 1000.0 } else { 2000.0 });
+        for px in 0..w * h {
+            let x = px % w;
+            let expected = x + SMOOTH_REACH < 16 || x >= 16 + SMOOTH_REACH;
+            assert_eq!(smooth[px], expected, "pixel ({x}, {})", px / w);
+        }
+    }
+
+    #[test]
+    fn the_noise_of_a_few_photons_is_not_taken_for_an_edge_but_the_same_ratio_of_many_is() {
+        // Windows alternating between 14 and 26 photons (a mean of 20, each about 1.3 standard deviations of a count
+        // of 20 from it) differ by 12, inside 20% of 14 plus 2 sqrt(14 + 26) = 15.4: smooth. The same ratio at a
+        // hundred times the photons, 1400 and 2600, differs by 1200, far outside 280 + 2 sqrt(4000) = 406.
+        let few = smooth_of(16, 16, |x, y| if (x / 2 + y / 2) % 2 == 0 { 14.0 } else { 26.0 });
+        assert!(few.iter().all(|&s| s));
+        let many = smooth_of(16, 16, |x, y| if (x / 2 + y / 2) % 2 == 0 { 1400.0 } else { 2600.0 });
+        assert!(many.iter().all(|&s| !s));
+    }
+
+    #[test]
+    fn a_pixel_without_photons_or_beside_an_empty_window_is_not_smooth() {
+        // Row 0's windows hold no point (the sky): rows 0, 2 and 4 compare them (offsets -4, -2, 0, 2 and 4), the
+        // others do not.
+        let (w, h) = (12, 12);
+        let windows: Vec<(f64, f64)> =
+            (0..w * h).map(|px| if px / w == 0 { (0.0, 0.0) } else { (1.0, 500.0) }).collect();
+        let smooth = smooth_pixels(&windows, w, h);
+        for px in 0..w * h {
+            let y = px / w;
+            let compares_row_0 = y <= SMOOTH_REACH && y % SMOOTH_STEP == 0;
+            assert_eq!(smooth[px], !compares_row_0, "pixel ({}, {y})", px % w);
+        }
+        // A window that found no photon says nothing of the density there.
+        let dark = smooth_of(8, 8, |_, _| 0.0);
+        assert!(dark.iter().all(|&s| !s));
+    }
 }
