@@ -213,8 +213,8 @@ pub fn relmse(image: &Image, reference: &Image) -> Result<f64> {
     relmse_trimmed(image, reference, OUTLIER_FRACTION)
 }
 
-/// [`relmse`] leaving out the `trim` fraction of pixels with the largest errors (none at 0).
-pub fn relmse_trimmed(image: &Image, reference: &Image, trim: f64) -> Result<f64> {
+/// An error unless the image and the reference have the same size.
+fn same_size(image: &Image, reference: &Image) -> Result<()> {
     if (image.width, image.height) != (reference.width, reference.height) {
         bail!(
             "image is {}x{} but the reference is {}x{}",
@@ -224,20 +224,25 @@ pub fn relmse_trimmed(image: &Image, reference: &Image, trim: f64) -> Result<f64
             reference.height
         );
     }
-    let mut errors: Vec<f64> = image
-        .pixels
-        .iter()
-        .zip(&reference.pixels)
-        .map(|(a, b)| {
-            let mut e = 0.0;
-            for (x, y) in [(a.r, b.r), (a.g, b.g), (a.b, b.b)] {
-                let (x, y) = (x as f64, y as f64);
-                let d = if x.is_finite() { x - y } else { 1e3 };
-                e += d * d / (y * y + 0.01);
-            }
-            e / 3.0
-        })
-        .collect();
+    Ok(())
+}
+
+/// One pixel's error against the reference's: the mean over the channels of (a - b)^2 / (b^2 + 0.01), a non-finite
+/// channel counting as a difference of 1000.
+fn pixel_error(a: &caustic_math::Rgb, b: &caustic_math::Rgb) -> f64 {
+    let mut e = 0.0;
+    for (x, y) in [(a.r, b.r), (a.g, b.g), (a.b, b.b)] {
+        let (x, y) = (x as f64, y as f64);
+        let d = if x.is_finite() { x - y } else { 1e3 };
+        e += d * d / (y * y + 0.01);
+    }
+    e / 3.0
+}
+
+/// [`relmse`] leaving out the `trim` fraction of pixels with the largest errors (none at 0).
+pub fn relmse_trimmed(image: &Image, reference: &Image, trim: f64) -> Result<f64> {
+    same_size(image, reference)?;
+    let mut errors: Vec<f64> = image.pixels.iter().zip(&reference.pixels).map(|(a, b)| pixel_error(a, b)).collect();
     let keep = errors.len() - (errors.len() as f64 * trim).floor() as usize;
     if keep < errors.len() {
         errors.select_nth_unstable_by(keep, f64::total_cmp);
@@ -256,15 +261,7 @@ pub const SEEN_LIGHT_FACTOR: f32 = 30.0;
 /// which no estimator of the reflected light changes; with nothing left out, a single one of them on a light's edge
 /// (120 in the image against 0.6 in the reference) can outweigh the rest of the image a hundredfold.
 pub fn relmse_unlit(image: &Image, reference: &Image) -> Result<f64> {
-    if (image.width, image.height) != (reference.width, reference.height) {
-        bail!(
-            "image is {}x{} but the reference is {}x{}",
-            image.width,
-            image.height,
-            reference.width,
-            reference.height
-        );
-    }
+    same_size(image, reference)?;
     let mut levels: Vec<f32> = reference.pixels.iter().map(|p| p.average()).collect();
     let mid = levels.len() / 2;
     let median = if levels.is_empty() { 0.0 } else { *levels.select_nth_unstable_by(mid, f32::total_cmp).1 };
@@ -275,13 +272,7 @@ pub fn relmse_unlit(image: &Image, reference: &Image) -> Result<f64> {
         if a.average().is_finite() && (a.average() >= bright || b.average() >= bright) && bright > 0.0 {
             continue;
         }
-        let mut e = 0.0;
-        for (x, y) in [(a.r, b.r), (a.g, b.g), (a.b, b.b)] {
-            let (x, y) = (x as f64, y as f64);
-            let d = if x.is_finite() { x - y } else { 1e3 };
-            e += d * d / (y * y + 0.01);
-        }
-        sum += e / 3.0;
+        sum += pixel_error(a, b);
         n += 1;
     }
     Ok(sum / n.max(1) as f64)
