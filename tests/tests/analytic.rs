@@ -822,3 +822,81 @@ fn bdpt_vcm_and_mlt_white_furnace_with_glass_and_mirror_inside() {
         }
     }
 }
+
+/// Keeps every image a render shows it.
+#[derive(Default)]
+struct Images(Vec<(u64, caustic_render::Image)>);
+
+impl caustic_render::Observer for Images {
+    fn pass_done(&mut self, _report: &caustic_render::PassReport) {}
+    fn wants_image(&mut self, _report: &caustic_render::PassReport) -> bool {
+        true
+    }
+    fn image(&mut self, report: &caustic_render::PassReport, image: &caustic_render::Image) {
+        self.0.push((report.pass, image.clone()));
+    }
+}
+
+#[test]
+fn the_preview_of_a_time_budget_matches_the_formula_and_changes_nothing() {
+    // A budget of 10 s whose start lies 11 s back: the first image is overdue, so the render shows a preview from
+    // the first of four camera samples per pixel (before pass 1), then runs the one pass a budget always runs. The preview gathers 1/16 of a full pass,
+    // 100,000 photons, within R = 0.05 of every point.
+    use caustic_render::{render, RenderOptions, Silent};
+    let s = scene(&point_light_scene(TOP_CAMERA, ""));
+    let pm = PhotonMappingSettings { spp: 4, photons_per_pass: 1_600_000, radius: Some(0.05), ..Default::default() };
+    let options = |started| RenderOptions {
+        time: Some(caustic_render::PREVIEW_MIN_BUDGET),
+        started: Some(started),
+        seed: 7,
+        threads: 2,
+        photon_mapping: pm,
+        ..Default::default()
+    };
+    let started = || std::time::Instant::now() - std::time::Duration::from_secs_f64(11.0);
+    let mut shown = Images::default();
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let out = render(&s, &options(started()), &mut shown, &cancel).expect("render");
+    let silent = render(&s, &options(started()), &mut Silent, &cancel).expect("render");
+    assert_eq!((out.stats.passes, silent.stats.passes), (1, 1));
+    assert!(out.stats.extra.contains_key("preview_seconds") && !silent.stats.extra.contains_key("preview_seconds"));
+    // The render after the preview is the render without it, bit for bit.
+    let bits = |img: &caustic_render::Image| {
+        img.pixels.iter().flat_map(|p| [p.r, p.g, p.b].map(f32::to_bits)).collect::<Vec<_>>()
+    };
+    assert!(bits(&out.image) == bits(&silent.image), "the preview changed the render");
+    // The preview, then the first pass's image.
+    assert_eq!(shown.0.iter().map(|(pass, _)| *pass).collect::<Vec<_>>(), [0, 1]);
+    let preview = &shown.0[0].1;
+    assert!(all_valid(preview));
+    // Its region mean against the exact radiance: a disc of radius R at a plane point at distance d from the light,
+    // at angle theta, holds n = P cos(theta) / (4 pi d^2) pi R^2 photons on average, each pixel's estimate has
+    // relative variance 1/n, and the region holds about area / (pi R^2) independent discs. Bias below 0.2% (as in
+    // `check_ppm_region`).
+    let (photons, r) = (100_000.0f64, 0.05f64);
+    let (mut ratio, mut inv_n, mut area) = (Vec::new(), Vec::new(), 0.0f64);
+    for y in 0..32 {
+        for x in 0..32 {
+            if let Some((mean, _, _)) = exact_pixel(&s, x, y, 0.0) {
+                ratio.push(preview.get(x, y).average() as f64 / mean);
+                let at = |fx: f32, fy: f32| {
+                    let ray = s.camera.generate_ray(Vec2::new(fx, fy), Vec2::ZERO);
+                    ray.at(-ray.o.z / ray.d.z)
+                };
+                let p = at(x as f32 + 0.5, y as f32 + 0.5);
+                let l = Vec3::from(LIGHT) - p;
+                let d2 = l.length_squared() as f64;
+                let cos = l.z as f64 / d2.sqrt();
+                inv_n.push(1.0 / (photons * cos / (4.0 * std::f64::consts::PI * d2) * std::f64::consts::PI * r * r));
+                let (a, b, c) = (at(x as f32, y as f32), at(x as f32 + 1.0, y as f32), at(x as f32, y as f32 + 1.0));
+                area += (b - a).cross(c - a).length() as f64;
+            }
+        }
+    }
+    let mean = ratio.iter().sum::<f64>() / ratio.len() as f64;
+    let independent = (area / (std::f64::consts::PI * r * r)).clamp(1.0, ratio.len() as f64);
+    let sigma = (inv_n.iter().sum::<f64>() / inv_n.len() as f64 / independent).sqrt();
+    let tol = 4.0 * sigma + 0.002;
+    eprintln!("preview/exact = {mean}, tolerance {tol}");
+    assert!((mean - 1.0).abs() < tol, "preview/exact = {mean}, tolerance {tol}");
+}

@@ -83,3 +83,56 @@ fn every_reference_scene_renders_bit_identically_at_one_and_two_threads() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The bits of every array of `p`, for an exact comparison (`==` on floats would take -0 for +0).
+fn point_bits(p: &caustic_tracer::MeasurementPoints) -> Vec<Vec<u32>> {
+    let v3 = |v: &[caustic_math::Vec3]| v.iter().flat_map(|x| x.to_array().map(f32::to_bits)).collect::<Vec<u32>>();
+    let rgb = |v: &[caustic_math::Rgb]| v.iter().flat_map(|c| [c.r, c.g, c.b].map(f32::to_bits)).collect::<Vec<u32>>();
+    vec![
+        v3(&p.position),
+        v3(&p.normal),
+        rgb(&p.weight),
+        rgb(&p.f),
+        p.pixel.clone(),
+        p.sample.iter().map(|&s| u32::from(s)).collect(),
+        p.footprint.iter().map(|x| x.to_bits()).collect(),
+        rgb(&p.direct),
+        rgb(&p.sample_direct),
+        p.member_range.iter().flat_map(|&(a, b)| [a, b]).collect(),
+        p.members.iter().flat_map(|(s, w)| [u32::from(*s), w.r.to_bits(), w.g.to_bits(), w.b.to_bits()]).collect(),
+    ]
+}
+
+#[test]
+fn the_eye_pass_traced_first_samples_first_is_the_eye_pass() {
+    // Every reference scene at 40 pixels across, with merged and unmerged samples, with and without each sample's
+    // emission kept: the first samples traced ahead of the others (for a preview) change nothing, bit for bit.
+    for path in &reference_scenes() {
+        let mut scene = caustic_scene::load(path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        let c = &mut scene.camera;
+        let width = 40u32;
+        c.height = ((width as f32 * c.height as f32 / c.width as f32).round() as u32).max(1);
+        c.width = width;
+        for (spp, merge_samples, keep_sample_direct) in
+            [(4, true, true), (3, false, true), (2, true, false), (1, true, true)]
+        {
+            let s = caustic_tracer::EyeSettings { spp, max_depth: 12, seed: 5, keep_sample_direct, merge_samples };
+            let (whole, whole_stats) = caustic_tracer::trace_measurement_points(&scene, &s);
+            let first = caustic_tracer::trace_first_samples(&scene, &s);
+            let preview = first.points();
+            let (staged, staged_stats) = first.finish(&scene);
+            let what = format!("{}, {spp} spp, merged {merge_samples}, kept {keep_sample_direct}", path.display());
+            assert!(point_bits(&whole) == point_bits(&staged), "{what}: the points differ");
+            assert_eq!(whole_stats.camera_paths, staged_stats.camera_paths, "{what}");
+            assert_eq!(whole_stats.nonfinite, staged_stats.nonfinite, "{what}");
+            assert_eq!(whole_stats.dropped_branches, staged_stats.dropped_branches, "{what}");
+            // The preview's points are the first sample's, one per pixel and path branch, none of another sample.
+            assert!(preview.sample.iter().all(|&k| k == 0), "{what}");
+            assert_eq!(preview.direct.len(), (scene.camera.width * scene.camera.height) as usize, "{what}");
+            let firsts = if merge_samples { None } else { Some(whole.sample.iter().filter(|&&k| k == 0).count()) };
+            if let Some(n) = firsts {
+                assert_eq!(preview.position.len(), n, "{what}");
+            }
+        }
+    }
+}

@@ -517,19 +517,87 @@ pub fn render(
     }
     check_resume(scene, options)?;
     pool.install(|| {
+        // A time budget's first image may come from a preview; a render that continues a checkpoint has its image.
+        let mut preview = options.time.filter(|_| options.resume.is_none()).map(|budget| Preview {
+            observer: &mut *observer,
+            budget,
+            start,
+            total_passes: options.passes,
+        });
+        let pm = &options.photon_mapping;
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
             Integrator::Bdpt => Box::new(bdpt::BdptRender::new(scene, options)),
             Integrator::Vcm => Box::new(bdpt::BdptRender::vcm(scene, options)),
             Integrator::Mlt => Box::new(mlt::MltRender::new(scene, options)),
-            Integrator::Ppm => Box::new(photon_mapping::Ppm::new(scene, options, &options.photon_mapping)),
-            Integrator::Pppm => Box::new(photon_mapping::Pppm::new(scene, options, &options.photon_mapping)),
+            Integrator::Ppm => Box::new(photon_mapping::Ppm::new(scene, options, pm, preview.as_mut())),
+            Integrator::Pppm => Box::new(photon_mapping::Pppm::new(scene, options, pm, preview.as_mut())),
             Integrator::Pm => Box::new(photon_mapping::Pm::new(scene, options, &options.photon_mapping)),
             Integrator::Sppm => Box::new(sppm::Sppm::new(scene, options, &options.photon_mapping)),
             Integrator::Auto => unreachable!("resolved above"),
         };
         run_passes(scene, options, integrator.as_mut(), observer, cancel, threads, start)
     })
+}
+
+/// Of a time budget, the share by which the first image should exist.
+pub const FIRST_IMAGE_SHARE: f64 = 0.1;
+
+/// The shortest time budget that takes a preview ([`Preview`]): below it the first pass's image comes within about
+/// a second anyway, and the preview's cost (0.15-0.19 s on `scenes/cornell-point`) would be a larger share of the
+/// budget.
+pub const PREVIEW_MIN_BUDGET: f64 = 10.0;
+
+/// The first image of a photon-mapping render with a time budget of at least [`PREVIEW_MIN_BUDGET`], shown before
+/// the eye pass ends where the first pass's image would come after [`FIRST_IMAGE_SHARE`] of the budget.
+///
+/// The eye pass traces the first camera sample of every pixel ahead of the others; from the seconds that took,
+/// the rest of it takes about `spp - 1` times as long, and the first pass and its write about twice as long again
+/// (measured on `scenes/cornell-point` at 512 x 512 with 8 samples: the first samples 0.10 s, the others 0.70 s, the
+/// first pass of the budget's ramp and its write 0.3 s). When that projection ends past the share, the observer is
+/// shown a preview made from the first samples ([`photon_mapping`]'s `preview_image`), if it wants an image.
+pub(crate) struct Preview<'o> {
+    observer: &'o mut (dyn Observer + Send),
+    budget: f64,
+    start: Instant,
+    total_passes: Option<u64>,
+}
+
+impl Preview<'_> {
+    /// The report the preview is shown with: before the first pass.
+    fn report(&self) -> PassReport {
+        PassReport {
+            pass: 0,
+            total_passes: self.total_passes,
+            elapsed: self.start.elapsed().as_secs_f64(),
+            time_limit: Some(self.budget),
+            rate: 0.0,
+            rate_unit: "photons/s",
+            photons: 0,
+            paths: 0,
+            estimated_relmse: None,
+            target_error: None,
+            forecast_seconds: None,
+        }
+    }
+
+    /// Whether a preview is worth making, the first samples of an eye pass of `spp` samples per pixel having taken
+    /// `first_seconds`: the first pass's image would come after [`FIRST_IMAGE_SHARE`] of the budget, and the
+    /// observer wants an image.
+    pub(crate) fn worth(&mut self, first_seconds: f64, spp: u32) -> bool {
+        let projected = self.start.elapsed().as_secs_f64() + first_seconds * f64::from(spp + 2);
+        projected > FIRST_IMAGE_SHARE * self.budget && {
+            let report = self.report();
+            self.observer.wants_image(&report)
+        }
+    }
+
+    /// Shows the preview to the observer.
+    pub(crate) fn show(&mut self, image: &Image) {
+        let report = self.report();
+        self.observer.image(&report, image);
+        self.observer.note("first image written: a preview from one camera sample per pixel");
+    }
 }
 
 fn run_passes(

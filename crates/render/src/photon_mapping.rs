@@ -9,15 +9,17 @@
 //! - `pm`: standard photon mapping; one photon map of all photons, as many
 //!   as the memory cap allows, gathered once with a fixed radius.
 
-use crate::{checkpoint, ErrorImage, ExactSum, Image, PassWork, Progressive, RenderOptions, RenderStats, Transport};
+use crate::{
+    checkpoint, ErrorImage, ExactSum, Image, PassWork, Preview, Progressive, RenderOptions, RenderStats, Transport,
+};
 use caustic_estimator::{
     pppm_pass_radiance, pppm_radius2, Gatherer, PassSample, PassSeries, Photon, PixelError, ProgressiveStats,
 };
 use caustic_math::{Rgb, Vec3};
 use caustic_scene::Scene;
 use caustic_tracer::{
-    band_pixels, trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit, PhotonSettings, PhotonTracer,
-    Spectral, PIXEL_BANDS,
+    band_pixels, trace_first_samples, trace_measurement_points, EyeSettings, MeasurementPoints, PhotonHit,
+    PhotonSettings, PhotonTracer, Spectral, PIXEL_BANDS,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -197,12 +199,23 @@ struct Core<'a> {
     estimate_seconds: f64,
     /// Of `estimate_seconds`, the seconds spent on the error estimate's per-pixel pass series.
     error_series_seconds: f64,
+    /// Seconds spent making the preview ([`preview_image`]), when one was shown.
+    preview_seconds: Option<f64>,
 }
 
 impl<'a> Core<'a> {
     /// The core, and every point's automatic initial radius squared ([`scaled_radii`]); the pixel footprints they
     /// come from are then dropped, and so are the points' sample indices unless the error estimate needs them.
-    fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> (Self, Vec<f64>) {
+    ///
+    /// With `preview`, the eye pass traces the first camera sample of every pixel ahead of the others, and where
+    /// `preview` judges that the first pass's image would come late, shows it an image made from them
+    /// ([`preview_image`]) before tracing the others. The points are the same either way.
+    fn new(
+        scene: &'a Scene,
+        options: &RenderOptions,
+        s: &PhotonMappingSettings,
+        preview: Option<&mut Preview<'_>>,
+    ) -> (Self, Vec<f64>) {
         let eye = EyeSettings {
             spp: s.spp,
             max_depth: s.max_depth,
@@ -210,7 +223,21 @@ impl<'a> Core<'a> {
             keep_sample_direct: options.error_estimate,
             merge_samples: s.merge_samples,
         };
-        let (mut points, eye_stats) = trace_measurement_points(scene, &eye);
+        let mut preview_seconds = None;
+        let (mut points, eye_stats) = match preview {
+            Some(preview) if s.spp > 1 => {
+                let t0 = std::time::Instant::now();
+                let first = trace_first_samples(scene, &eye);
+                if preview.worth(t0.elapsed().as_secs_f64(), s.spp) {
+                    let t1 = std::time::Instant::now();
+                    let image = preview_image(scene, &first.points(), options, s);
+                    preview.show(&image);
+                    preview_seconds = Some(t1.elapsed().as_secs_f64());
+                }
+                first.finish(scene)
+            }
+            _ => trace_measurement_points(scene, &eye),
+        };
         points.sort_spatially();
         let radii = scaled_radii(scene, &points, s);
         points.footprint = Vec::new();
@@ -239,6 +266,7 @@ impl<'a> Core<'a> {
             trace_seconds: 0.0,
             estimate_seconds: 0.0,
             error_series_seconds: 0.0,
+            preview_seconds,
         };
         (core, radii)
     }
@@ -792,6 +820,62 @@ impl<'a> Core<'a> {
         if self.error_series_seconds > 0.0 {
             stats.extra.insert("error_series_seconds".into(), self.error_series_seconds.into());
         }
+        if let Some(t) = self.preview_seconds {
+            stats.extra.insert("preview_seconds".into(), t.into());
+        }
+    }
+}
+
+/// The photon pass of a preview ([`preview_image`]): a stream of random numbers that no pass of a render uses.
+const PREVIEW_PASS: u64 = u64::MAX;
+
+/// A preview of the scene from the first camera sample of every pixel (`first`, [`caustic_tracer::FirstSamples`])
+/// and one photon pass of its own, the size of a time budget's first pass ([`crate::ramp_photons`]), gathered at
+/// the density rule's pilot radii ([`PILOT_SCALE`] times the footprint rule's, or `--radius`), which hold enough of
+/// those photons for a first look: L = Phi / (pi R^2 N) per point, the pixel the sum of its points' w L and of the
+/// emission seen, times the samples per pixel (the points are one sample in `spp`).
+/// It costs the photon pass, one gather of a point per pixel and branch, and its write, none of which the render
+/// then uses: the points are traced once, for the preview and the render alike.
+fn preview_image(
+    scene: &Scene,
+    first: &MeasurementPoints,
+    options: &RenderOptions,
+    s: &PhotonMappingSettings,
+) -> Image {
+    let photons = crate::ramp_photons(0, s.photons_per_pass.max(1));
+    let settings =
+        PhotonSettings { photons_per_pass: photons, max_depth: s.max_depth, rr_depth: 0, seed: options.seed };
+    let mut tracer = PhotonTracer::default();
+    let st = if options.transport == Transport::Spectral {
+        tracer.trace_chunks_with::<Spectral>(scene, &settings, PREVIEW_PASS, to_photon)
+    } else {
+        tracer.trace_chunks_with::<Rgb>(scene, &settings, PREVIEW_PASS, to_photon)
+    };
+    let mut r2 = initial_radii(scene, first, s.radius);
+    if s.radius.is_none() {
+        let scale2 = (PILOT_SCALE * s.radius_scale).powi(2);
+        r2.iter_mut().for_each(|r| *r *= scale2);
+    }
+    let n = first.position.len();
+    let (mut m, mut phi) = (vec![0u32; n], vec![[0.0f64; 3]; n]);
+    Gatherer::new().gather(&first.position, &first.normal, &r2, &first.f, tracer.chunks(), &mut m, &mut phi);
+    let spp = f64::from(first.spp.max(1));
+    let emitted = st.emitted.max(1) as f64;
+    let mut acc: Vec<[f64; 3]> = first.direct.iter().map(|d| [d.r, d.g, d.b].map(|v| f64::from(v) * spp)).collect();
+    for i in 0..n {
+        if r2[i] > 0.0 && r2[i].is_finite() {
+            let w = first.weight[i];
+            let k = spp / (std::f64::consts::PI * r2[i] * emitted);
+            let a = &mut acc[first.pixel[i] as usize];
+            for (c, wc) in [w.r, w.g, w.b].into_iter().enumerate() {
+                a[c] += f64::from(wc) * phi[i][c] * k;
+            }
+        }
+    }
+    Image {
+        width: first.width,
+        height: first.height,
+        pixels: acc.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
     }
 }
 
@@ -955,8 +1039,14 @@ pub struct Ppm<'a> {
 }
 
 impl<'a> Ppm<'a> {
-    pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
-        let (core, mut r2) = Core::new(scene, options, s);
+    /// The render, with the eye pass traced for `preview` where given ([`Core::new`]).
+    pub fn new(
+        scene: &'a Scene,
+        options: &RenderOptions,
+        s: &PhotonMappingSettings,
+        preview: Option<&mut Preview<'_>>,
+    ) -> Self {
+        let (core, mut r2) = Core::new(scene, options, s, preview);
         let pilot = (s.radius.is_none() && s.radius_rule == RadiusRule::Density).then(|| r2.clone());
         if pilot.is_some() {
             r2.iter_mut().for_each(|r| *r *= PILOT_SCALE * PILOT_SCALE);
@@ -1221,8 +1311,14 @@ pub struct Pppm<'a> {
 }
 
 impl<'a> Pppm<'a> {
-    pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
-        let (core, mut radii) = Core::new(scene, options, s);
+    /// The render, with the eye pass traced for `preview` where given ([`Core::new`]).
+    pub fn new(
+        scene: &'a Scene,
+        options: &RenderOptions,
+        s: &PhotonMappingSettings,
+        preview: Option<&mut Preview<'_>>,
+    ) -> Self {
+        let (core, mut radii) = Core::new(scene, options, s, preview);
         let errors = options.error_estimate.then(|| PointErrors::new(&core.points));
         let r0_2 = if radii.is_empty() {
             1.0
@@ -1414,7 +1510,7 @@ pub struct Pm<'a> {
 
 impl<'a> Pm<'a> {
     pub fn new(scene: &'a Scene, options: &RenderOptions, s: &PhotonMappingSettings) -> Self {
-        let (core, radii) = Core::new(scene, options, s);
+        let (core, radii) = Core::new(scene, options, s, None);
         let errors = options.error_estimate.then(|| PointErrors::new(&core.points));
         let max_photons_stored = (s.max_photon_memory / std::mem::size_of::<Photon>() as u64) as usize;
         // One fixed radius per point: the automatic initial radius shrunk

@@ -287,16 +287,26 @@ struct Branch {
     distance: f32,
 }
 
-/// One row of the eye pass, appended to `out`.
-fn trace_row(scene: &Scene, s: &EyeSettings, y: u32, out: &mut MeasurementPoints, stats: &mut EyePassStats) {
+/// The camera samples `samples` of every pixel of row `y` of the eye pass, appended to `out`: the points of each
+/// pixel in pixel order, and per pixel its emission seen, summed in sample order onto `direct_before[x]` (the sum
+/// of the row's samples before these; zero without), unchecked ([`check_direct`]).
+fn trace_row(
+    scene: &Scene,
+    s: &EyeSettings,
+    y: u32,
+    samples: std::ops::Range<u32>,
+    direct_before: Option<&[Rgb]>,
+    out: &mut MeasurementPoints,
+    stats: &mut EyePassStats,
+) {
     let width = scene.camera.width;
     let inv_spp = 1.0 / s.spp as f32;
     let mut stack: Vec<Branch> = Vec::with_capacity(MAX_BRANCHES);
     let camera = scene.camera.projection();
     for x in 0..width {
         let pixel = y * width + x;
-        let mut direct = Rgb::BLACK;
-        for k in 0..s.spp {
+        let mut direct = direct_before.map_or(Rgb::BLACK, |d| d[x as usize]);
+        for k in samples.clone() {
             let mut rng = PathRng::new(s.seed ^ EYE_STREAM, 0, pixel as u64 * s.spp as u64 + k as u64);
             let film = Vec2::new(x as f32, y as f32) + rng.next_2d();
             let ray = camera.generate_ray(film, rng.next_2d());
@@ -311,11 +321,16 @@ fn trace_row(scene: &Scene, s: &EyeSettings, y: u32, out: &mut MeasurementPoints
             }
             direct += seen;
         }
-        if direct.is_valid() {
-            out.direct.push(direct);
-        } else {
+        out.direct.push(direct);
+    }
+}
+
+/// Replaces every non-finite or negative pixel sum of `direct` by black, counting it in `stats`.
+fn check_direct(direct: &mut [Rgb], stats: &mut EyePassStats) {
+    for d in direct {
+        if !d.is_valid() {
             stats.nonfinite += 1;
-            out.direct.push(Rgb::BLACK);
+            *d = Rgb::BLACK;
         }
     }
 }
@@ -454,13 +469,130 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
         .map(|y| {
             let mut out = MeasurementPoints::default();
             let mut stats = EyePassStats::default();
-            trace_row(scene, settings, y, &mut out, &mut stats);
+            trace_row(scene, settings, y, 0..settings.spp, None, &mut out, &mut stats);
+            check_direct(&mut out.direct, &mut stats);
             if settings.merge_samples {
                 out.merge_pixel_samples(settings.keep_sample_direct);
             }
             (out, stats)
         })
         .collect();
+    join_rows(&rows, w, h, settings.spp)
+}
+
+/// The first camera sample of every pixel, traced ahead of the rest of the eye pass, so that a preview can be made
+/// from them while the rest is still to come ([`FirstSamples::finish`]).
+pub struct FirstSamples {
+    /// Per row, its first samples' points (unmerged) and their emission seen, unchecked, and the counts so far.
+    rows: Vec<(MeasurementPoints, EyePassStats)>,
+    settings: EyeSettings,
+    width: u32,
+}
+
+/// Traces the first camera sample of every pixel of the eye pass of `settings`; [`FirstSamples::finish`] traces
+/// the others.
+pub fn trace_first_samples(scene: &Scene, settings: &EyeSettings) -> FirstSamples {
+    let first = 0..first_count(settings);
+    let rows = (0..scene.camera.height)
+        .into_par_iter()
+        .map(|y| {
+            let mut out = MeasurementPoints::default();
+            let mut stats = EyePassStats::default();
+            trace_row(scene, settings, y, first.clone(), None, &mut out, &mut stats);
+            (out, stats)
+        })
+        .collect();
+    FirstSamples { rows, settings: *settings, width: scene.camera.width }
+}
+
+impl FirstSamples {
+    /// The first samples' points in pixel order, unmerged, each with the weight it has in the whole eye pass (its
+    /// throughput over the samples per pixel), and per pixel the emission they saw, likewise weighted: an image made
+    /// from them is 1 / spp of the scene's.
+    pub fn points(&self) -> MeasurementPoints {
+        let (mut all, mut stats) = join_rows(&self.rows, self.width, self.rows.len() as u32, self.settings.spp);
+        check_direct(&mut all.direct, &mut stats);
+        all
+    }
+
+    /// Traces the other camera samples of every pixel and completes the eye pass: the points, the emission seen and
+    /// the counts are those of [`trace_measurement_points`] with the same settings, bit for bit, since every sample
+    /// has its own random stream and every pixel's emission is summed in sample order.
+    pub fn finish(self, scene: &Scene) -> (MeasurementPoints, EyePassStats) {
+        let s = self.settings;
+        let width = scene.camera.width;
+        let rows: Vec<(MeasurementPoints, EyePassStats)> = self
+            .rows
+            .into_par_iter()
+            .enumerate()
+            .map(|(y, (first, mut stats))| {
+                let mut rest = MeasurementPoints::default();
+                trace_row(scene, &s, y as u32, first_count(&s)..s.spp, Some(&first.direct), &mut rest, &mut stats);
+                let mut out = interleave(first, rest, y as u32 * width, width, &s);
+                check_direct(&mut out.direct, &mut stats);
+                if s.merge_samples {
+                    out.merge_pixel_samples(s.keep_sample_direct);
+                }
+                (out, stats)
+            })
+            .collect();
+        join_rows(&rows, width, scene.camera.height, s.spp)
+    }
+}
+
+/// The camera samples per pixel that [`trace_first_samples`] traces.
+fn first_count(s: &EyeSettings) -> u32 {
+    s.spp.min(1)
+}
+
+/// One row's points in pixel order from the points of its first samples (`first`) and of the others (`rest`, whose
+/// emission seen is already summed onto the first's): per pixel, the first's points, then the rest's.
+fn interleave(
+    first: MeasurementPoints,
+    mut rest: MeasurementPoints,
+    first_pixel: u32,
+    width: u32,
+    s: &EyeSettings,
+) -> MeasurementPoints {
+    let mut out = MeasurementPoints { direct: std::mem::take(&mut rest.direct), ..Default::default() };
+    let n = first.position.len() + rest.position.len();
+    out.position.reserve_exact(n);
+    let (mut a, mut b) = (0, 0);
+    let take = |from: &MeasurementPoints, i: usize, out: &mut MeasurementPoints| {
+        out.position.push(from.position[i]);
+        out.normal.push(from.normal[i]);
+        out.weight.push(from.weight[i]);
+        out.f.push(from.f[i]);
+        out.pixel.push(from.pixel[i]);
+        out.sample.push(from.sample[i]);
+        out.footprint.push(from.footprint[i]);
+    };
+    let (k_first, k_rest) = (first_count(s) as usize, (s.spp - first_count(s)) as usize);
+    for x in 0..width as usize {
+        let px = first_pixel + x as u32;
+        while a < first.position.len() && first.pixel[a] == px {
+            take(&first, a, &mut out);
+            a += 1;
+        }
+        while b < rest.position.len() && rest.pixel[b] == px {
+            take(&rest, b, &mut out);
+            b += 1;
+        }
+        if s.keep_sample_direct {
+            out.sample_direct.extend_from_slice(&first.sample_direct[x * k_first..(x + 1) * k_first]);
+            out.sample_direct.extend_from_slice(&rest.sample_direct[x * k_rest..(x + 1) * k_rest]);
+        }
+    }
+    out
+}
+
+/// The rows' points and emission seen joined in row order, and their counts summed.
+fn join_rows(
+    rows: &[(MeasurementPoints, EyePassStats)],
+    w: u32,
+    h: u32,
+    spp: u32,
+) -> (MeasurementPoints, EyePassStats) {
     // Joined in row order, every array by its own task: the copies (and the page faults of the new arrays) are
     // most of the time after the rows are traced.
     fn cat<T: Copy + Send>(
@@ -473,7 +605,7 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
         }
         v
     }
-    let mut all = MeasurementPoints { width: w, height: h, spp: settings.spp, ..Default::default() };
+    let mut all = MeasurementPoints { width: w, height: h, spp, ..Default::default() };
     let MeasurementPoints {
         position,
         normal,
@@ -488,7 +620,6 @@ pub fn trace_measurement_points(scene: &Scene, settings: &EyeSettings) -> (Measu
         members,
         ..
     } = &mut all;
-    let rows = &rows;
     rayon::scope(|s| {
         s.spawn(|_| *position = cat(rows, |p| &p.position));
         s.spawn(|_| *normal = cat(rows, |p| &p.normal));

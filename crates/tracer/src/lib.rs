@@ -11,8 +11,8 @@ mod visible;
 
 pub use carrier::{Carrier, Spectral};
 pub use eye::{
-    band_pixels, pixel_band, trace_measurement_points, EyePassStats, EyeSettings, MeasurementPoints, BRANCH_CUTOFF,
-    PIXEL_BANDS,
+    band_pixels, pixel_band, trace_first_samples, trace_measurement_points, EyePassStats, EyeSettings, FirstSamples,
+    MeasurementPoints, BRANCH_CUTOFF, PIXEL_BANDS,
 };
 pub use photon::{PhotonHit, PhotonPassStats, PhotonSettings, PhotonTracer, PHOTON_CHUNK};
 pub use visible::{trace_visible_points, trace_visible_points_with, VisiblePassStats, VisiblePoints, VisibleSettings};
