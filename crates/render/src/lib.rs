@@ -518,12 +518,10 @@ pub fn render(
     check_resume(scene, options)?;
     pool.install(|| {
         // A time budget's first image may come from a preview; a render that continues a checkpoint has its image.
-        let mut preview = options.time.filter(|_| options.resume.is_none()).map(|budget| Preview {
-            observer: &mut *observer,
-            budget,
-            start,
-            total_passes: options.passes,
-        });
+        let mut preview = options
+            .time
+            .filter(|&t| t >= PREVIEW_MIN_BUDGET && options.resume.is_none())
+            .map(|budget| Preview { observer: &mut *observer, budget, start, total_passes: options.passes });
         let pm = &options.photon_mapping;
         let mut integrator: Box<dyn Progressive + Send> = match options.integrator {
             Integrator::Pt => Box::new(PtRender::new(scene, options)),
