@@ -594,7 +594,7 @@ impl Preview<'_> {
     pub(crate) fn show(&mut self, image: &Image) {
         let report = self.report();
         self.observer.image(&report, image);
-        self.observer.note("first image written: a preview from one camera sample per pixel");
+        self.observer.note("first image: a preview from one camera sample per pixel");
     }
 }
 
