@@ -269,7 +269,8 @@ pub fn relmse_unlit(image: &Image, reference: &Image) -> Result<f64> {
     let (mut sum, mut n) = (0.0, 0usize);
     for (a, b) in image.pixels.iter().zip(&reference.pixels) {
         // A non-finite image pixel is never left out, so that it cannot hide.
-        if a.average().is_finite() && (a.average() >= bright || b.average() >= bright) && bright > 0.0 {
+        let level = a.average();
+        if level.is_finite() && (level >= bright || b.average() >= bright) && bright > 0.0 {
             continue;
         }
         sum += pixel_error(a, b);

@@ -287,12 +287,12 @@ const TRIM_CHUNK: usize = 4096;
 ///
 /// Trimming the pixels with the largest *expected* errors instead would not be the same: the measure leaves out the
 /// pixels whose *realised* error came out largest, and most of what it leaves out is the tail of pixels whose
-/// expected error is only moderate. Each pixel's realised error is modelled as `e[i] Z^2`, Z standard normal: one
+/// expected error is only moderate. Each pixel's realised error is modelled as `e_i Z^2`, Z standard normal: one
 /// degree of freedom, because the three channels of a pixel share their photons and samples and err together.
 /// The threshold t with sum_i P(e_i Z^2 > t) = trim N is found by bisection, and the result is
 /// (sum_i e_i - sum_i E[e_i Z^2; e_i Z^2 > t]) / (N - trim N), using E[Z^2; Z^2 > s] = P(chi^2_3 > s).
 /// Pixels are grouped in bins of 1/16 of an octave of e, so that the cost is that of one pass over the pixels.
-/// Negative e[i] (an unbiased estimate can be) count in the sum and never in the tail.
+/// Negative `e_i` (an unbiased estimate can be) count in the sum and never in the tail.
 pub fn expected_trimmed_mean(e: &[f64], trim: f64) -> f64 {
     let n = e.len();
     if n == 0 {

@@ -1135,7 +1135,6 @@ impl<'a> Ppm<'a> {
 /// A window that holds no point (all sky) differs by the whole density, so a pixel that compares one is not smooth.
 pub fn smooth_pixels(windows: &[(f64, f64)], w: usize, h: usize) -> Vec<bool> {
     let reach = SMOOTH_REACH as isize;
-    let step = SMOOTH_STEP as isize;
     (0..w * h)
         .into_par_iter()
         .map(|px| {
@@ -1145,7 +1144,7 @@ pub fn smooth_pixels(windows: &[(f64, f64)], w: usize, h: usize) -> Vec<bool> {
             }
             let d = m / a;
             let (x, y) = ((px % w) as isize, (px / w) as isize);
-            let offsets = (-reach..=reach).step_by(step as usize);
+            let offsets = (-reach..=reach).step_by(SMOOTH_STEP);
             offsets.clone().all(|dy| {
                 offsets.clone().all(|dx| {
                     let (xx, yy) = (x + dx, y + dy);
