@@ -324,24 +324,7 @@ impl<'a> Core<'a> {
     /// The image: per pixel, the directly seen emission plus the weighted
     /// radiance estimates of its points.
     fn image(&self, radiance: impl Fn(usize) -> [f64; 3]) -> Image {
-        let p = &self.points;
-        let mut acc = vec![[0.0f64; 3]; p.direct.len()];
-        for (a, d) in acc.iter_mut().zip(&p.direct) {
-            *a = [d.r as f64, d.g as f64, d.b as f64];
-        }
-        for i in 0..p.position.len() {
-            let l = radiance(i);
-            let w = p.weight[i];
-            let a = &mut acc[p.pixel[i] as usize];
-            a[0] += w.r as f64 * l[0];
-            a[1] += w.g as f64 * l[1];
-            a[2] += w.b as f64 * l[2];
-        }
-        Image {
-            width: p.width,
-            height: p.height,
-            pixels: acc.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
-        }
+        points_image(&self.points, radiance)
     }
 
     /// Adds one pass to the error estimate's series: per pixel, the pass's estimate sum_j w_j l_j over the pixel's
@@ -826,6 +809,28 @@ impl<'a> Core<'a> {
     }
 }
 
+/// The image of `p`: per pixel, the directly seen emission plus the weighted radiance estimates `radiance(i)` of
+/// its points.
+fn points_image(p: &MeasurementPoints, radiance: impl Fn(usize) -> [f64; 3]) -> Image {
+    let mut acc = vec![[0.0f64; 3]; p.direct.len()];
+    for (a, d) in acc.iter_mut().zip(&p.direct) {
+        *a = [d.r as f64, d.g as f64, d.b as f64];
+    }
+    for i in 0..p.position.len() {
+        let l = radiance(i);
+        let w = p.weight[i];
+        let a = &mut acc[p.pixel[i] as usize];
+        a[0] += w.r as f64 * l[0];
+        a[1] += w.g as f64 * l[1];
+        a[2] += w.b as f64 * l[2];
+    }
+    Image {
+        width: p.width,
+        height: p.height,
+        pixels: acc.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
+    }
+}
+
 /// The photon pass of a preview ([`preview_image`]): a stream of random numbers that no pass of a render uses.
 const PREVIEW_PASS: u64 = u64::MAX;
 
@@ -851,32 +856,22 @@ fn preview_image(
     } else {
         tracer.trace_chunks_with::<Rgb>(scene, &settings, PREVIEW_PASS, to_photon)
     };
-    let mut r2 = initial_radii(scene, first, s.radius);
+    let mut r2 = scaled_radii(scene, first, s);
     if s.radius.is_none() {
-        let scale2 = (PILOT_SCALE * s.radius_scale).powi(2);
-        r2.iter_mut().for_each(|r| *r *= scale2);
+        r2.iter_mut().for_each(|r| *r *= PILOT_SCALE * PILOT_SCALE);
     }
     let n = first.position.len();
     let (mut m, mut phi) = (vec![0u32; n], vec![[0.0f64; 3]; n]);
     Gatherer::new().gather(&first.position, &first.normal, &r2, &first.f, tracer.chunks(), &mut m, &mut phi);
-    let spp = f64::from(first.spp.max(1));
     let emitted = st.emitted.max(1) as f64;
-    let mut acc: Vec<[f64; 3]> = first.direct.iter().map(|d| [d.r, d.g, d.b].map(|v| f64::from(v) * spp)).collect();
-    for i in 0..n {
-        if r2[i] > 0.0 && r2[i].is_finite() {
-            let w = first.weight[i];
-            let k = spp / (std::f64::consts::PI * r2[i] * emitted);
-            let a = &mut acc[first.pixel[i] as usize];
-            for (c, wc) in [w.r, w.g, w.b].into_iter().enumerate() {
-                a[c] += f64::from(wc) * phi[i][c] * k;
-            }
-        }
-    }
-    Image {
-        width: first.width,
-        height: first.height,
-        pixels: acc.iter().map(|a| Rgb::new(a[0] as f32, a[1] as f32, a[2] as f32)).collect(),
-    }
+    let radiance = |i: usize| {
+        let k = if r2[i] > 0.0 && r2[i].is_finite() { 1.0 / (std::f64::consts::PI * r2[i] * emitted) } else { 0.0 };
+        phi[i].map(|v| v * k)
+    };
+    let mut image = points_image(first, radiance);
+    let spp = first.spp.max(1) as f32;
+    image.pixels.iter_mut().for_each(|p| *p *= spp);
+    image
 }
 
 /// The sums of one pixel that [`Core::add_point_sums`] adds a point to: its value, the sum of
