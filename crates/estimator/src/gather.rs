@@ -560,8 +560,11 @@ impl PointTest {
         if run.len > full * LANES {
             self.scan_block::<MOMENT, NORMALS>(&run, full * LANES, run.len - full * LANES, &mut lanes);
         }
-        let Lanes { count, sum, moment, borderline } = lanes;
-        if borderline.iter().any(|&b| b != 0) {
+        let Lanes { count, sum, moment, borderline, near } = lanes;
+        // With the normals, a lane notes every photon in the band; without, a photon in the band is one below
+        // `outside` but not below `inside`, so the two counts differ exactly where some photon lies in it.
+        let banded = if NORMALS { borderline.iter().any(|&b| b != 0) } else { near != count };
+        if banded {
             return None;
         }
         let total = |lanes: &[f32; LANES]| lanes.iter().fold(0.0f64, |s, &v| s + f64::from(v));
@@ -602,7 +605,11 @@ impl PointTest {
             if MOMENT {
                 lanes.moment[lane] += pick(d2);
             }
-            lanes.borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside) & ours);
+            if NORMALS {
+                lanes.borderline[lane] |= u32::from((d2 >= inside) & (d2 < outside) & ours);
+            } else {
+                lanes.near[lane] += u32::from((d2 < outside) & ours);
+            }
         }
     }
 }
@@ -613,8 +620,10 @@ struct Lanes {
     count: [u32; LANES],
     sum: [[f32; LANES]; 3],
     moment: [f32; LANES],
-    /// Non-zero where a photon of the lane lies in the band that only the exact test decides.
+    /// With the normal test, non-zero where a photon of the lane lies in the band that only the exact test decides.
     borderline: [u32; LANES],
+    /// Without the normal test, the photons of the lane below the band's upper end, accepted or in the band.
+    near: [u32; LANES],
 }
 
 /// The flux moments from the sum `q` of the squared distances of `count` photons and their summed flux `sum`:
