@@ -63,6 +63,13 @@ const TOP_BITS: u32 = 21;
 /// One point in this many may scan cells larger than its own level's, so that the sort's keys stay short.
 const FINE_POINTS: usize = 1000;
 
+/// The stride of the points whose levels [`Domain::coarse_level`] counts among `n`: a power of two, at most
+/// [`POINT_CHUNK`], so that every chunk of points starts on the stride, with at least 2^16 points counted where there
+/// are that many.
+fn level_stride(n: usize) -> usize {
+    (1usize << (n >> 16).max(1).ilog2()).min(POINT_CHUNK)
+}
+
 /// Most bits of the first radix digit of the sort.
 const RADIX_BITS: u32 = 12;
 
@@ -325,13 +332,18 @@ impl Domain {
     ///
     /// The sort then orders photons only down to cells of that level, so its keys are short: 21 bits instead of 63 on
     /// a 512 x 512 render of `scenes/cornell-point`.
+    ///
+    /// The levels are counted over every [`level_stride`]-th point, at least 2^16 of them where there are more
+    /// (the sample depends only on the number of points): the level is a choice of speed, never of which photons a
+    /// point finds, and counting every point took 9 ms of a pass on cornell-point (588,709 points).
     fn coarse_level(&self, centres: &[Vec3], r2: &[f64]) -> u32 {
+        let stride = level_stride(centres.len());
         let histogram = centres
             .par_chunks(POINT_CHUNK)
             .zip(r2.par_chunks(POINT_CHUNK))
             .map(|(centres, r2)| {
                 let mut h = [0usize; GRID_BITS as usize + 1];
-                for (c, &r2) in centres.iter().zip(r2) {
+                for (c, &r2) in centres.iter().zip(r2).step_by(stride) {
                     if let Some(radius) = padded_radius(*c, r2) {
                         h[self.cell_box(*c, radius, 0).0 as usize] += 1;
                     }
@@ -1557,6 +1569,17 @@ mod tests {
         check_bucket_sort(bucket_keys(3000, COUNTING_BITS + 5, 12, 4), COUNTING_BITS + 5, 12);
         // No key bits below the digit: already in order.
         check_bucket_sort((0..100).map(|j| 7 << 20 | j).collect(), 0, 20);
+    }
+
+    #[test]
+    fn the_level_sample_is_a_power_of_two_stride_over_at_least_65536_points() {
+        for n in [0, 1, 65_535, 65_536, 131_071, 131_072, 196_608, 588_709, 1_100_000, 1 << 30] {
+            let s = level_stride(n);
+            assert!(s.is_power_of_two() && POINT_CHUNK % s == 0, "n = {n}: stride {s}");
+            assert!(n / s >= n.min(65_536) || s == POINT_CHUNK, "n = {n}: stride {s} counts too few");
+        }
+        assert_eq!((level_stride(65_535), level_stride(196_608), level_stride(588_709)), (1, 2, 8));
+        assert_eq!(level_stride(1 << 30), POINT_CHUNK);
     }
 
     #[test]
